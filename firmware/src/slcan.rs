@@ -1,0 +1,1 @@
+//! `slcan`: under construction.

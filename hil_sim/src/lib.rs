@@ -1,0 +1,1 @@
+//! Hardware-in-the-loop for the headway firmware (issue 5).

@@ -1,0 +1,72 @@
+//! The `headway` command line (clap). One file per subcommand; each defines
+//! its `Args` and a `run` that returns an error naming the file, line or flag
+//! at fault.
+
+pub mod data;
+pub mod fd;
+pub mod fuel;
+pub mod reproduce;
+pub mod simulate;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// headway: a TD3 car-following controller from paper to ECU (host side).
+#[derive(Debug, Parser)]
+#[command(name = "headway", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Build the training/validation sets from the NGSIM data.
+    Data(data::Args),
+    /// Simulate a platoon behind a leader and export its trajectories.
+    Simulate(simulate::Args),
+    /// Fundamental diagram of a platoon by Edie's method on parallelograms.
+    Fd(fd::Args),
+    /// Fuel use per speed bin on NGSIM test events (VT-CPFM-1).
+    Fuel(fuel::Args),
+    /// Every experiment of the paper, side by side with its numbers.
+    Reproduce(reproduce::Args),
+}
+
+/// The `--data DIR` flag shared by commands that read NGSIM data.
+#[derive(Debug, Clone, clap::Args)]
+pub struct DataArg {
+    /// Folder holding `ngsim-i80/` (default: $HEADWAY_DATA, else ../shared/data beside the workspace).
+    #[arg(long, value_name = "DIR")]
+    pub data: Option<PathBuf>,
+}
+
+impl DataArg {
+    /// Resolve the data folder (see [`crate::data_dir::resolve`]).
+    pub fn resolve(&self) -> anyhow::Result<PathBuf> {
+        crate::data_dir::resolve(self.data.as_deref())
+    }
+}
+
+/// Parse the process arguments and run; errors print their whole chain.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Data(a) => data::run(a),
+        Command::Simulate(a) => simulate::run(a),
+        Command::Fd(a) => fd::run(a),
+        Command::Fuel(a) => fuel::run(a),
+        Command::Reproduce(a) => reproduce::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

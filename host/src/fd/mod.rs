@@ -1,0 +1,1 @@
+//! `fd`: under construction.

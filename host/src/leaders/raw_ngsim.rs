@@ -1,0 +1,1 @@
+//! `raw_ngsim`: under construction.

@@ -1,0 +1,1 @@
+//! `teryzh`: under construction.

@@ -1,0 +1,1 @@
+//! `reward`: under construction.

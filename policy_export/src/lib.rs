@@ -1,0 +1,1 @@
+//! ONNX actor → tract float reference → fixed-point `.hwp` policy blob (issue 4).

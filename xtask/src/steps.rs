@@ -1,0 +1,63 @@
+//! The test steps of `cargo xtask test`, in order.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use crate::setup::{self, root, run, Env};
+
+/// Cross-build the ECU binary (release) and return the ELF path.
+pub fn build_ecu() -> Result<PathBuf, String> {
+    let ecu = root().join("firmware/ecu");
+    if !ecu.join("Cargo.toml").is_file() {
+        return Err("firmware/ecu/Cargo.toml is missing".into());
+    }
+    run(Command::new("cargo").current_dir(&ecu).args(["build", "--release"]))?;
+    Ok(ecu.join("target/thumbv7em-none-eabihf/release/headway-ecu"))
+}
+
+/// Bounded run of every fuzz target (`fuzz/`), `secs` seconds each.
+pub fn fuzz(_env: &Env, secs: u64) -> Result<(), String> {
+    let fuzz_dir = root().join("fuzz");
+    if !fuzz_dir.join("Cargo.toml").is_file() {
+        eprintln!("xtask: no fuzz/ folder yet, nothing to fuzz");
+        return Ok(());
+    }
+    setup::fuzz_tools()?;
+    let out = Command::new("cargo")
+        .current_dir(&root())
+        .args(["+nightly", "fuzz", "list"])
+        .output()
+        .map_err(|e| e.to_string())?;
+    let list = String::from_utf8_lossy(&out.stdout).to_string();
+    for target in list.lines().map(str::trim).filter(|l| !l.is_empty()) {
+        run(Command::new("cargo").current_dir(&root()).args([
+            "+nightly",
+            "fuzz",
+            "run",
+            target,
+            "--",
+            &format!("-max_total_time={secs}"),
+        ]))?;
+    }
+    Ok(())
+}
+
+/// `cargo xtask test`: set-up, then every test.
+pub fn test(_args: &[String]) -> Result<(), String> {
+    let env = setup::all()?;
+    let ecu = build_ecu()?;
+    let envs = [
+        ("HEADWAY_PYTHON", env.python.clone()),
+        ("HEADWAY_QEMU", env.qemu.clone()),
+        ("HEADWAY_ECU_ELF", ecu),
+    ];
+    let mut cmd = Command::new("cargo");
+    cmd.current_dir(root()).args(["test", "--workspace", "--release"]);
+    for (k, v) in &envs {
+        cmd.env(k, v);
+    }
+    run(&mut cmd)?;
+    fuzz(&env, 15)?;
+    eprintln!("xtask: all tests passed");
+    Ok(())
+}

@@ -10,7 +10,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::ValueEnum;
 use serde::{Deserialize, Serialize};
 
@@ -19,7 +19,7 @@ use super::DataArg;
 use crate::fuel::{compare, BinConfig, BinTable, Comparison, Units, VtCpfmParams};
 use crate::leaders::Event;
 use crate::output::{OutDir, RunInfo};
-use crate::sim::platoon::simulate_event;
+use crate::sim::platoon::simulate_events;
 
 /// `--units`: which form of VT-CPFM-1's equations (spec §3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -117,27 +117,20 @@ pub fn analyse(
     let mut table = BinTable::new(bins);
     let mut human = BinTable::new(bins);
     let mut collided = Vec::new();
-    let bar = indicatif::ProgressBar::new(events.len() as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("fuel {bar:40} {pos}/{len} events")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    for e in events {
-        let run = simulate_event(m.as_mut(), e, model.time_gap)
-            .with_context(|| format!("event {}", e.id))?;
+    // All events in one batch per step (a neural policy evaluates them as one matrix product).
+    let runs = simulate_events(m.as_mut(), events, model.time_gap)?;
+    for (e, run) in events.iter().zip(&runs) {
         if run.collision_step.is_some() {
             collided.push(e.id.clone());
         }
-        table.add_run(fuel, &run);
+        table.add_run(fuel, run);
         let v = &e.follower_speed_mps;
         let mut a = vec![0.0; v.len()];
         for i in 1..v.len() {
             a[i] = (v[i] - v[i - 1]) / e.dt;
         }
         human.add_series(fuel, v, &a, e.dt);
-        bar.inc(1);
     }
-    bar.finish_and_clear();
     let model_vs_ngsim = compare(&human, &table)?;
     Ok(FuelReport {
         run: RunInfo::new("fuel", None, config),

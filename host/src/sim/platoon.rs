@@ -589,91 +589,146 @@ pub fn simulate_event(
     event: &Event,
     time_gap_s: f64,
 ) -> Result<EventRun> {
-    let ctx = || format!("event {}", event.id);
-    ensure!(!event.is_empty(), "event {} has no steps", event.id);
-    ensure!(
-        event.dt.is_finite() && event.dt > 0.0,
-        "event {}: time step must be positive, got {}",
-        event.id,
-        event.dt
-    );
+    let mut runs = simulate_events(model, std::slice::from_ref(event), time_gap_s)?;
+    runs.pop().context("simulate_events returned no run")
+}
+
+/// [`simulate_event`] for many events at once: the events are stepped in
+/// lockstep and the model is asked for one batch per step (batch position
+/// `j` is always event `j`, so models with memory stay consistent). An
+/// event that has ended or collided keeps its last state in the batch and
+/// its output is ignored.
+///
+/// ```
+/// use host::leaders::Event;
+/// use host::models::idm::{Idm, IdmParams};
+/// use host::sim::platoon::simulate_events;
+/// let e = |n: usize| Event { id: n.to_string(), dt: 0.1, gap_m: vec![20.0; n], follower_speed_mps: vec![10.0; n],
+///     relative_speed_mps: vec![0.0; n], leader_speed_mps: vec![10.0; n] };
+/// let mut idm = Idm::new(IdmParams::default()).unwrap();
+/// let runs = simulate_events(&mut idm, &[e(5), e(9)], 1.5).unwrap();
+/// assert_eq!((runs[0].len(), runs[1].len()), (5, 9));
+/// ```
+pub fn simulate_events(
+    model: &mut dyn CarFollowingModel,
+    events: &[Event],
+    time_gap_s: f64,
+) -> Result<Vec<EventRun>> {
     ensure!(
         time_gap_s.is_finite() && time_gap_s > 0.0,
         "time gap must be a positive number, got {time_gap_s}"
     );
+    for e in events {
+        validate_event(e)?;
+    }
+    let b = events.len();
+    let mut v: Vec<f64> = events.iter().map(|e| e.follower_speed_mps[0]).collect();
+    let mut s: Vec<f64> = events.iter().map(|e| e.gap_m[0]).collect();
+    let mut active: Vec<bool> = events.iter().map(|e| e.len() > 1).collect();
+    let mut runs: Vec<EventRun> = events
+        .iter()
+        .map(|e| {
+            let n = e.len();
+            let vl0 = e.leader_speed_mps[0];
+            let v0 = e.follower_speed_mps[0];
+            let mut r = EventRun {
+                event_id: e.id.clone(),
+                dt: e.dt,
+                time_gap_s,
+                speed_mps: Vec::with_capacity(n),
+                accel_mps2: Vec::with_capacity(n),
+                gap_m: Vec::with_capacity(n),
+                rel_speed_mps: Vec::with_capacity(n),
+                leader_speed_mps: Vec::with_capacity(n),
+                collision_step: None,
+            };
+            r.speed_mps.push(v0);
+            r.accel_mps2.push(0.0);
+            r.gap_m.push(e.gap_m[0]);
+            r.rel_speed_mps.push(vl0 - v0);
+            r.leader_speed_mps.push(vl0);
+            r
+        })
+        .collect();
+    let time_gap = vec![time_gap_s; b];
+    let mut rel = vec![0.0; b];
+    let mut out = vec![0.0; b];
+    let steps = events.iter().map(Event::len).max().unwrap_or(0);
+    for i in 0..steps.saturating_sub(1) {
+        if !active.iter().any(|&a| a) {
+            break;
+        }
+        for (j, e) in events.iter().enumerate() {
+            if active[j] {
+                rel[j] = e.leader_speed_mps[i] - v[j];
+            }
+        }
+        let input = BatchInputs {
+            speed_mps: &v,
+            rel_speed_mps: &rel,
+            gap_m: &s,
+            time_gap_s: &time_gap,
+        };
+        model.accelerations(&input, &mut out);
+        for (j, e) in events.iter().enumerate() {
+            if !active[j] {
+                continue;
+            }
+            let dt = e.dt;
+            let vl_next = e.leader_speed_mps[i + 1];
+            let v_new = (v[j] + out[j] * dt).max(0.0);
+            let dv_new = vl_next - v_new;
+            let a_real = (v_new - v[j]) / dt;
+            v[j] = v_new;
+            s[j] += dv_new * dt;
+            let r = &mut runs[j];
+            r.speed_mps.push(v_new);
+            r.accel_mps2.push(a_real);
+            r.gap_m.push(s[j]);
+            r.rel_speed_mps.push(dv_new);
+            r.leader_speed_mps.push(vl_next);
+            if s[j] <= 0.0 {
+                r.collision_step = Some(i + 1);
+                active[j] = false;
+            } else if i + 2 >= e.len() {
+                active[j] = false;
+            }
+        }
+    }
+    Ok(runs)
+}
+
+/// Check that an event can be followed; the error names the event and step.
+fn validate_event(event: &Event) -> Result<()> {
+    let id = &event.id;
+    ensure!(!event.is_empty(), "event {id} has no steps");
+    ensure!(
+        event.dt.is_finite() && event.dt > 0.0,
+        "event {id}: time step must be positive, got {}",
+        event.dt
+    );
     ensure!(
         event.leader_speed_mps.len() == event.len()
             && event.follower_speed_mps.len() == event.len(),
-        "event {}: columns of unequal length",
-        event.id
+        "event {id}: columns of unequal length"
     );
     let (gap0, v0) = (event.gap_m[0], event.follower_speed_mps[0]);
     ensure!(
         gap0.is_finite() && gap0 > 0.0,
-        "event {}: initial gap must be > 0, got {gap0}",
-        event.id
+        "event {id}: initial gap must be > 0, got {gap0}"
     );
     ensure!(
         v0.is_finite() && v0 >= 0.0,
-        "event {}: initial follower speed must be >= 0, got {v0}",
-        event.id
+        "event {id}: initial follower speed must be >= 0, got {v0}"
     );
     if let Some(i) = event
         .leader_speed_mps
         .iter()
         .position(|s| !(s.is_finite() && *s >= 0.0))
     {
-        return Err(anyhow::anyhow!(
-            "leader speed at step {i} must be a finite number >= 0"
-        ))
-        .with_context(ctx);
+        bail!("event {id}: leader speed at step {i} must be a finite number >= 0");
     }
-
-    let n = event.len();
-    let dt = event.dt;
-    let vl = &event.leader_speed_mps;
-    let mut run = EventRun {
-        event_id: event.id.clone(),
-        dt,
-        time_gap_s,
-        speed_mps: Vec::with_capacity(n),
-        accel_mps2: Vec::with_capacity(n),
-        gap_m: Vec::with_capacity(n),
-        rel_speed_mps: Vec::with_capacity(n),
-        leader_speed_mps: Vec::with_capacity(n),
-        collision_step: None,
-    };
-    let (mut v, mut s) = (v0, gap0);
-    run.speed_mps.push(v);
-    run.accel_mps2.push(0.0);
-    run.gap_m.push(s);
-    run.rel_speed_mps.push(vl[0] - v);
-    run.leader_speed_mps.push(vl[0]);
-    let mut out = [0.0];
-    for i in 0..n - 1 {
-        let input = BatchInputs {
-            speed_mps: &[v],
-            rel_speed_mps: &[vl[i] - v],
-            gap_m: &[s],
-            time_gap_s: &[time_gap_s],
-        };
-        model.accelerations(&input, &mut out);
-        let v_new = (v + out[0] * dt).max(0.0);
-        let dv_new = vl[i + 1] - v_new;
-        let a_real = (v_new - v) / dt;
-        v = v_new;
-        s += dv_new * dt;
-        run.speed_mps.push(v);
-        run.accel_mps2.push(a_real);
-        run.gap_m.push(s);
-        run.rel_speed_mps.push(dv_new);
-        run.leader_speed_mps.push(vl[i + 1]);
-        if s <= 0.0 {
-            run.collision_step = Some(i + 1);
-            break;
-        }
-    }
-    Ok(run)
+    Ok(())
 }
 
 #[cfg(test)]
@@ -1020,6 +1075,40 @@ mod tests {
     }
 
     #[test]
+    fn batched_events_equal_one_at_a_time() {
+        // Different lengths, one collision in the middle of the batch.
+        let mk = |gap0: f64, v0: f64, n: usize, base: f64| {
+            event(
+                gap0,
+                v0,
+                (0..n)
+                    .map(|i| (base + 3.0 * (i as f64 * 0.05).sin()).max(0.0))
+                    .collect(),
+            )
+        };
+        let events = vec![
+            mk(30.0, 12.0, 150, 12.0),
+            mk(3.0, 10.0, 400, 0.0),
+            mk(15.0, 5.0, 260, 6.0),
+            mk(40.0, 20.0, 2, 20.0),
+        ];
+        let together = simulate_events(&mut Reckless, &events, 1.5).unwrap();
+        for (e, r) in events.iter().zip(&together) {
+            assert_eq!(r, &simulate_event(&mut Reckless, e, 1.5).unwrap());
+        }
+        assert!(together[1].collision_step.is_some());
+        let mut m = idm();
+        let together = simulate_events(&mut m, &events, 1.0).unwrap();
+        for (e, r) in events.iter().zip(&together) {
+            assert_eq!(r, &simulate_event(&mut idm(), e, 1.0).unwrap());
+            assert_eq!(
+                r.len(),
+                e.len().min(r.collision_step.map_or(usize::MAX, |c| c + 1))
+            );
+        }
+    }
+
+    #[test]
     fn event_collision_stops_the_run() {
         let e = event(3.0, 10.0, vec![0.0; 100]);
         let run = simulate_event(&mut Reckless, &e, 1.5).unwrap();
@@ -1027,6 +1116,10 @@ mod tests {
         assert_eq!(run.len(), c + 1);
         assert!(run.gap_m[c] <= 0.0 && run.gap_m[c - 1] > 0.0);
         let bad = event(0.0, 10.0, vec![1.0; 3]);
+        assert!(simulate_event(&mut idm(), &bad, 1.5)
+            .unwrap_err()
+            .to_string()
+            .contains("event e: initial gap"));
         assert!(simulate_event(&mut idm(), &bad, 1.5)
             .unwrap_err()
             .to_string()

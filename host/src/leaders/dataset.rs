@@ -1,1 +1,562 @@
-//! `dataset`: under construction.
+//! `headway data build`: the training and validation leaders (spec §4).
+//!
+//! 1. Load every TeRyZh candidate (feet → SI, [`super::teryzh`]).
+//! 2. Merge overlapping (or touching) intervals of the same
+//!    (period, follower, leader) into distinct events ([`merge_pairs`]); the
+//!    rows the files share must agree.
+//! 3. Find every candidate that duplicates a test event ([`find_duplicates`]):
+//!    at one alignment over the whole test event, follower speed and leader
+//!    speed each within 0.5 m/s RMSE and the gap within 2 m RMSE
+//!    (shared/data/README.md). The search is run at the file level (362
+//!    files) and at the distinct-event level; every distinct event that
+//!    matches, or holds a file that matches, is removed whole [choice: no
+//!    trimming around the duplicated part].
+//! 4. Split the rest into train and validation by follower (seeded,
+//!    [`split_by_follower`]), so no vehicle drives in both.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use indicatif::ProgressBar;
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::events::{read_events_with, EventsConfig};
+use super::teryzh::{read_folder, TeryzhConfig, TeryzhPair};
+use super::Event;
+
+/// Thresholds of the duplicate test (shared/data/README.md).
+///
+/// ```
+/// let m = host::leaders::dataset::MatchConfig::default();
+/// assert_eq!((m.speed_rmse_mps, m.gap_rmse_m), (0.5, 2.0));
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MatchConfig {
+    /// Largest RMSE of the follower speed and of the leader speed, m/s.
+    pub speed_rmse_mps: f64,
+    /// Largest RMSE of the gap, m.
+    pub gap_rmse_m: f64,
+}
+
+impl Default for MatchConfig {
+    fn default() -> Self {
+        Self { speed_rmse_mps: 0.5, gap_rmse_m: 2.0 }
+    }
+}
+
+/// Everything `data build` depends on.
+///
+/// ```
+/// let c = host::leaders::dataset::DatasetConfig::default();
+/// assert_eq!(c.validation_fraction, 0.15);
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatasetConfig {
+    /// Share of followers (vehicles) put into validation [choice].
+    pub validation_fraction: f64,
+    /// Duplicate test thresholds.
+    pub matching: MatchConfig,
+    /// Tolerances of the test-events reader.
+    pub events: EventsConfig,
+    /// Settings of the TeRyZh reader.
+    pub teryzh: TeryzhConfig,
+    /// Largest difference of a value two overlapping files give for the same
+    /// frame, SI units (the real files agree exactly) [choice].
+    pub merge_tolerance: f64,
+}
+
+impl Default for DatasetConfig {
+    fn default() -> Self {
+        Self {
+            validation_fraction: 0.15,
+            matching: MatchConfig::default(),
+            events: EventsConfig::default(),
+            teryzh: TeryzhConfig::default(),
+            merge_tolerance: 1e-6,
+        }
+    }
+}
+
+/// A distinct training candidate: one or more overlapping pair files merged.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Candidate {
+    /// I-80 period, e.g. `0400pm-0415pm`.
+    pub period: String,
+    /// NGSIM follower id.
+    pub follower_id: u32,
+    /// NGSIM leader id.
+    pub leader_id: u32,
+    /// Start time within the period, s.
+    pub start_s: f64,
+    /// Leader length, m.
+    pub leader_length_m: f64,
+    /// Names of the files merged into it.
+    pub files: Vec<String>,
+    /// The merged series (id `<period>_f<follower>_l<leader>_t<start>`).
+    pub event: Event,
+}
+
+impl Candidate {
+    /// Key of the vehicle that drives it (ids are per period in NGSIM).
+    pub fn follower_key(&self) -> (String, u32) {
+        (self.period.clone(), self.follower_id)
+    }
+}
+
+/// Merge overlapping or touching intervals of the same (period, follower,
+/// leader) into distinct candidates, sorted by (period, follower, leader, start).
+///
+/// Frames shared by two files must agree within `tol` (else an error naming both).
+pub fn merge_pairs(pairs: &[TeryzhPair], tol: f64) -> Result<Vec<Candidate>> {
+    let mut groups: BTreeMap<(String, u32, u32), Vec<&TeryzhPair>> = BTreeMap::new();
+    for p in pairs {
+        groups
+            .entry((p.name.period.clone(), p.name.follower_id, p.name.leader_id))
+            .or_default()
+            .push(p);
+    }
+    let mut out = Vec::new();
+    for ((period, f, l), mut ps) in groups {
+        ps.sort_by_key(|p| (p.first_frame(), p.path.clone()));
+        let mut cluster: Vec<&TeryzhPair> = Vec::new();
+        let mut end = i64::MIN;
+        for p in ps {
+            let first = p.first_frame();
+            if !cluster.is_empty() && first > end + 1 {
+                out.push(merge_cluster(&period, f, l, &cluster, tol)?);
+                cluster.clear();
+            }
+            end = if cluster.is_empty() { first + p.len() as i64 - 1 } else { end.max(first + p.len() as i64 - 1) };
+            cluster.push(p);
+        }
+        if !cluster.is_empty() {
+            out.push(merge_cluster(&period, f, l, &cluster, tol)?);
+        }
+    }
+    Ok(out)
+}
+
+fn merge_cluster(period: &str, f: u32, l: u32, ps: &[&TeryzhPair], tol: f64) -> Result<Candidate> {
+    let first = ps.iter().map(|p| p.first_frame()).min().unwrap_or(0);
+    let last = ps.iter().map(|p| p.first_frame() + p.len() as i64 - 1).max().unwrap_or(first);
+    let n = (last - first + 1) as usize;
+    let dt = ps[0].dt;
+    // Per frame: gap, follower speed, relative speed, leader speed; and which file set it.
+    let mut vals: Vec<Option<([f64; 4], usize)>> = vec![None; n];
+    for (k, p) in ps.iter().enumerate() {
+        if (p.dt - dt).abs() > 1e-12 || (p.leader_length_m - ps[0].leader_length_m).abs() > tol.max(1e-9) {
+            bail!(
+                "{} and {}: the same pair with a different time step or leader length",
+                ps[0].path.display(),
+                p.path.display()
+            );
+        }
+        let off = (p.first_frame() - first) as usize;
+        for i in 0..p.len() {
+            let v = [p.gap_m[i], p.v_follower_mps[i], p.relative_speed_mps[i], p.v_leader_mps[i]];
+            match &vals[off + i] {
+                Some((old, j)) => {
+                    if old.iter().zip(&v).any(|(a, b)| (a - b).abs() > tol) {
+                        bail!(
+                            "{} and {} overlap at t = {:.1} s but disagree ({old:?} vs {v:?})",
+                            ps[*j].path.display(),
+                            p.path.display(),
+                            p.t_s[i]
+                        );
+                    }
+                }
+                None => vals[off + i] = Some((v, k)),
+            }
+        }
+    }
+    let mut e = Event {
+        id: format!("{period}_f{f}_l{l}_t{:.1}", first as f64 * dt),
+        dt,
+        gap_m: Vec::with_capacity(n),
+        follower_speed_mps: Vec::with_capacity(n),
+        relative_speed_mps: Vec::with_capacity(n),
+        leader_speed_mps: Vec::with_capacity(n),
+    };
+    for (i, v) in vals.iter().enumerate() {
+        let Some((v, _)) = v else {
+            bail!("{period} f{f} l{l}: frame {} is covered by no file (internal merge error)", first + i as i64);
+        };
+        e.gap_m.push(v[0]);
+        e.follower_speed_mps.push(v[1]);
+        e.relative_speed_mps.push(v[2]);
+        e.leader_speed_mps.push(v[3]);
+    }
+    Ok(Candidate {
+        period: period.to_string(),
+        follower_id: f,
+        leader_id: l,
+        start_s: first as f64 * dt,
+        leader_length_m: ps[0].leader_length_m,
+        files: ps
+            .iter()
+            .map(|p| p.path.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default())
+            .collect(),
+        event: e,
+    })
+}
+
+/// A test event found inside a candidate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Match {
+    /// Test event id.
+    pub test_id: String,
+    /// Candidate index in the list searched.
+    pub candidate: usize,
+    /// Candidate event id.
+    pub candidate_id: String,
+    /// Candidate step aligned with the test event's first step (the best of
+    /// the matching alignments: lowest largest RMSE-to-threshold ratio).
+    pub offset: usize,
+    /// Follower speed RMSE at that alignment, m/s.
+    pub follower_speed_rmse_mps: f64,
+    /// Leader speed RMSE, m/s.
+    pub leader_speed_rmse_mps: f64,
+    /// Gap RMSE, m.
+    pub gap_rmse_m: f64,
+}
+
+/// Prefix sums of a series (`p[k] = Σ_{i<k} x_i`).
+fn prefix(x: &[f64]) -> Vec<f64> {
+    let mut p = Vec::with_capacity(x.len() + 1);
+    let mut s = 0.0;
+    p.push(0.0);
+    for &v in x {
+        s += v;
+        p.push(s);
+    }
+    p
+}
+
+/// Sum of squared differences of `a` and `b`, abandoned (returning `None`)
+/// as soon as it exceeds `limit`.
+fn sse_within(a: &[f64], b: &[f64], limit: f64) -> Option<f64> {
+    let mut s = 0.0;
+    for (ca, cb) in a.chunks(16).zip(b.chunks(16)) {
+        for (x, y) in ca.iter().zip(cb) {
+            let d = x - y;
+            s += d * d;
+        }
+        if s > limit {
+            return None;
+        }
+    }
+    Some(s)
+}
+
+/// The duplicate test for one test event against one candidate: every
+/// alignment where the whole test event lies inside the candidate is tried;
+/// returns the best matching one.
+///
+/// Pruning: the RMSE of a difference is at least the absolute difference of
+/// the means, so an alignment whose window means (from prefix sums, O(1))
+/// differ by more than a threshold is skipped; the rest are summed with early
+/// abandoning.
+///
+/// ```
+/// use host::leaders::{Event, dataset::{match_event, MatchConfig}};
+/// let mk = |v: Vec<f64>| Event { id: "c".into(), dt: 0.1, gap_m: v.iter().map(|x| 2.0 * x).collect(),
+///     follower_speed_mps: v.clone(), relative_speed_mps: vec![0.0; v.len()], leader_speed_mps: v };
+/// let cand = mk((0..100).map(|i| (i as f64 * 0.1).sin() + 10.0).collect());
+/// let test = mk(cand.follower_speed_mps[30..60].to_vec());
+/// let m = match_event(&test, &cand, &MatchConfig::default()).unwrap();
+/// assert_eq!(m.0, 30);
+/// ```
+pub fn match_event(test: &Event, cand: &Event, cfg: &MatchConfig) -> Option<(usize, [f64; 3])> {
+    let prep = Prepared::new(cand);
+    match_prepared(test, &TestStats::new(test), &prep, cfg)
+}
+
+/// A candidate with prefix sums.
+struct Prepared<'a> {
+    e: &'a Event,
+    p: [Vec<f64>; 3],
+}
+
+impl<'a> Prepared<'a> {
+    fn new(e: &'a Event) -> Self {
+        Self { e, p: [prefix(&e.follower_speed_mps), prefix(&e.leader_speed_mps), prefix(&e.gap_m)] }
+    }
+    fn series(&self, k: usize) -> &[f64] {
+        match k {
+            0 => &self.e.follower_speed_mps,
+            1 => &self.e.leader_speed_mps,
+            _ => &self.e.gap_m,
+        }
+    }
+}
+
+/// Means of a test event's three matched series.
+struct TestStats {
+    mean: [f64; 3],
+}
+
+impl TestStats {
+    fn new(t: &Event) -> Self {
+        let n = t.len().max(1) as f64;
+        let m = |x: &[f64]| x.iter().sum::<f64>() / n;
+        Self { mean: [m(&t.follower_speed_mps), m(&t.leader_speed_mps), m(&t.gap_m)] }
+    }
+}
+
+fn match_prepared(test: &Event, ts: &TestStats, c: &Prepared, cfg: &MatchConfig) -> Option<(usize, [f64; 3])> {
+    let n = test.len();
+    let m = c.e.len();
+    if n == 0 || m < n || (test.dt - c.e.dt).abs() > 1e-9 {
+        return None;
+    }
+    let thr = [cfg.speed_rmse_mps, cfg.speed_rmse_mps, cfg.gap_rmse_m];
+    let limit = thr.map(|t| t * t * n as f64);
+    let tser = [&test.follower_speed_mps[..], &test.leader_speed_mps[..], &test.gap_m[..]];
+    let nf = n as f64;
+    let mut best: Option<(usize, [f64; 3], f64)> = None;
+    'offsets: for o in 0..=(m - n) {
+        for k in 0..3 {
+            let mean = (c.p[k][o + n] - c.p[k][o]) / nf;
+            if (mean - ts.mean[k]).abs() > thr[k] {
+                continue 'offsets;
+            }
+        }
+        let mut rmse = [0.0; 3];
+        for k in 0..3 {
+            match sse_within(&c.series(k)[o..o + n], tser[k], limit[k]) {
+                Some(s) => rmse[k] = (s / nf).sqrt(),
+                None => continue 'offsets,
+            }
+        }
+        let score = (0..3).map(|k| rmse[k] / thr[k]).fold(0.0, f64::max);
+        if best.as_ref().is_none_or(|b| score < b.2) {
+            best = Some((o, rmse, score));
+        }
+    }
+    best.map(|(o, r, _)| (o, r))
+}
+
+/// Search every test event in every candidate (in parallel over test
+/// events); `progress` is advanced once per test event. Matches come sorted
+/// by (test event, candidate).
+pub fn find_duplicates(test: &[Event], cands: &[&Event], cfg: &MatchConfig, progress: &ProgressBar) -> Vec<Match> {
+    let prepared: Vec<Prepared> = cands.iter().map(|e| Prepared::new(e)).collect();
+    let mut out: Vec<Match> = test
+        .par_iter()
+        .flat_map_iter(|t| {
+            let ts = TestStats::new(t);
+            let found: Vec<Match> = prepared
+                .iter()
+                .enumerate()
+                .filter_map(|(ci, c)| {
+                    match_prepared(t, &ts, c, cfg).map(|(offset, r)| Match {
+                        test_id: t.id.clone(),
+                        candidate: ci,
+                        candidate_id: c.e.id.clone(),
+                        offset,
+                        follower_speed_rmse_mps: r[0],
+                        leader_speed_rmse_mps: r[1],
+                        gap_rmse_m: r[2],
+                    })
+                })
+                .collect();
+            progress.inc(1);
+            found
+        })
+        .collect();
+    let pos: BTreeMap<&str, usize> = test.iter().enumerate().map(|(i, e)| (e.id.as_str(), i)).collect();
+    out.sort_by_key(|m| (pos.get(m.test_id.as_str()).copied().unwrap_or(usize::MAX), m.candidate));
+    out
+}
+
+/// Split candidates by follower: the sorted follower keys are shuffled with
+/// `seed` and the first `round(fraction × followers)` go to validation.
+/// Returns (train, validation) indices, each ascending.
+///
+/// ```
+/// let keys: Vec<(String, u32)> = (0..20).map(|i| ("p".to_string(), i / 2)).collect();
+/// let (tr, va) = host::leaders::dataset::split_by_follower(&keys, 0.2, 1).unwrap();
+/// assert_eq!((tr.len(), va.len()), (16, 4));
+/// ```
+pub fn split_by_follower(keys: &[(String, u32)], fraction: f64, seed: u64) -> Result<(Vec<usize>, Vec<usize>)> {
+    if !(0.0..1.0).contains(&fraction) {
+        bail!("validation_fraction must be in [0, 1), got {fraction}");
+    }
+    let distinct: BTreeSet<&(String, u32)> = keys.iter().collect();
+    let mut order: Vec<&(String, u32)> = distinct.into_iter().collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    order.shuffle(&mut rng);
+    let n_val = (fraction * order.len() as f64).round() as usize;
+    let val: BTreeSet<&(String, u32)> = order.into_iter().take(n_val).collect();
+    let (mut tr, mut va) = (Vec::new(), Vec::new());
+    for (i, k) in keys.iter().enumerate() {
+        if val.contains(k) {
+            va.push(i);
+        } else {
+            tr.push(i);
+        }
+    }
+    Ok((tr, va))
+}
+
+/// Counts of one level of the duplicate search.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OverlapCount {
+    /// Candidates searched.
+    pub candidates_searched: usize,
+    /// Distinct test events found inside some candidate.
+    pub test_events_found: usize,
+    /// Distinct candidates holding some test event.
+    pub candidates_with_test_event: usize,
+    /// (test event, candidate) pairs that match.
+    pub matches: usize,
+}
+
+impl OverlapCount {
+    fn of(matches: &[Match], searched: usize) -> Self {
+        Self {
+            candidates_searched: searched,
+            test_events_found: matches.iter().map(|m| &m.test_id).collect::<BTreeSet<_>>().len(),
+            candidates_with_test_event: matches.iter().map(|m| m.candidate).collect::<BTreeSet<_>>().len(),
+            matches: matches.len(),
+        }
+    }
+}
+
+/// A distinct candidate removed as a duplicate of test events.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RemovedDuplicate {
+    /// Candidate event id.
+    pub candidate_id: String,
+    /// Its files.
+    pub files: Vec<String>,
+    /// The test events found in it (directly or in one of its files).
+    pub test_events: Vec<String>,
+    /// The distinct-event level matches on it.
+    pub matches: Vec<Match>,
+}
+
+/// What `data build` found and produced.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatasetSummary {
+    /// Test events read.
+    pub test_events: usize,
+    /// TeRyZh pair files read.
+    pub candidate_files: usize,
+    /// Distinct events after merging overlaps.
+    pub distinct_events: usize,
+    /// Test events found inside a distinct event (or one of its files).
+    pub overlapping_test: usize,
+    /// The duplicate search over the files.
+    pub overlap_file_level: OverlapCount,
+    /// The duplicate search over the distinct events.
+    pub overlap_event_level: OverlapCount,
+    /// Distinct events removed as duplicates.
+    pub removed_events: usize,
+    /// Training events.
+    pub train_events: usize,
+    /// Validation events.
+    pub validation_events: usize,
+    /// Followers (vehicles) in training.
+    pub train_followers: usize,
+    /// Followers in validation.
+    pub validation_followers: usize,
+    /// Total training time, s (first to last step, summed).
+    pub train_duration_s: f64,
+    /// Total validation time, s.
+    pub validation_duration_s: f64,
+    /// The removed duplicates.
+    pub removed: Vec<RemovedDuplicate>,
+    /// Every file-level match.
+    pub file_level_matches: Vec<Match>,
+}
+
+/// The result of `data build`.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    /// Training events.
+    pub train: Vec<Event>,
+    /// Validation events.
+    pub validation: Vec<Event>,
+    /// Counts and removed duplicates.
+    pub summary: DatasetSummary,
+}
+
+/// Build the dataset from the data folder (holding `ngsim-i80/`).
+/// `progress` is set to the number of test events × 2 (file level, then
+/// event level) and advanced per test event.
+pub fn build(data: &Path, cfg: &DatasetConfig, seed: u64, progress: &ProgressBar) -> Result<Dataset> {
+    if !(0.0..1.0).contains(&cfg.validation_fraction) {
+        bail!("validation_fraction must be in [0, 1), got {}", cfg.validation_fraction);
+    }
+    let test_path = crate::data_dir::test_events(data);
+    let test = read_events_with(&test_path, &cfg.events).context("reading the test events")?;
+    let pairs = read_folder(&crate::data_dir::teryzh_pairs(data), &cfg.teryzh).context("reading the TeRyZh pairs")?;
+    let cands = merge_pairs(&pairs, cfg.merge_tolerance)?;
+
+    progress.set_length(2 * test.len() as u64);
+    let file_events: Vec<Event> = pairs.iter().map(TeryzhPair::to_event).collect();
+    let file_refs: Vec<&Event> = file_events.iter().collect();
+    let file_matches = find_duplicates(&test, &file_refs, &cfg.matching, progress);
+    let cand_refs: Vec<&Event> = cands.iter().map(|c| &c.event).collect();
+    let event_matches = find_duplicates(&test, &cand_refs, &cfg.matching, progress);
+
+    // Which distinct event holds each file.
+    let mut of_file: BTreeMap<String, usize> = BTreeMap::new();
+    for (ci, c) in cands.iter().enumerate() {
+        for f in &c.files {
+            of_file.insert(f.clone(), ci);
+        }
+    }
+    let mut dup: BTreeMap<usize, BTreeSet<String>> = BTreeMap::new();
+    for m in &event_matches {
+        dup.entry(m.candidate).or_default().insert(m.test_id.clone());
+    }
+    for m in &file_matches {
+        let fname = pairs[m.candidate].path.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        if let Some(&ci) = of_file.get(&fname) {
+            dup.entry(ci).or_default().insert(m.test_id.clone());
+        }
+    }
+    let overlapping_test = dup.values().flatten().collect::<BTreeSet<_>>().len();
+    let removed: Vec<RemovedDuplicate> = dup
+        .iter()
+        .map(|(&ci, tests)| RemovedDuplicate {
+            candidate_id: cands[ci].event.id.clone(),
+            files: cands[ci].files.clone(),
+            test_events: tests.iter().cloned().collect(),
+            matches: event_matches.iter().filter(|m| m.candidate == ci).cloned().collect(),
+        })
+        .collect();
+
+    let kept: Vec<&Candidate> = cands.iter().enumerate().filter(|(i, _)| !dup.contains_key(i)).map(|(_, c)| c).collect();
+    let keys: Vec<(String, u32)> = kept.iter().map(|c| c.follower_key()).collect();
+    let (tr, va) = split_by_follower(&keys, cfg.validation_fraction, seed)?;
+    let train: Vec<Event> = tr.iter().map(|&i| kept[i].event.clone()).collect();
+    let validation: Vec<Event> = va.iter().map(|&i| kept[i].event.clone()).collect();
+    let followers = |idx: &[usize]| idx.iter().map(|&i| &keys[i]).collect::<BTreeSet<_>>().len();
+
+    let summary = DatasetSummary {
+        test_events: test.len(),
+        candidate_files: pairs.len(),
+        distinct_events: cands.len(),
+        overlapping_test,
+        overlap_file_level: OverlapCount::of(&file_matches, pairs.len()),
+        overlap_event_level: OverlapCount::of(&event_matches, cands.len()),
+        removed_events: removed.len(),
+        train_events: train.len(),
+        validation_events: validation.len(),
+        train_followers: followers(&tr),
+        validation_followers: followers(&va),
+        train_duration_s: train.iter().map(Event::duration_s).sum(),
+        validation_duration_s: validation.iter().map(Event::duration_s).sum(),
+        removed,
+        file_level_matches: file_matches,
+    };
+    Ok(Dataset { train, validation, summary })
+}

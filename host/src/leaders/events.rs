@@ -1,1 +1,353 @@
-//! `events`: under construction.
+//! The test-set events format, read and written (spec §4, shared/data/README.md).
+//!
+//! One long CSV, SI units, one row per time step:
+//!
+//! ```text
+//! event,step,t_s,gap_m,follower_speed_mps,relative_speed_mps,leader_speed_mps
+//! 0,0,0.0,19.550180,8.594811,-2.475701,6.119110
+//! ```
+//!
+//! The reader checks every row (complete, numeric, finite), that the rows of
+//! one event are contiguous with consecutive steps, that `t_s` follows one
+//! constant time step (inferred from the file), that speeds are non-negative
+//! and plausible in m/s, and that `relative_speed = leader - follower`. Every
+//! error names the file and the 1-based line, as a text editor shows it.
+
+use std::collections::HashSet;
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+
+use super::Event;
+
+/// The header of the events format, in order.
+pub const COLUMNS: [&str; 7] = [
+    "event",
+    "step",
+    "t_s",
+    "gap_m",
+    "follower_speed_mps",
+    "relative_speed_mps",
+    "leader_speed_mps",
+];
+
+/// Tolerances of the events reader.
+///
+/// ```
+/// let c = host::leaders::events::EventsConfig::default();
+/// assert_eq!(c.negative_speed_tolerance_mps, 0.0);
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EventsConfig {
+    /// How far below zero a speed may be (measurement noise), m/s. The real
+    /// test file has no negative speed (follower 5.0 to 25.5 m/s), so 0 [choice].
+    pub negative_speed_tolerance_mps: f64,
+    /// Largest plausible speed, m/s (162 km/h); a file in ft/s read as m/s
+    /// usually exceeds it [choice].
+    pub max_speed_mps: f64,
+    /// Largest allowed `|relative - (leader - follower)|`, m/s. The real file
+    /// holds it to 1e-6 (six-decimal rounding) [choice].
+    pub relative_speed_tolerance_mps: f64,
+    /// Largest allowed deviation of `t_s` from `t_first + (step - step_first) dt`, s [choice].
+    pub time_tolerance_s: f64,
+    /// Resolution the inferred time step is rounded to, s (1 ns) [choice].
+    pub dt_resolution_s: f64,
+}
+
+impl Default for EventsConfig {
+    fn default() -> Self {
+        Self {
+            negative_speed_tolerance_mps: 0.0,
+            max_speed_mps: 45.0,
+            relative_speed_tolerance_mps: 1e-3,
+            time_tolerance_s: 1e-6,
+            dt_resolution_s: 1e-9,
+        }
+    }
+}
+
+/// Read an events CSV with the default tolerances ([`EventsConfig::default`]).
+///
+/// ```
+/// let dir = tempfile::tempdir().unwrap();
+/// let p = dir.path().join("e.csv");
+/// std::fs::write(&p, "event,step,t_s,gap_m,follower_speed_mps,relative_speed_mps,leader_speed_mps\n\
+///     a,0,0.0,10,5,1,6\na,1,0.1,10.1,5,1,6\n").unwrap();
+/// let ev = host::leaders::events::read_events(&p).unwrap();
+/// assert_eq!(ev.len(), 1);
+/// assert_eq!(ev[0].gap_m, vec![10.0, 10.1]);
+/// assert!((ev[0].dt - 0.1).abs() < 1e-12);
+/// ```
+pub fn read_events(path: &Path) -> Result<Vec<Event>> {
+    read_events_with(path, &EventsConfig::default())
+}
+
+/// Read an events CSV with explicit tolerances.
+pub fn read_events_with(path: &Path, cfg: &EventsConfig) -> Result<Vec<Event>> {
+    let file = std::fs::File::open(path)
+        .with_context(|| format!("cannot open events file {}", path.display()))?;
+    parse_events(std::io::BufReader::new(file), &path.display().to_string(), cfg)
+}
+
+/// One row before grouping (line kept for messages).
+struct Row {
+    line: u64,
+    step: u64,
+    t: f64,
+}
+
+/// Parse events from any reader; `name` is used in messages.
+///
+/// ```
+/// let csv = "event,step,t_s,gap_m,follower_speed_mps,relative_speed_mps,leader_speed_mps\n\
+///     1,0,0.0,10,5,1,6\n1,1,0.1,10.1,-5,1,6\n";
+/// let cfg = host::leaders::events::EventsConfig::default();
+/// let err = host::leaders::events::parse_events(csv.as_bytes(), "mem.csv", &cfg).unwrap_err();
+/// assert!(format!("{err:#}").contains("mem.csv:3"));
+/// ```
+pub fn parse_events<R: std::io::Read>(reader: R, name: &str, cfg: &EventsConfig) -> Result<Vec<Event>> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .flexible(true)
+        .from_reader(reader);
+    let header = rdr
+        .byte_headers()
+        .with_context(|| format!("{name}:1: cannot read the header"))?
+        .clone();
+    let found: Vec<String> = header.iter().map(|h| String::from_utf8_lossy(h).trim().to_string()).collect();
+    if found.len() == 1 && found[0].is_empty() {
+        bail!("{name}: the file is empty (expected the header {})", COLUMNS.join(","));
+    }
+    if found != COLUMNS {
+        bail!(
+            "{name}:1: header must be `{}`, found `{}`",
+            COLUMNS.join(","),
+            found.join(",")
+        );
+    }
+
+    let mut events: Vec<Event> = Vec::new();
+    let mut rows: Vec<Vec<Row>> = Vec::new();
+    let mut seen: HashSet<String> = HashSet::new();
+    let mut rec = csv::ByteRecord::new();
+    loop {
+        let more = rdr
+            .read_byte_record(&mut rec)
+            .with_context(|| format!("{name}: CSV syntax error"))?;
+        if !more {
+            break;
+        }
+        let line = rec.position().map(|p| p.line()).unwrap_or(0);
+        if rec.len() == 1 && rec.get(0).is_some_and(|c| c.iter().all(u8::is_ascii_whitespace)) {
+            bail!("{name}:{line}: empty line inside the data");
+        }
+        if rec.len() != COLUMNS.len() {
+            let missing: Vec<&str> = COLUMNS.iter().skip(rec.len()).copied().collect();
+            if rec.len() < COLUMNS.len() {
+                bail!(
+                    "{name}:{line}: truncated row: {} of {} fields (missing {})",
+                    rec.len(),
+                    COLUMNS.len(),
+                    missing.join(", ")
+                );
+            }
+            bail!("{name}:{line}: row has {} fields, expected {}", rec.len(), COLUMNS.len());
+        }
+        let id = std::str::from_utf8(&rec[0])
+            .map(str::trim)
+            .with_context(|| format!("{name}:{line}: column `event` is not UTF-8"))?;
+        if id.is_empty() {
+            bail!("{name}:{line}: column `event` is empty");
+        }
+        let step_s = cell_str(&rec, 1, name, line)?;
+        let step: u64 = step_s.parse().map_err(|_| {
+            anyhow::anyhow!("{name}:{line}: column `step`: `{step_s}` is not a non-negative integer")
+        })?;
+        let t = num(&rec, 2, name, line)?;
+        let gap = num(&rec, 3, name, line)?;
+        let vf = num(&rec, 4, name, line)?;
+        let dv = num(&rec, 5, name, line)?;
+        let vl = num(&rec, 6, name, line)?;
+        for (col, v) in [(4, vf), (6, vl)] {
+            if v < -cfg.negative_speed_tolerance_mps {
+                bail!(
+                    "{name}:{line}: column `{}`: negative speed {v} m/s (tolerance {} m/s)",
+                    COLUMNS[col],
+                    cfg.negative_speed_tolerance_mps
+                );
+            }
+            if v > cfg.max_speed_mps {
+                bail!(
+                    "{name}:{line}: column `{}`: speed {v} m/s exceeds the plausible {} m/s (a file in ft/s read as m/s?)",
+                    COLUMNS[col],
+                    cfg.max_speed_mps
+                );
+            }
+        }
+        if (dv - (vl - vf)).abs() > cfg.relative_speed_tolerance_mps {
+            bail!(
+                "{name}:{line}: column `relative_speed_mps`: {dv} differs from leader - follower = {} by more than {} m/s",
+                vl - vf,
+                cfg.relative_speed_tolerance_mps
+            );
+        }
+
+        let same = events.last().is_some_and(|e| e.id == id);
+        if !same {
+            if !seen.insert(id.to_string()) {
+                bail!("{name}:{line}: event `{id}` appears again after other events (rows of one event must be contiguous)");
+            }
+            events.push(Event {
+                id: id.to_string(),
+                dt: 0.0,
+                gap_m: Vec::new(),
+                follower_speed_mps: Vec::new(),
+                relative_speed_mps: Vec::new(),
+                leader_speed_mps: Vec::new(),
+            });
+            rows.push(Vec::new());
+        }
+        let (e, r) = match (events.last_mut(), rows.last_mut()) {
+            (Some(e), Some(r)) => (e, r),
+            _ => bail!("{name}:{line}: internal error: no current event"),
+        };
+        if let Some(prev) = r.last() {
+            if step != prev.step + 1 {
+                bail!(
+                    "{name}:{line}: event `{id}`: step {step} follows step {} (steps must be consecutive)",
+                    prev.step
+                );
+            }
+        }
+        r.push(Row { line, step, t });
+        e.gap_m.push(gap);
+        e.follower_speed_mps.push(vf);
+        e.relative_speed_mps.push(dv);
+        e.leader_speed_mps.push(vl);
+    }
+    if events.is_empty() {
+        bail!("{name}: no data rows after the header");
+    }
+
+    // Infer the time step from the first event, then check every row.
+    let dt = {
+        let (first, r) = (&events[0], &rows[0]);
+        if r.len() < 2 {
+            bail!(
+                "{name}:{}: event `{}` has a single row; at least 2 steps are needed to infer the time step",
+                r[0].line,
+                first.id
+            );
+        }
+        let raw = (r[r.len() - 1].t - r[0].t) / (r.len() - 1) as f64;
+        let dt = (raw / cfg.dt_resolution_s).round() * cfg.dt_resolution_s;
+        if !(dt > 0.0) {
+            bail!("{name}:{}: event `{}`: t_s does not increase (inferred time step {raw} s)", r[1].line, first.id);
+        }
+        dt
+    };
+    let first_id = events[0].id.clone();
+    for (e, r) in events.iter_mut().zip(&rows) {
+        if r.len() < 2 {
+            bail!("{name}:{}: event `{}` has a single row; an event needs at least 2 steps", r[0].line, e.id);
+        }
+        let (s0, t0) = (r[0].step, r[0].t);
+        for row in r {
+            let want = t0 + (row.step - s0) as f64 * dt;
+            if (row.t - want).abs() > cfg.time_tolerance_s {
+                bail!(
+                    "{name}:{}: event `{}`: t_s = {} but the time step {dt} s (inferred from event `{}`) gives {want}",
+                    row.line,
+                    e.id,
+                    row.t,
+                    first_id
+                );
+            }
+        }
+        e.dt = dt;
+    }
+    Ok(events)
+}
+
+/// Cell `i` as trimmed UTF-8.
+fn cell_str<'a>(rec: &'a csv::ByteRecord, i: usize, name: &str, line: u64) -> Result<&'a str> {
+    std::str::from_utf8(&rec[i])
+        .map(str::trim)
+        .with_context(|| format!("{name}:{line}: column `{}` is not UTF-8", COLUMNS[i]))
+}
+
+/// Cell `i` as a finite number.
+fn num(rec: &csv::ByteRecord, i: usize, name: &str, line: u64) -> Result<f64> {
+    let s = cell_str(rec, i, name, line)?;
+    if s.is_empty() {
+        bail!("{name}:{line}: column `{}` is empty", COLUMNS[i]);
+    }
+    let v: f64 = s
+        .parse()
+        .map_err(|_| anyhow::anyhow!("{name}:{line}: column `{}`: `{s}` is not a number", COLUMNS[i]))?;
+    if !v.is_finite() {
+        bail!("{name}:{line}: column `{}`: `{s}` is not finite", COLUMNS[i]);
+    }
+    Ok(v)
+}
+
+/// Write events in the same format, atomically (temporary file, then rename).
+///
+/// All events must share one time step and have equally long series; the
+/// numbers are written in their shortest exact form, so reading the file
+/// back gives the same values.
+///
+/// ```
+/// let dir = tempfile::tempdir().unwrap();
+/// let p = dir.path().join("out.csv");
+/// let e = host::leaders::Event {
+///     id: "x".into(), dt: 0.1,
+///     gap_m: vec![10.0, 10.1], follower_speed_mps: vec![5.0, 5.0],
+///     relative_speed_mps: vec![1.0, 1.0], leader_speed_mps: vec![6.0, 6.0],
+/// };
+/// host::leaders::events::write_events(&p, &[e.clone()]).unwrap();
+/// assert_eq!(host::leaders::events::read_events(&p).unwrap(), vec![e]);
+/// ```
+pub fn write_events(path: &Path, events: &[Event]) -> Result<()> {
+    let bytes = events_to_csv(events).with_context(|| format!("cannot write events to {}", path.display()))?;
+    crate::output::write_atomic(path, &bytes)?;
+    Ok(())
+}
+
+/// Serialise events into CSV bytes (see [`write_events`]).
+pub fn events_to_csv(events: &[Event]) -> Result<Vec<u8>> {
+    let cfg = EventsConfig::default();
+    let dt = events.first().map(|e| e.dt).unwrap_or(0.1);
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(COLUMNS)?;
+    let mut ids = HashSet::new();
+    for e in events {
+        if e.id.trim().is_empty() || e.id.trim() != e.id {
+            bail!("event id `{}` must be non-empty without surrounding spaces", e.id);
+        }
+        if !ids.insert(e.id.as_str()) {
+            bail!("event id `{}` is used twice", e.id);
+        }
+        if (e.dt - dt).abs() > cfg.dt_resolution_s || !(e.dt > 0.0) {
+            bail!("event `{}`: time step {} s differs from the file's {dt} s (one constant step per file)", e.id, e.dt);
+        }
+        let n = e.len();
+        if n < 2 || e.follower_speed_mps.len() != n || e.relative_speed_mps.len() != n || e.leader_speed_mps.len() != n {
+            bail!("event `{}`: series must be equally long with at least 2 steps", e.id);
+        }
+        for i in 0..n {
+            let t = ((i as f64 * dt) / cfg.dt_resolution_s).round() * cfg.dt_resolution_s;
+            w.write_record([
+                e.id.clone(),
+                i.to_string(),
+                t.to_string(),
+                e.gap_m[i].to_string(),
+                e.follower_speed_mps[i].to_string(),
+                e.relative_speed_mps[i].to_string(),
+                e.leader_speed_mps[i].to_string(),
+            ])?;
+        }
+    }
+    w.into_inner().map_err(|e| anyhow::anyhow!("cannot finish the CSV: {e}"))
+}

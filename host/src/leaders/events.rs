@@ -85,9 +85,37 @@ pub fn read_events(path: &Path) -> Result<Vec<Event>> {
 
 /// Read an events CSV with explicit tolerances.
 pub fn read_events_with(path: &Path, cfg: &EventsConfig) -> Result<Vec<Event>> {
-    let file = std::fs::File::open(path)
-        .with_context(|| format!("cannot open events file {}", path.display()))?;
-    parse_events(std::io::BufReader::new(file), &path.display().to_string(), cfg)
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read events file {}", path.display()))?;
+    parse_events(&bytes[..], &path.display().to_string(), cfg)
+}
+
+/// 1-based line numbers, as an editor shows them, from the byte offsets csv
+/// reports (csv's own line count skips blank lines). Offsets must not
+/// decrease between calls.
+pub(crate) struct Lines<'a> {
+    bytes: &'a [u8],
+    counted_to: usize,
+    newlines: u64,
+}
+
+impl<'a> Lines<'a> {
+    pub(crate) fn new(bytes: &'a [u8]) -> Self {
+        Self { bytes, counted_to: 0, newlines: 0 }
+    }
+
+    /// Line of the record starting at `offset`.
+    pub(crate) fn at(&mut self, offset: u64) -> u64 {
+        let mut end = usize::try_from(offset).unwrap_or(usize::MAX).min(self.bytes.len());
+        // A record's offset can point at blank lines csv skipped before it.
+        while self.bytes.get(end).is_some_and(|&c| c == b'\n' || c == b'\r') {
+            end += 1;
+        }
+        if end > self.counted_to {
+            self.newlines += self.bytes[self.counted_to..end].iter().filter(|&&c| c == b'\n').count() as u64;
+            self.counted_to = end;
+        }
+        self.newlines + 1
+    }
 }
 
 /// One row before grouping (line kept for messages).
@@ -106,17 +134,18 @@ struct Row {
 /// let err = host::leaders::events::parse_events(csv.as_bytes(), "mem.csv", &cfg).unwrap_err();
 /// assert!(format!("{err:#}").contains("mem.csv:3"));
 /// ```
-pub fn parse_events<R: std::io::Read>(reader: R, name: &str, cfg: &EventsConfig) -> Result<Vec<Event>> {
+pub fn parse_events(bytes: &[u8], name: &str, cfg: &EventsConfig) -> Result<Vec<Event>> {
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(true)
         .flexible(true)
-        .from_reader(reader);
+        .from_reader(bytes);
+    let mut lines = Lines::new(bytes);
     let header = rdr
         .byte_headers()
         .with_context(|| format!("{name}:1: cannot read the header"))?
         .clone();
     let found: Vec<String> = header.iter().map(|h| String::from_utf8_lossy(h).trim().to_string()).collect();
-    if found.len() == 1 && found[0].is_empty() {
+    if found.is_empty() || (found.len() == 1 && found[0].is_empty()) {
         bail!("{name}: the file is empty (expected the header {})", COLUMNS.join(","));
     }
     if found != COLUMNS {
@@ -138,7 +167,7 @@ pub fn parse_events<R: std::io::Read>(reader: R, name: &str, cfg: &EventsConfig)
         if !more {
             break;
         }
-        let line = rec.position().map(|p| p.line()).unwrap_or(0);
+        let line = lines.at(rec.position().map_or(0, |p| p.byte()));
         if rec.len() == 1 && rec.get(0).is_some_and(|c| c.iter().all(u8::is_ascii_whitespace)) {
             bail!("{name}:{line}: empty line inside the data");
         }
@@ -240,7 +269,7 @@ pub fn parse_events<R: std::io::Read>(reader: R, name: &str, cfg: &EventsConfig)
                 first.id
             );
         }
-        let raw = (r[r.len() - 1].t - r[0].t) / (r.len() - 1) as f64;
+        let raw = r[1].t - r[0].t;
         let dt = (raw / cfg.dt_resolution_s).round() * cfg.dt_resolution_s;
         if !(dt > 0.0) {
             bail!("{name}:{}: event `{}`: t_s does not increase (inferred time step {raw} s)", r[1].line, first.id);
@@ -350,4 +379,176 @@ pub fn events_to_csv(events: &[Event]) -> Result<Vec<u8>> {
         }
     }
     w.into_inner().map_err(|e| anyhow::anyhow!("cannot finish the CSV: {e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const HEAD: &str = "event,step,t_s,gap_m,follower_speed_mps,relative_speed_mps,leader_speed_mps\n";
+
+    fn parse(body: &str) -> Result<Vec<Event>> {
+        parse_events(format!("{HEAD}{body}").as_bytes(), "t.csv", &EventsConfig::default())
+    }
+
+    fn err(body: &str) -> String {
+        format!("{:#}", parse(body).unwrap_err())
+    }
+
+    #[test]
+    fn hand_checked_values() {
+        let ev = parse("7,0,0.0,19.5,8.5,-2.5,6.0\n7,1,0.1,19.25,8.5,-2.5,6.0\n7,2,0.2,19.0,8.5,-2.5,6.0\n8,0,0.0,5,1,0,1\n8,1,0.1,5,1,0,1\n")
+            .unwrap();
+        assert_eq!(ev.len(), 2);
+        assert_eq!(ev[0].id, "7");
+        assert_eq!(ev[0].gap_m, vec![19.5, 19.25, 19.0]);
+        assert_eq!(ev[0].follower_speed_mps, vec![8.5; 3]);
+        assert_eq!(ev[0].relative_speed_mps, vec![-2.5; 3]);
+        assert_eq!(ev[0].leader_speed_mps, vec![6.0; 3]);
+        assert_eq!(ev[0].dt, 0.1);
+        assert_eq!(ev[1].len(), 2);
+        assert!((ev[0].duration_s() - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn roundtrip_is_exact() {
+        let mk = |id: &str, n: usize, k: f64| Event {
+            id: id.into(),
+            dt: 0.1,
+            gap_m: (0..n).map(|i| 10.0 + k * (i as f64).sin()).collect(),
+            follower_speed_mps: (0..n).map(|i| 5.0 + 0.1 * i as f64 / 3.0).collect(),
+            relative_speed_mps: (0..n).map(|i| (i as f64 * 0.7).cos() / 7.0).collect(),
+            leader_speed_mps: vec![0.0; n],
+        };
+        let mut evs = vec![mk("a", 50, 1.0), mk("b b", 3, 2.0), mk("1,2", 400, 0.5)];
+        for e in &mut evs {
+            for i in 0..e.len() {
+                e.leader_speed_mps[i] = e.follower_speed_mps[i] + e.relative_speed_mps[i];
+            }
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("x.csv");
+        write_events(&p, &evs).unwrap();
+        let back = read_events(&p).unwrap();
+        assert_eq!(back, evs);
+        // No staging file left behind.
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn writer_refuses_inconsistent_events() {
+        let e = Event {
+            id: "a".into(),
+            dt: 0.1,
+            gap_m: vec![1.0, 2.0],
+            follower_speed_mps: vec![1.0],
+            relative_speed_mps: vec![0.0, 0.0],
+            leader_speed_mps: vec![1.0, 1.0],
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("x.csv");
+        let m = format!("{:#}", write_events(&p, &[e.clone()]).unwrap_err());
+        assert!(m.contains("equally long") && m.contains("x.csv"), "{m}");
+        assert!(!p.exists());
+        let mut e2 = e.clone();
+        e2.follower_speed_mps = vec![1.0, 1.0];
+        let mut e3 = e2.clone();
+        e3.id = "b".into();
+        e3.dt = 0.2;
+        let m = format!("{:#}", write_events(&p, &[e2.clone(), e3]).unwrap_err());
+        assert!(m.contains("time step"), "{m}");
+        let m = format!("{:#}", write_events(&p, &[e2.clone(), e2]).unwrap_err());
+        assert!(m.contains("used twice"), "{m}");
+    }
+
+    #[test]
+    fn truncated_row_names_file_and_line() {
+        let m = err("1,0,0.0,10,5,1,6\n1,1,0.1,10.1,5\n");
+        assert!(m.contains("t.csv:3") && m.contains("truncated") && m.contains("relative_speed_mps"), "{m}");
+    }
+
+    #[test]
+    fn too_many_fields() {
+        let m = err("1,0,0.0,10,5,1,6,9\n");
+        assert!(m.contains("t.csv:2") && m.contains("8 fields"), "{m}");
+    }
+
+    #[test]
+    fn non_numeric_cell() {
+        let m = err("1,0,0.0,10,5,1,6\n1,1,0.1,abc,5,1,6\n");
+        assert!(m.contains("t.csv:3") && m.contains("gap_m") && m.contains("abc"), "{m}");
+        let m = err("1,0,0.0,10,5,1,6\n1,x,0.1,10,5,1,6\n");
+        assert!(m.contains("t.csv:3") && m.contains("step"), "{m}");
+        let m = err("1,0,0.0,NaN,5,1,6\n");
+        assert!(m.contains("t.csv:2") && m.contains("not finite"), "{m}");
+        let m = err("1,0,0.0,,5,1,6\n");
+        assert!(m.contains("t.csv:2") && m.contains("empty"), "{m}");
+        let m = err(",0,0.0,1,5,1,6\n");
+        assert!(m.contains("t.csv:2") && m.contains("`event` is empty"), "{m}");
+    }
+
+    #[test]
+    fn negative_speed() {
+        let m = err("1,0,0.0,10,5,1,6\n1,1,0.1,10,-0.5,6.5,6\n");
+        assert!(m.contains("t.csv:3") && m.contains("follower_speed_mps") && m.contains("negative"), "{m}");
+        // A tolerance lets small noise through.
+        let cfg = EventsConfig { negative_speed_tolerance_mps: 0.01, ..EventsConfig::default() };
+        let body = format!("{HEAD}1,0,0.0,10,5,1,6\n1,1,0.1,10,-0.005,6.005,6\n");
+        assert!(parse_events(body.as_bytes(), "t.csv", &cfg).is_ok());
+    }
+
+    #[test]
+    fn feet_speeds_read_as_metres() {
+        // 60 ft/s = 18 m/s; 60 "m/s" is implausible.
+        let m = err("1,0,0.0,30,60,5,65\n1,1,0.1,30.5,60,5,65\n");
+        assert!(m.contains("t.csv:2") && m.contains("ft/s"), "{m}");
+    }
+
+    #[test]
+    fn relative_speed_must_match() {
+        let m = err("1,0,0.0,10,5,1,6\n1,1,0.1,10,5,1.5,6\n");
+        assert!(m.contains("t.csv:3") && m.contains("relative_speed_mps"), "{m}");
+    }
+
+    #[test]
+    fn steps_and_times() {
+        let m = err("1,0,0.0,10,5,1,6\n1,2,0.2,10,5,1,6\n");
+        assert!(m.contains("t.csv:3") && m.contains("consecutive"), "{m}");
+        let m = err("1,0,0.0,10,5,1,6\n1,1,0.1,10,5,1,6\n2,0,0.0,10,5,1,6\n2,1,0.2,10,5,1,6\n");
+        assert!(m.contains("t.csv:5") && m.contains("t_s"), "{m}");
+        let m = err("1,0,0.0,10,5,1,6\n1,1,0.1,10,5,1,6\n1,2,0.25,10,5,1,6\n");
+        assert!(m.contains("t.csv:4"), "{m}");
+        let m = err("1,0,0.0,10,5,1,6\n1,1,0.1,10,5,1,6\n2,0,0.0,10,5,1,6\n2,1,0.1,10,5,1,6\n1,2,0.2,10,5,1,6\n");
+        assert!(m.contains("t.csv:6") && m.contains("contiguous"), "{m}");
+        let m = err("1,0,0.0,10,5,1,6\n1,1,0.1,10,5,1,6\n2,0,0.0,10,5,1,6\n");
+        assert!(m.contains("t.csv:4") && m.contains("single row"), "{m}");
+        let m = err("1,0,0.0,10,5,1,6\n1,1,0.0,10,5,1,6\n");
+        assert!(m.contains("does not increase"), "{m}");
+        // Steps may start anywhere and times at any origin.
+        let ev = parse("1,5,3.0,10,5,1,6\n1,6,3.1,10,5,1,6\n").unwrap();
+        assert_eq!(ev[0].dt, 0.1);
+    }
+
+    #[test]
+    fn header_and_empty() {
+        let m = format!("{:#}", parse_events("".as_bytes(), "t.csv", &EventsConfig::default()).unwrap_err());
+        assert!(m.contains("t.csv") && m.contains("empty"), "{m}");
+        let m = format!("{:#}", parse_events(HEAD.as_bytes(), "t.csv", &EventsConfig::default()).unwrap_err());
+        assert!(m.contains("no data rows"), "{m}");
+        let m = format!(
+            "{:#}",
+            parse_events("event,step,t,gap\n1,0,0,1\n".as_bytes(), "t.csv", &EventsConfig::default()).unwrap_err()
+        );
+        assert!(m.contains("t.csv:1") && m.contains("header"), "{m}");
+        // Blank lines are skipped, and the line numbers still count them.
+        assert_eq!(parse("1,0,0.0,10,5,1,6\n\n1,1,0.1,10,5,1,6\n").unwrap()[0].len(), 2);
+        let m = err("1,0,0.0,10,5,1,6\n\n1,1,0.1,x,5,1,6\n");
+        assert!(m.contains("t.csv:4"), "{m}");
+    }
+
+    #[test]
+    fn missing_file_names_it() {
+        let m = format!("{:#}", read_events(Path::new("/nonexistent/ev.csv")).unwrap_err());
+        assert!(m.contains("/nonexistent/ev.csv"), "{m}");
+    }
 }

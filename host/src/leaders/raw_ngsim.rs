@@ -175,27 +175,16 @@ pub fn read_raw(path: &Path, cfg: &RawNgsimConfig) -> Result<Vec<RawRow>> {
         let fields: Vec<&str> = split(&first, comma).collect();
         handle(&fields, 1)?;
     }
-    if comma {
-        let mut rdr = csv::ReaderBuilder::new().has_headers(false).flexible(true).from_reader(reader);
-        let mut rec = csv::StringRecord::new();
-        while rdr.read_record(&mut rec).with_context(|| format!("{name}: CSV syntax error"))? {
-            let line = rec.position().map(|p| p.line() + 1).unwrap_or(0);
-            let fields: Vec<&str> = rec.iter().collect();
-            if fields.iter().all(|f| f.trim().is_empty()) {
-                continue;
-            }
-            handle(&fields, line)?;
+    // Raw NGSIM files quote nothing, so a plain split is exact and keeps
+    // line numbers as an editor shows them.
+    for l in reader.lines() {
+        line_no += 1;
+        let l = l.with_context(|| format!("{name}:{line_no}: cannot read"))?;
+        if l.trim().is_empty() {
+            continue;
         }
-    } else {
-        for l in reader.lines() {
-            line_no += 1;
-            let l = l.with_context(|| format!("{name}:{line_no}: cannot read"))?;
-            if l.trim().is_empty() {
-                continue;
-            }
-            let fields: Vec<&str> = l.split_whitespace().collect();
-            handle(&fields, line_no)?;
-        }
+        let fields: Vec<&str> = split(&l, comma).collect();
+        handle(&fields, line_no)?;
     }
     if rows.is_empty() {
         bail!("{name}: no data rows");

@@ -307,11 +307,9 @@ pub fn read_pair(path: &Path, cfg: &TeryzhConfig) -> Result<TeryzhPair> {
         .map(|n| n.to_string_lossy().into_owned())
         .with_context(|| format!("{name}: not a file name"))?;
     let pair_name = PairName::parse(&file_name).with_context(|| format!("{name}: bad pair file name"))?;
-    let file = std::fs::File::open(path).with_context(|| format!("cannot open pair file {name}"))?;
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .flexible(true)
-        .from_reader(std::io::BufReader::new(file));
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read pair file {name}"))?;
+    let mut lines = super::events::Lines::new(&bytes);
+    let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(true).from_reader(&bytes[..]);
     let header: Vec<String> = rdr
         .byte_headers()
         .with_context(|| format!("{name}:1: cannot read the header"))?
@@ -349,7 +347,7 @@ pub fn read_pair(path: &Path, cfg: &TeryzhConfig) -> Result<TeryzhPair> {
         .read_byte_record(&mut rec)
         .with_context(|| format!("{name}: CSV syntax error"))?
     {
-        let line = rec.position().map(|q| q.line()).unwrap_or(0);
+        let line = lines.at(rec.position().map_or(0, |q| q.byte()));
         if rec.len() != COLUMNS.len() {
             if rec.len() < COLUMNS.len() {
                 let missing: Vec<&str> = COLUMNS.iter().skip(rec.len()).copied().collect();
@@ -492,4 +490,161 @@ pub fn read_folder(dir: &Path, cfg: &TeryzhConfig) -> Result<Vec<TeryzhPair>> {
         );
     }
     Ok(pairs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const HEAD: &str = "t,x_follower,v_follower,a_follower,x_leader,v_leader,a_leader,leader_length,spacing,dv\n";
+    const NAME: &str = "ngsim_final_I80_trajectories-0500pm-0515pm_runfinal_I80_trajectories-0500pm-0515pm_f12_l9_00003.csv";
+
+    /// A consistent feet file: follower at `vf` ft/s, leader at `vl`, `n` rows from t = 100 s.
+    fn feet_rows(n: usize, x0: f64, vf: f64, vl: f64, len: f64) -> String {
+        let mut s = String::from(HEAD);
+        for i in 0..n {
+            let t = 100.0 + i as f64 * 0.1;
+            let xf = x0 + vf * i as f64 * 0.1;
+            let xl = x0 + 60.0 + vl * i as f64 * 0.1;
+            s += &format!("{t:.1},{xf},{vf},0.5,{xl},{vl},-0.5,{len},{},{}\n", xl - xf - len, vf - vl);
+        }
+        s
+    }
+
+    fn write(dir: &Path, name: &str, body: &str) -> PathBuf {
+        let p = dir.join(name);
+        std::fs::write(&p, body).unwrap();
+        p
+    }
+
+    fn err_of(body: &str, cfg: &TeryzhConfig) -> String {
+        let d = tempfile::tempdir().unwrap();
+        let p = write(d.path(), NAME, body);
+        format!("{:#}", read_pair(&p, cfg).unwrap_err())
+    }
+
+    #[test]
+    fn converts_feet_to_si_by_hand() {
+        let d = tempfile::tempdir().unwrap();
+        let p = write(d.path(), NAME, &feet_rows(3, 100.0, 30.0, 40.0, 15.0));
+        let pair = read_pair(&p, &TeryzhConfig::default()).unwrap();
+        assert_eq!(pair.name, PairName { period: "0500pm-0515pm".into(), follower_id: 12, leader_id: 9, run: 3 });
+        assert_eq!(pair.len(), 3);
+        assert_eq!(pair.first_frame(), 1000);
+        // 30 ft/s = 9.144 m/s; 40 ft/s = 12.192 m/s; dv = -10 ft/s → leader - follower = +3.048 m/s.
+        assert!((pair.v_follower_mps[0] - 9.144).abs() < 1e-12);
+        assert!((pair.v_leader_mps[0] - 12.192).abs() < 1e-12);
+        assert!((pair.relative_speed_mps[0] - 3.048).abs() < 1e-12);
+        // Gap at row 2: 60 + (40 - 30) * 0.2 - 15 = 47 ft = 14.3256 m.
+        assert!((pair.gap_m[2] - 14.3256).abs() < 1e-9);
+        assert!((pair.leader_length_m - 4.572).abs() < 1e-12);
+        assert!((pair.a_follower_mps2[0] - 0.1524).abs() < 1e-12);
+        assert!((pair.x_leader_m[0] - 160.0 * 0.3048).abs() < 1e-9);
+        let e = pair.to_event();
+        assert_eq!(e.id, "0500pm-0515pm_f12_l9_00003");
+        assert_eq!(e.dt, 0.1);
+        assert_eq!(e.gap_m, pair.gap_m);
+        for i in 0..e.len() {
+            assert!((e.relative_speed_mps[i] - (e.leader_speed_mps[i] - e.follower_speed_mps[i])).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn names() {
+        assert!(PairName::parse("x_0400pm-0415pm_f1_l2.csv").is_err());
+        let e = format!("{:#}", PairName::parse("x_0400pm-0415pm_g1_l2_3.csv").unwrap_err());
+        assert!(e.contains("follower"), "{e}");
+        let e = format!("{:#}", PairName::parse("x_f1_l2_3.csv").unwrap_err());
+        assert!(e.contains("period"), "{e}");
+        let e = format!("{:#}", PairName::parse("a_0400pm-0415pm_0500pm-0515pm_f1_l2_3.csv").unwrap_err());
+        assert!(e.contains("two different periods"), "{e}");
+        assert_eq!(PairName::parse("x_0515pm-0530pm_f1_l2_3.csv").unwrap().period, "0515pm-0530pm");
+        let d = tempfile::tempdir().unwrap();
+        let p = write(d.path(), "nonsense.csv", &feet_rows(3, 100.0, 30.0, 40.0, 15.0));
+        let e = format!("{:#}", read_pair(&p, &TeryzhConfig::default()).unwrap_err());
+        assert!(e.contains("nonsense.csv"), "{e}");
+    }
+
+    #[test]
+    fn metres_file_read_as_feet() {
+        // A car of 4.5 (m) read as feet is 1.37 m long.
+        let m = err_of(&feet_rows(5, 50.0, 9.0, 12.0, 4.5), &TeryzhConfig::default());
+        assert!(m.contains(NAME) && m.contains(":2:") && m.contains("already in metres"), "{m}");
+    }
+
+    #[test]
+    fn feet_file_read_as_metres() {
+        let cfg = TeryzhConfig { units: LengthUnit::Metres, ..TeryzhConfig::default() };
+        // Positions beyond the 503 m study area.
+        let m = err_of(&feet_rows(5, 900.0, 30.0, 40.0, 15.0), &cfg);
+        assert!(m.contains(NAME) && m.contains("study area") && m.contains("feet, read as metres"), "{m}");
+        // Free-flow speeds in ft/s.
+        let m = err_of(&feet_rows(5, 100.0, 55.0, 60.0, 15.0), &cfg);
+        assert!(m.contains(NAME) && m.contains("v_follower") && m.contains("feet, read as metres"), "{m}");
+        // Read as feet, the same file is fine.
+        let d = tempfile::tempdir().unwrap();
+        let p = write(d.path(), NAME, &feet_rows(5, 900.0, 30.0, 40.0, 15.0));
+        assert!(read_pair(&p, &TeryzhConfig::default()).is_ok());
+    }
+
+    #[test]
+    fn bad_rows() {
+        let cfg = TeryzhConfig::default();
+        let good = feet_rows(4, 100.0, 30.0, 40.0, 15.0);
+        let mut lines: Vec<String> = good.lines().map(str::to_string).collect();
+        // Truncated row at line 3.
+        let mut t = lines.clone();
+        t[2] = t[2].split(',').take(6).collect::<Vec<_>>().join(",");
+        let m = err_of(&(t.join("\n") + "\n"), &cfg);
+        assert!(m.contains(&format!("{NAME}:3")) && m.contains("truncated") && m.contains("leader_length"), "{m}");
+        // Non-numeric cell at line 4.
+        let mut t = lines.clone();
+        t[3] = t[3].replacen("30", "thirty", 1);
+        let m = err_of(&(t.join("\n") + "\n"), &cfg);
+        assert!(m.contains(&format!("{NAME}:4")) && m.contains("v_follower") && m.contains("thirty"), "{m}");
+        // Negative speed (consistent otherwise).
+        let m = err_of(&feet_rows(3, 100.0, -1.0, 10.0, 15.0), &cfg);
+        assert!(m.contains(&format!("{NAME}:2")) && m.contains("negative speed"), "{m}");
+        // Frame gap: drop line 3.
+        let mut t = lines.clone();
+        t.remove(2);
+        let m = err_of(&(t.join("\n") + "\n"), &cfg);
+        assert!(m.contains(&format!("{NAME}:3")) && m.contains("frame gap"), "{m}");
+        // Spacing that does not match the positions.
+        let mut c: Vec<String> = lines[1].split(',').map(str::to_string).collect();
+        c[8] = "1.0".into();
+        lines[1] = c.join(",");
+        let m = err_of(&(lines.join("\n") + "\n"), &cfg);
+        assert!(m.contains(&format!("{NAME}:2")) && m.contains("spacing"), "{m}");
+        // Header only.
+        let m = err_of(HEAD, &cfg);
+        assert!(m.contains("at least 2"), "{m}");
+        // Wrong header.
+        let m = err_of("t,x\n1,2\n", &cfg);
+        assert!(m.contains(&format!("{NAME}:1")) && m.contains("header"), "{m}");
+    }
+
+    #[test]
+    fn folders() {
+        let cfg = TeryzhConfig::default();
+        let d = tempfile::tempdir().unwrap();
+        let m = format!("{:#}", read_folder(&d.path().join("nope"), &cfg).unwrap_err());
+        assert!(m.contains("nope") && m.contains("does not exist"), "{m}");
+        let m = format!("{:#}", read_folder(d.path(), &cfg).unwrap_err());
+        assert!(m.contains("neither a train/ nor a test/"), "{m}");
+        std::fs::create_dir(d.path().join("train")).unwrap();
+        std::fs::create_dir(d.path().join("test")).unwrap();
+        let m = format!("{:#}", read_folder(d.path(), &cfg).unwrap_err());
+        assert!(m.contains("no pair files") && m.contains(&d.path().display().to_string()), "{m}");
+        write(&d.path().join("train"), "a_0400pm-0415pm_f2_l1_1.csv", &feet_rows(5, 100.0, 30.0, 35.0, 15.0));
+        write(&d.path().join("test"), "a_0400pm-0415pm_f3_l2_2.csv", &feet_rows(5, 100.0, 20.0, 25.0, 14.0));
+        let pairs = read_folder(d.path(), &cfg).unwrap();
+        assert_eq!(pairs.len(), 2);
+        assert_eq!(pairs[0].name.follower_id, 3, "sorted by path: test/ before train/");
+        // The same small-valued feet files read as metres pass each file's
+        // check but not the folder's median car length (15 m).
+        let metres = TeryzhConfig { units: LengthUnit::Metres, ..cfg.clone() };
+        let m = format!("{:#}", read_folder(d.path(), &metres).unwrap_err());
+        assert!(m.contains("median leader length") && m.contains("Metres"), "{m}");
+    }
 }

@@ -293,3 +293,210 @@ pub fn events_from_file(path: &Path, cfg: &RawNgsimConfig) -> Result<Vec<Event>>
     let rows = read_raw(path, cfg)?;
     extract_events(&rows, cfg, &path.display().to_string())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    /// One synthetic raw row (feet, ft/s).
+    #[derive(Clone, Copy)]
+    struct R {
+        veh: u32,
+        frame: u32,
+        y: f64,
+        len: f64,
+        v: f64,
+        lane: i32,
+        prec: u32,
+    }
+
+    fn fields(r: &R) -> Vec<String> {
+        vec![
+            r.veh.to_string(),
+            r.frame.to_string(),
+            "500".into(),
+            (1_113_433_136_100u64 + 100 * r.frame as u64).to_string(),
+            "16.5".into(),
+            format!("{}", r.y),
+            "6042842.1".into(),
+            "2133118.0".into(),
+            format!("{}", r.len),
+            "6.0".into(),
+            "2".into(),
+            format!("{}", r.v),
+            "0.00".into(),
+            r.lane.to_string(),
+            r.prec.to_string(),
+            "0".into(),
+            "0.00".into(),
+            "0.00".into(),
+        ]
+    }
+
+    fn whitespace(rows: &[R]) -> String {
+        rows.iter().map(|r| fields(r).join("   ") + "\n").collect()
+    }
+
+    fn comma(rows: &[R]) -> String {
+        // The data.transportation.gov layout: lower-case v_length, extra columns.
+        let mut s = String::from(
+            "Vehicle_ID,Frame_ID,Total_Frames,Global_Time,Local_X,Local_Y,Global_X,Global_Y,v_length,v_Width,v_Class,v_Vel,v_Acc,Lane_ID,O_Zone,Preceding,Following,Space_Headway,Time_Headway,Location\n",
+        );
+        for r in rows {
+            let mut f = fields(r);
+            f.insert(14, "NA".into());
+            f.push("i-80".into());
+            s += &(f.join(",") + "\n");
+        }
+        s
+    }
+
+    fn write(body: &str) -> (tempfile::TempDir, PathBuf) {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("trajectories-0400-0415.txt");
+        std::fs::write(&p, body).unwrap();
+        (d, p)
+    }
+
+    /// Leader 1 at 32 ft/s from y = 100, follower 2 at 30 ft/s from y = 50, lane 2.
+    fn pair(frames: std::ops::Range<u32>) -> Vec<R> {
+        let mut rows = Vec::new();
+        for f in frames {
+            let t = f as f64 * 0.1;
+            rows.push(R { veh: 1, frame: f, y: 100.0 + 32.0 * t, len: 15.0, v: 32.0, lane: 2, prec: 0 });
+            rows.push(R { veh: 2, frame: f, y: 50.0 + 30.0 * t, len: 14.0, v: 30.0, lane: 2, prec: 1 });
+        }
+        rows
+    }
+
+    fn events(body: &str, cfg: &RawNgsimConfig) -> Result<Vec<Event>> {
+        let (_d, p) = write(body);
+        events_from_file(&p, cfg)
+    }
+
+    #[test]
+    fn one_event_by_hand() {
+        let ev = events(&whitespace(&pair(0..200)), &RawNgsimConfig::default()).unwrap();
+        assert_eq!(ev.len(), 1);
+        let e = &ev[0];
+        assert_eq!(e.id, "raw_f2_l1_fr0");
+        assert_eq!(e.len(), 200);
+        assert_eq!(e.dt, 0.1);
+        // Gap at frame 0: 100 - 50 - 15 = 35 ft = 10.668 m; at frame 199: 35 + 2 * 19.9 = 74.8 ft.
+        assert!((e.gap_m[0] - 10.668).abs() < 1e-9);
+        assert!((e.gap_m[199] - 74.8 * 0.3048).abs() < 1e-9);
+        assert!((e.follower_speed_mps[0] - 9.144).abs() < 1e-12);
+        assert!((e.leader_speed_mps[0] - 9.7536).abs() < 1e-12);
+        assert!((e.relative_speed_mps[5] - 0.6096).abs() < 1e-12);
+    }
+
+    #[test]
+    fn comma_variant_gives_the_same_events() {
+        let rows = pair(0..180);
+        let a = events(&whitespace(&rows), &RawNgsimConfig::default()).unwrap();
+        let b = events(&comma(&rows), &RawNgsimConfig::default()).unwrap();
+        assert_eq!(a.len(), 1);
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn too_short() {
+        // 150 frames = 14.9 s: none; 151 frames = 15.0 s: one.
+        assert!(events(&whitespace(&pair(0..150)), &RawNgsimConfig::default()).unwrap().is_empty());
+        assert_eq!(events(&whitespace(&pair(0..151)), &RawNgsimConfig::default()).unwrap().len(), 1);
+    }
+
+    #[test]
+    fn lane_change_splits() {
+        let mut rows = pair(0..300);
+        for r in rows.iter_mut().filter(|r| r.veh == 2 && r.frame >= 120) {
+            r.lane = 3; // the follower moves over; its Preceding still says 1
+        }
+        assert!(events(&whitespace(&rows), &RawNgsimConfig::default()).unwrap().is_empty());
+        let short = RawNgsimConfig { min_duration_s: 5.0, ..RawNgsimConfig::default() };
+        let ev = events(&whitespace(&rows), &short).unwrap();
+        assert_eq!(ev.len(), 1, "only frames 0..120 follow in the same lane");
+        assert_eq!(ev[0].len(), 120);
+        // Both vehicles change lane together: the run goes on only if the
+        // follower's lane stays the same, so it splits into 0..120 and 120..300.
+        let mut rows = pair(0..300);
+        for r in rows.iter_mut().filter(|r| r.frame >= 120) {
+            r.lane = 3;
+        }
+        let ev = events(&whitespace(&rows), &short).unwrap();
+        assert_eq!(ev.iter().map(Event::len).collect::<Vec<_>>(), vec![120, 180]);
+        assert_eq!(ev[1].id, "raw_f2_l1_fr120");
+    }
+
+    #[test]
+    fn frame_gap_splits() {
+        let rows: Vec<R> = pair(0..400).into_iter().filter(|r| !(r.veh == 2 && (100..106).contains(&r.frame))).collect();
+        let ev = events(&whitespace(&rows), &RawNgsimConfig::default()).unwrap();
+        assert_eq!(ev.len(), 1);
+        assert_eq!(ev[0].id, "raw_f2_l1_fr106");
+        assert_eq!(ev[0].len(), 294);
+        // The leader missing from a frame also breaks the run.
+        let rows: Vec<R> = pair(0..400).into_iter().filter(|r| !(r.veh == 1 && r.frame == 150)).collect();
+        let ev = events(&whitespace(&rows), &RawNgsimConfig::default()).unwrap();
+        assert_eq!(ev.iter().map(Event::len).collect::<Vec<_>>(), vec![249], "0..150 is 14.9 s, too short");
+        let short = RawNgsimConfig { min_duration_s: 5.0, ..RawNgsimConfig::default() };
+        let ev = events(&whitespace(&rows), &short).unwrap();
+        assert_eq!(ev.iter().map(Event::len).collect::<Vec<_>>(), vec![150, 249]);
+    }
+
+    #[test]
+    fn leader_change_splits() {
+        let mut rows = pair(0..400);
+        for f in 0..400 {
+            let t = f as f64 * 0.1;
+            rows.push(R { veh: 3, frame: f, y: 80.0 + 30.0 * t, len: 15.0, v: 30.0, lane: 2, prec: 1 });
+        }
+        for r in rows.iter_mut().filter(|r| r.veh == 2 && r.frame >= 200) {
+            r.prec = 3; // a cut-in
+        }
+        let ev = events(&whitespace(&rows), &RawNgsimConfig::default()).unwrap();
+        let ids: Vec<&str> = ev.iter().map(|e| e.id.as_str()).collect();
+        assert_eq!(ids, vec!["raw_f2_l1_fr0", "raw_f2_l3_fr200", "raw_f3_l1_fr0"]);
+        // Gap to the new leader: 80 - 50 - 15 = 15 ft at t = 0, constant.
+        assert!((ev[1].gap_m[0] - 15.0 * 0.3048).abs() < 1e-9);
+    }
+
+    #[test]
+    fn bad_input() {
+        let cfg = RawNgsimConfig::default();
+        let good = whitespace(&pair(0..3));
+        let mut lines: Vec<String> = good.lines().map(str::to_string).collect();
+        let msg = |lines: &[String]| format!("{:#}", events(&(lines.join("\n") + "\n"), &cfg).unwrap_err());
+        let mut t = lines.clone();
+        let mut f: Vec<String> = t[2].split_whitespace().map(str::to_string).collect();
+        f[5] = "1O3.2".into();
+        t[2] = f.join(" ");
+        let m = msg(&t);
+        assert!(m.contains("trajectories-0400-0415.txt:3") && m.contains("Local_Y"), "{m}");
+        let mut t = lines.clone();
+        t[3] = t[3].split_whitespace().take(10).collect::<Vec<_>>().join(" ");
+        let m = msg(&t);
+        assert!(m.contains(":4:") && m.contains("truncated"), "{m}");
+        let mut t = lines.clone();
+        let mut f: Vec<String> = t[1].split_whitespace().map(str::to_string).collect();
+        f[11] = "-3.0".into();
+        t[1] = f.join(" ");
+        let m = msg(&t);
+        assert!(m.contains(":2:") && m.contains("v_Vel") && m.contains("negative"), "{m}");
+        let mut t = lines.clone();
+        t.push(lines[0].clone());
+        let m = msg(&t);
+        assert!(m.contains(":7:") && m.contains("twice") && m.contains("line 1"), "{m}");
+        let m = format!("{:#}", events("", &cfg).unwrap_err());
+        assert!(m.contains("empty"), "{m}");
+        let m = format!("{:#}", events("Vehicle_ID,Frame_ID\n1,2\n", &cfg).unwrap_err());
+        assert!(m.contains(":1:") && m.contains("Local_Y"), "{m}");
+        let mut t = lines.clone();
+        let mut f: Vec<String> = t[0].split_whitespace().map(str::to_string).collect();
+        f[1] = "2.5".into();
+        t[0] = f.join(" ");
+        let m = msg(&t);
+        assert!(m.contains(":1:") && m.contains("Frame_ID") && m.contains("integer"), "{m}");
+    }
+}

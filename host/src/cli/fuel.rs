@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 use super::simulate::ModelArgs;
 use super::DataArg;
 use crate::fuel::{compare, BinConfig, BinTable, Comparison, Units, VtCpfmParams};
+use crate::leaders::events::read_events;
 use crate::leaders::Event;
 use crate::output::{OutDir, RunInfo};
 use crate::sim::platoon::simulate_events;
@@ -96,10 +97,41 @@ pub fn run(args: &Args) -> Result<()> {
         Some(p) => p.clone(),
         None => crate::data_dir::test_events(&args.data.resolve()?),
     };
-    let _ = &path;
-    anyhow::bail!(
-        "headway fuel needs host::leaders::events::read_events (branch h-leaders), which is not merged into this build yet"
-    )
+    let events = read_events(&path)?;
+    let fuel = VtCpfmParams {
+        units: args.units.into(),
+        ..VtCpfmParams::default()
+    };
+    let bins = BinConfig::default();
+    let config = config_json(args, &path, &fuel, &bins);
+    let report = analyse(&args.model, &events, &fuel, bins, config)?;
+    let out = OutDir::create(&args.out)?;
+    write(&out, &report)?;
+    if !report.collided_events.is_empty() {
+        eprintln!(
+            "warning: the model collided in {} event(s): {}",
+            report.collided_events.len(),
+            report.collided_events.join(", ")
+        );
+    }
+    println!("{} events -> {}", report.events, args.out.display());
+    for b in &report.model.bins {
+        println!(
+            "  {:>2}-{:<2} km/h  {:>6} steps  model {:>6} km/L  NGSIM {:>6} km/L",
+            b.lo_kmh,
+            b.hi_kmh,
+            b.steps,
+            b.km_per_l.map_or("-".into(), |v| format!("{v:.2}")),
+            report
+                .ngsim_follower
+                .bins
+                .iter()
+                .find(|h| h.lo_kmh == b.lo_kmh)
+                .and_then(|h| h.km_per_l)
+                .map_or("-".into(), |v| format!("{v:.2}")),
+        );
+    }
+    Ok(())
 }
 
 /// Follow every event with the model of `model`, bin model and recorded

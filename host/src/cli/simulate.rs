@@ -12,6 +12,8 @@ use clap::ValueEnum;
 use serde::{Deserialize, Serialize};
 
 use super::DataArg;
+use crate::leaders::events::read_events;
+use crate::leaders::ou::{self, OuConfig};
 use crate::leaders::Leader;
 use crate::models::idm::{Idm, IdmParams};
 use crate::models::CarFollowingModel;
@@ -199,15 +201,51 @@ pub fn run(args: &Args) -> Result<()> {
     Ok(())
 }
 
-/// Load the leader named by `--leader`.
+/// Load the leader named by `--leader`: the seeded OU leader of spec §4
+/// (with `--seed`), or the leader of one event of the events file.
 pub fn load_leader(args: &Args) -> Result<LeaderSource> {
     match args.leader {
-        LeaderKind::Ou => anyhow::bail!(
-            "--leader ou needs host::leaders::ou (branch h-leaders), which is not merged into this build yet"
-        ),
-        LeaderKind::Events => anyhow::bail!(
-            "--leader events needs host::leaders::events::read_events (branch h-leaders), which is not merged into this build yet"
-        ),
+        LeaderKind::Ou => {
+            anyhow::ensure!(
+                args.event.is_none() && args.events.is_none(),
+                "--event and --events only apply to --leader events"
+            );
+            let cfg = OuConfig::default();
+            let ou = ou::generate(&cfg, args.seed).context("--leader ou")?;
+            Ok(LeaderSource {
+                config: serde_json::json!({
+                    "kind": "ou",
+                    "seed": args.seed,
+                    "ou": cfg,
+                    "segments": ou.segments,
+                    "attempts": ou.attempts,
+                }),
+                leader: ou.leader,
+            })
+        }
+        LeaderKind::Events => {
+            let path = match &args.events {
+                Some(p) => p.clone(),
+                None => crate::data_dir::test_events(&args.data.resolve()?),
+            };
+            let events = read_events(&path)?;
+            let event = match &args.event {
+                Some(id) => events.iter().find(|e| &e.id == id).with_context(|| {
+                    format!("--event {id}: no such event in {}", path.display())
+                })?,
+                None => events
+                    .first()
+                    .with_context(|| format!("{}: no events", path.display()))?,
+            };
+            Ok(LeaderSource {
+                leader: Leader::from_event(event),
+                config: serde_json::json!({
+                    "kind": "events",
+                    "events_file": path.display().to_string(),
+                    "event": event.id,
+                }),
+            })
+        }
     }
 }
 

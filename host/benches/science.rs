@@ -1,9 +1,13 @@
 //! Science benchmarks (criterion): IDM platoon throughput in vehicle-steps
 //! per second on the paper's size (100 followers, 900 s at 10 Hz).
 //!
-//! Run: `cargo bench -p host --bench science`.
+//! Run: `cargo bench -p host --bench science`. Two groups: wall-clock
+//! time (criterion default) and thread CPU time (the single-core figure on a
+//! shared machine).
 
+use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use host::leaders::ou::{self, OuConfig};
 use host::leaders::Leader;
 use host::models::idm::{Idm, IdmParams};
 use host::sim::platoon::{simulate, PlatoonConfig};
@@ -15,51 +19,96 @@ const DURATION_S: f64 = 900.0;
 /// Time step, s (spec §1).
 const DT: f64 = 0.1;
 
-/// A deterministic OU-like leader: target speeds on the 5 km/h grid held
-/// 20-60 s (two full stops), approached as `v += θ(v* - v)ΔT` with the
-/// acceleration clipped to [-3, 1.5] m/s² (spec §4, without the noise).
+/// The OU leader of spec §4 (900 s, seed 1).
 fn leader() -> Leader {
-    let levels_kmh = [
-        30.0, 60.0, 0.0, 45.0, 90.0, 20.0, 75.0, 0.0, 50.0, 85.0, 10.0, 65.0, 35.0, 80.0, 5.0,
-        55.0, 25.0, 70.0, 40.0, 15.0,
-    ];
-    let holds_s = [
-        45.0, 30.0, 25.0, 50.0, 60.0, 35.0, 40.0, 20.0, 55.0, 45.0, 30.0, 50.0, 40.0, 35.0, 25.0,
-        60.0,
-    ];
-    let steps = (DURATION_S / DT).round() as usize + 1;
-    let (theta, a_min, a_max) = (0.2, -3.0, 1.5);
-    let mut speed = Vec::with_capacity(steps);
-    let mut accel = Vec::with_capacity(steps);
-    let (mut v, mut level, mut next_change) = (0.0f64, 0usize, holds_s[0]);
-    for i in 0..steps {
-        let t = i as f64 * DT;
-        if t >= next_change {
-            level += 1;
-            next_change += holds_s[level % holds_s.len()];
+    let cfg = OuConfig {
+        total_s: DURATION_S,
+        dt_s: DT,
+        ..OuConfig::default()
+    };
+    ou::generate(&cfg, 1)
+        .expect("the spec OU leader can be drawn")
+        .leader
+}
+
+/// CPU time of the calling thread, ns, from `/proc/thread-self/schedstat`
+/// (Linux). The machine this runs on is shared, so wall time measures the
+/// other jobs too; thread CPU time is the single-core figure.
+fn thread_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
+/// Criterion measurement by thread CPU time (ns).
+struct ThreadCpu;
+
+/// Formats [`ThreadCpu`] values (ns of CPU time).
+struct CpuFormatter;
+
+impl ValueFormatter for CpuFormatter {
+    fn scale_values(&self, _typical_ns: f64, values: &mut [f64]) -> &'static str {
+        for v in values {
+            *v /= 1e6;
         }
-        let target = levels_kmh[level % levels_kmh.len()] / 3.6;
-        let a = if i == 0 {
-            0.0
-        } else {
-            (theta * (target - v)).clamp(a_min, a_max)
-        };
-        v = (v + a * DT).clamp(0.0, 25.0);
-        speed.push(v);
-        accel.push(a);
+        "ms (cpu)"
     }
-    Leader {
-        dt: DT,
-        speed_mps: speed,
-        accel_mps2: accel,
+
+    fn scale_throughputs(
+        &self,
+        _typical: f64,
+        throughput: &Throughput,
+        values: &mut [f64],
+    ) -> &'static str {
+        let n = match *throughput {
+            Throughput::Elements(n) | Throughput::Bytes(n) | Throughput::BytesDecimal(n) => {
+                n as f64
+            }
+        };
+        for v in values {
+            *v = n * 1e9 / *v / 1e6;
+        }
+        "M/s (cpu)"
+    }
+
+    fn scale_for_machines(&self, _values: &mut [f64]) -> &'static str {
+        "ns"
     }
 }
 
-fn idm_platoon(c: &mut Criterion) {
+impl Measurement for ThreadCpu {
+    type Intermediate = u64;
+    type Value = u64;
+
+    fn start(&self) -> u64 {
+        thread_cpu_ns().unwrap_or(0)
+    }
+
+    fn end(&self, start: u64) -> u64 {
+        thread_cpu_ns().unwrap_or(0).saturating_sub(start)
+    }
+
+    fn add(&self, a: &u64, b: &u64) -> u64 {
+        a + b
+    }
+
+    fn zero(&self) -> u64 {
+        0
+    }
+
+    fn to_f64(&self, v: &u64) -> f64 {
+        *v as f64
+    }
+
+    fn formatter(&self) -> &dyn ValueFormatter {
+        &CpuFormatter
+    }
+}
+
+fn idm_platoon<M: Measurement>(c: &mut Criterion<M>, label: &str) {
     let leader = leader();
     let cfg = PlatoonConfig::uniform(FOLLOWERS, 1.5, 1);
     let vehicle_steps = (FOLLOWERS * (leader.steps() - 1)) as u64;
-    let mut g = c.benchmark_group("idm_platoon");
+    let mut g = c.benchmark_group(label);
     g.throughput(Throughput::Elements(vehicle_steps));
     g.sample_size(20);
     g.bench_function("100_followers_900s_10hz", |b| {
@@ -73,5 +122,24 @@ fn idm_platoon(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, idm_platoon);
-criterion_main!(benches);
+/// Wall-clock throughput (criterion's default measurement).
+fn idm_platoon_wall(c: &mut Criterion) {
+    idm_platoon(c, "idm_platoon_wall");
+}
+
+/// Single-core throughput by thread CPU time.
+fn idm_platoon_cpu(c: &mut Criterion<ThreadCpu>) {
+    if thread_cpu_ns().is_none() {
+        eprintln!("idm_platoon_cpu: /proc/thread-self/schedstat not readable, skipped");
+        return;
+    }
+    idm_platoon(c, "idm_platoon_cpu");
+}
+
+criterion_group!(wall, idm_platoon_wall);
+criterion_group! {
+    name = cpu;
+    config = Criterion::default().with_measurement(ThreadCpu);
+    targets = idm_platoon_cpu
+}
+criterion_main!(wall, cpu);

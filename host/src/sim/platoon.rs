@@ -1068,8 +1068,8 @@ mod tests {
         assert!((run.speed_mps[1] - v1).abs() < 1e-12);
         assert!((run.accel_mps2[1] - a).abs() < 1e-9);
         assert!((run.gap_m[1] - (25.0 + 0.1 * (vl[1] - v1))).abs() < 1e-12);
-        for i in 1..run.len() {
-            assert!((run.rel_speed_mps[i] - (vl[i] - run.speed_mps[i])).abs() < 1e-12);
+        for (i, &vli) in vl.iter().enumerate().take(run.len()).skip(1) {
+            assert!((run.rel_speed_mps[i] - (vli - run.speed_mps[i])).abs() < 1e-12);
             assert!((run.gap_m[i] - run.gap_m[i - 1] - 0.1 * run.rel_speed_mps[i]).abs() < 1e-12);
         }
     }

@@ -560,3 +560,175 @@ pub fn build(data: &Path, cfg: &DatasetConfig, seed: u64, progress: &ProgressBar
     };
     Ok(Dataset { train, validation, summary })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::leaders::teryzh::PairName;
+    use rand::Rng;
+
+    fn pair(f: u32, l: u32, run: u32, first_frame: i64, v: &[f64]) -> TeryzhPair {
+        let n = v.len();
+        let t: Vec<f64> = (0..n).map(|i| (first_frame + i as i64) as f64 * 0.1).collect();
+        TeryzhPair {
+            path: format!("/x/train/a_0400pm-0415pm_f{f}_l{l}_{run:05}.csv").into(),
+            name: PairName { period: "0400pm-0415pm".into(), follower_id: f, leader_id: l, run },
+            dt: 0.1,
+            x_follower_m: t.clone(),
+            t_s: t,
+            v_follower_mps: v.to_vec(),
+            a_follower_mps2: vec![0.0; n],
+            x_leader_m: vec![0.0; n],
+            v_leader_mps: v.iter().map(|x| x + 1.0).collect(),
+            a_leader_mps2: vec![0.0; n],
+            leader_length_m: 4.5,
+            gap_m: v.iter().map(|x| 2.0 * x).collect(),
+            relative_speed_mps: vec![1.0; n],
+        }
+    }
+
+    fn series(n: usize, phase: f64) -> Vec<f64> {
+        (0..n).map(|i| 10.0 + 3.0 * (i as f64 * 0.05 + phase).sin()).collect()
+    }
+
+    #[test]
+    fn merges_overlaps_and_keeps_disjoint_intervals() {
+        let s = series(300, 0.0);
+        let a = pair(5, 4, 1, 1000, &s[0..150]);
+        let b = pair(5, 4, 2, 1100, &s[100..300]); // overlaps a
+        let c = pair(5, 4, 3, 2000, &s[0..50]); // same pair, later, disjoint
+        let d = pair(6, 5, 4, 1000, &s[0..80]); // another pair
+        let e = pair(5, 4, 5, 1300, &s[0..10]); // touches b's end (frame 1299): merged
+        let c2 = {
+            let mut c2 = pair(5, 4, 6, 2000, &s[0..50]);
+            c2.name.period = "0500pm-0515pm".into();
+            c2
+        };
+        let m = merge_pairs(&[a, b, c, d, e, c2], 1e-9).unwrap();
+        let ids: Vec<&str> = m.iter().map(|c| c.event.id.as_str()).collect();
+        assert_eq!(
+            ids,
+            vec!["0400pm-0415pm_f5_l4_t100.0", "0400pm-0415pm_f5_l4_t200.0", "0400pm-0415pm_f6_l5_t100.0", "0500pm-0515pm_f5_l4_t200.0"]
+        );
+        assert_eq!(m[0].event.len(), 310);
+        assert_eq!(m[0].files.len(), 3);
+        assert_eq!(&m[0].event.follower_speed_mps[..300], &s[..]);
+        assert_eq!(&m[0].event.follower_speed_mps[300..], &s[0..10]);
+        assert_eq!(m[1].event.len(), 50);
+    }
+
+    #[test]
+    fn disagreeing_overlap_is_an_error() {
+        let s = series(200, 0.0);
+        let a = pair(5, 4, 1, 1000, &s[0..150]);
+        let mut t = s.clone();
+        t[120] += 0.5;
+        let b = pair(5, 4, 2, 1000, &t[0..200]);
+        let m = format!("{:#}", merge_pairs(&[a, b], 1e-6).unwrap_err());
+        assert!(m.contains("_00001.csv") && m.contains("_00002.csv") && m.contains("disagree"), "{m}");
+    }
+
+    fn ev(id: &str, vf: Vec<f64>, vl: Vec<f64>, gap: Vec<f64>) -> Event {
+        let rel = vf.iter().zip(&vl).map(|(f, l)| l - f).collect();
+        Event { id: id.into(), dt: 0.1, gap_m: gap, follower_speed_mps: vf, relative_speed_mps: rel, leader_speed_mps: vl }
+    }
+
+    #[test]
+    fn match_thresholds_by_hand() {
+        let n = 200;
+        let vf = series(n + 100, 0.0);
+        let vl = series(n + 100, 0.7);
+        let gap: Vec<f64> = series(n + 100, 1.3).iter().map(|x| 2.0 * x).collect();
+        let cand = ev("c", vf.clone(), vl.clone(), gap.clone());
+        let window = |x: &[f64], d: f64| -> Vec<f64> {
+            x[40..40 + n].iter().enumerate().map(|(i, v)| v + if i % 2 == 0 { d } else { -d }).collect()
+        };
+        // ±0.45 m/s on both speeds and ±1.9 m on the gap: RMSE 0.45, 0.45, 1.9 → a match at offset 40.
+        let t = ev("t", window(&vf, 0.45), window(&vl, 0.45), window(&gap, 1.9));
+        let (o, r) = match_event(&t, &cand, &MatchConfig::default()).unwrap();
+        assert_eq!(o, 40);
+        assert!((r[0] - 0.45).abs() < 1e-9 && (r[1] - 0.45).abs() < 1e-9 && (r[2] - 1.9).abs() < 1e-9, "{r:?}");
+        // Any one series beyond its threshold: no match.
+        for (a, b, c) in [(0.55, 0.0, 0.0), (0.0, 0.55, 0.0), (0.0, 0.0, 2.1)] {
+            let t = ev("t", window(&vf, a), window(&vl, b), window(&gap, c));
+            assert!(match_event(&t, &cand, &MatchConfig::default()).is_none(), "{a} {b} {c}");
+        }
+        // A test event longer than the candidate never matches.
+        let long = ev("t", series(n + 101, 0.0), series(n + 101, 0.7), vec![0.0; n + 101]);
+        assert!(match_event(&long, &cand, &MatchConfig::default()).is_none());
+    }
+
+    /// The pruned search finds exactly what brute force finds.
+    #[test]
+    fn pruned_search_equals_brute_force() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let cfg = MatchConfig::default();
+        let walk = |rng: &mut ChaCha8Rng, n: usize, x0: f64, s: f64| -> Vec<f64> {
+            let mut x = x0;
+            (0..n)
+                .map(|_| {
+                    x += rng.random_range(-s..s);
+                    x
+                })
+                .collect()
+        };
+        let mut cands = Vec::new();
+        for i in 0..12 {
+            let n = rng.random_range(60..200);
+            cands.push(ev(&format!("c{i}"), walk(&mut rng, n, 10.0, 0.3), walk(&mut rng, n, 10.0, 0.3), walk(&mut rng, n, 20.0, 0.5)));
+        }
+        let mut tests = Vec::new();
+        for i in 0..30 {
+            let c = &cands[rng.random_range(0..cands.len())];
+            let n = rng.random_range(20..60);
+            let o = rng.random_range(0..c.len() - n);
+            let noise = rng.random_range(0.0..1.8);
+            let mut jit = |x: &[f64], k: f64| -> Vec<f64> { x.iter().map(|v| v + rng.random_range(-k..k) * noise).collect() };
+            let vf = jit(&c.follower_speed_mps[o..o + n], 1.0);
+            let vl = jit(&c.leader_speed_mps[o..o + n], 1.0);
+            let g = jit(&c.gap_m[o..o + n], 3.0);
+            tests.push(ev(&format!("t{i}"), vf, vl, g));
+        }
+        let refs: Vec<&Event> = cands.iter().collect();
+        let fast = find_duplicates(&tests, &refs, &cfg, &ProgressBar::hidden());
+        let mut brute = Vec::new();
+        for t in &tests {
+            for (ci, c) in cands.iter().enumerate() {
+                let n = t.len();
+                if c.len() < n {
+                    continue;
+                }
+                let rmse = |a: &[f64], b: &[f64]| (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / n as f64).sqrt();
+                let any = (0..=c.len() - n).any(|o| {
+                    rmse(&c.follower_speed_mps[o..o + n], &t.follower_speed_mps) <= 0.5
+                        && rmse(&c.leader_speed_mps[o..o + n], &t.leader_speed_mps) <= 0.5
+                        && rmse(&c.gap_m[o..o + n], &t.gap_m) <= 2.0
+                });
+                if any {
+                    brute.push((t.id.clone(), ci));
+                }
+            }
+        }
+        let got: Vec<(String, usize)> = fast.iter().map(|m| (m.test_id.clone(), m.candidate)).collect();
+        assert_eq!(got, brute);
+        let matched = brute.iter().map(|b| &b.0).collect::<BTreeSet<_>>().len();
+        assert!((5..30).contains(&matched), "the case mixes matches and misses: {matched} of 30");
+    }
+
+    #[test]
+    fn split_by_follower_is_seeded_and_disjoint() {
+        let keys: Vec<(String, u32)> = (0..200).map(|i| (if i % 3 == 0 { "a" } else { "b" }.to_string(), i / 2)).collect();
+        let (tr, va) = split_by_follower(&keys, 0.15, 9).unwrap();
+        assert_eq!(tr.len() + va.len(), keys.len());
+        let tk: BTreeSet<_> = tr.iter().map(|&i| &keys[i]).collect();
+        let vk: BTreeSet<_> = va.iter().map(|&i| &keys[i]).collect();
+        assert!(tk.is_disjoint(&vk));
+        let distinct = keys.iter().collect::<BTreeSet<_>>().len();
+        assert_eq!(vk.len(), (0.15 * distinct as f64).round() as usize);
+        assert_eq!(split_by_follower(&keys, 0.15, 9).unwrap(), (tr.clone(), va.clone()));
+        assert_ne!(split_by_follower(&keys, 0.15, 10).unwrap().1, va);
+        assert!(split_by_follower(&keys, 1.0, 9).is_err());
+        assert!(split_by_follower(&keys, -0.1, 9).is_err());
+        assert_eq!(split_by_follower(&keys, 0.0, 9).unwrap().1.len(), 0);
+    }
+}

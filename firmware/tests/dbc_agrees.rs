@@ -47,7 +47,7 @@ fn num<T: std::str::FromStr>(s: &str, line: usize, what: &str) -> T {
 }
 
 /// Splits `text` at the first `sep`, panicking with the line number if absent.
-fn split<'a>(text: &'a str, sep: char, line: usize) -> (&'a str, &'a str) {
+fn split(text: &str, sep: char, line: usize) -> (&str, &str) {
     text.split_once(sep)
         .unwrap_or_else(|| panic!("headway.dbc line {line}: expected {sep:?} in {text:?}"))
 }

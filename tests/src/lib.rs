@@ -1,1 +1,94 @@
 //! Helpers shared by the end-to-end tests in `tests/tests/`.
+//!
+//! Interop tests need outside tools (the Python of the test virtual
+//! environment, QEMU, ...). `cargo xtask test` provides them; a plain
+//! `cargo test` on a machine without them should still pass, so a test that
+//! lacks its tool says why and returns, **unless** `CI=true`, where a missing
+//! tool is a failure (the CI must never skip silently).
+
+use std::path::{Path, PathBuf};
+
+/// Whether this run is CI (`CI=true` or `CI=1`, as GitHub Actions and most
+/// CI systems set it).
+///
+/// ```
+/// // Without CI set, local runs may skip missing tools.
+/// let _ = tests::is_ci();
+/// ```
+pub fn is_ci() -> bool {
+    matches!(
+        std::env::var("CI").as_deref().map(str::trim),
+        Ok("true") | Ok("TRUE") | Ok("True") | Ok("1")
+    )
+}
+
+/// Reports that a test could not run: prints `skipped: {why}` to stderr and
+/// returns, or panics (fails the test) under CI.
+///
+/// ```
+/// if !tests::is_ci() {
+///     tests::skip_or_fail("demo: nothing to do");
+/// }
+/// ```
+pub fn skip_or_fail(why: &str) {
+    if is_ci() {
+        panic!("CI=true and a required tool is missing: {why}");
+    }
+    eprintln!("skipped: {why}");
+}
+
+/// Finds a tool: `name` is first read as an environment variable holding a
+/// path or a program name (`HEADWAY_PYTHON=/x/venv/bin/python`), else looked
+/// up as a program on `PATH` (`qemu-system-arm`). Returns `None` after
+/// [`skip_or_fail`] with `why` when it is not there (so under `CI=true` a
+/// missing tool fails the test).
+///
+/// ```
+/// // `sh` is on PATH everywhere the tests run.
+/// assert!(tests::tool_or_skip("sh", "demo").is_some());
+/// if !tests::is_ci() {
+///     assert!(tests::tool_or_skip("HEADWAY_NO_SUCH_TOOL_XYZ", "demo").is_none());
+/// }
+/// ```
+pub fn tool_or_skip(name: &str, why: &str) -> Option<PathBuf> {
+    let (found, looked) = match std::env::var_os(name).filter(|v| !v.is_empty()) {
+        Some(value) => {
+            let value = PathBuf::from(value);
+            let found = resolve(&value);
+            (found, format!("${name} = {}", value.display()))
+        }
+        None => (
+            resolve(Path::new(name)),
+            format!("{name} (unset as a variable, not on PATH)"),
+        ),
+    };
+    if found.is_none() {
+        skip_or_fail(&format!("{why}: {looked} not found"));
+    }
+    found
+}
+
+/// A path to an existing file, or a bare program name searched on `PATH`.
+fn resolve(program: &Path) -> Option<PathBuf> {
+    if program.components().count() > 1 || program.is_absolute() {
+        return program.is_file().then(|| program.to_path_buf());
+    }
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .map(|dir| dir.join(program))
+        .find(|candidate| candidate.is_file())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resolve_finds_programs_and_paths() {
+        let sh = resolve(Path::new("sh")).expect("sh on PATH");
+        assert!(sh.is_absolute());
+        assert_eq!(resolve(&sh), Some(sh.clone()));
+        assert_eq!(resolve(Path::new("/no/such/program")), None);
+        assert_eq!(resolve(Path::new("headway-no-such-program")), None);
+    }
+}

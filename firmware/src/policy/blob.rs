@@ -1,0 +1,826 @@
+//! The `.hwp` policy blob: byte layout, limits and the validating loader.
+//!
+//! # Layout (format version 1)
+//!
+//! All integers little-endian. Offsets are relative to the start of the blob.
+//!
+//! | bytes | content |
+//! |---|---|
+//! | `0..4` | [`MAGIC`] `b"HWP\x01"` |
+//! | `4..6` | format version, `u16` LE ([`FORMAT_VERSION`]) |
+//! | `6..h` | [`BlobHeader`], postcard-encoded (shapes, shifts, normalisation, output range) |
+//! | `h..p` | zero padding so that `p` is a multiple of 4 |
+//! | `p..p+L` | parameter section (weights then biases per layer, see below), read in place |
+//! | `p+L..p+L+4` | CRC-32/ISO-HDLC of bytes `0..p+L`, `u32` LE (the `PolicyId`) |
+//!
+//! Parameter section, for each layer in order (input layer first):
+//! - weights: `n_out` rows of `stride(n_in)` `i16` LE values, row-major
+//!   (`w[j][i]` multiplies input `i` for output `j`), where
+//!   `stride(n) = n` rounded up to a multiple of [`ROW_PAD`] (8); the padding
+//!   weights must be zero. Every row therefore starts at a multiple of 16 bytes
+//!   from `p` and holds an even number of `i16`, so the DSP kernel reads two
+//!   weights per aligned 32-bit load.
+//! - biases: `n_out` values, `i32` LE, in accumulator units (scale
+//!   `2^-(weight_shift + input activation shift)`).
+//!
+//! # Alignment
+//!
+//! The loader requires the parameter section to sit at a 4-byte aligned
+//! *address* ([`BlobError::Misaligned`] otherwise), so a blob must start at a
+//! 4-byte aligned address. Heap buffers (`Vec<u8>`, libFuzzer input) are; for
+//! a `static` embedded with `include_bytes!` wrap it in [`AlignedBuf`]:
+//!
+//! ```ignore
+//! static BLOB: &firmware::policy::AlignedBuf<[u8]> =
+//!     &firmware::policy::AlignedBuf(*include_bytes!("policy.hwp"));
+//! let policy = firmware::policy::Policy::load(&BLOB.0)?;
+//! ```
+//!
+//! # Fixed-point scales
+//!
+//! An activation `a` (i16) with shift `s` stands for the real value `a / 2^s`;
+//! a weight with shift `sw` for `w / 2^sw`. Layer `l` reads activations with
+//! shift `s_in` (the blob's `input_shift` for the first layer, the previous
+//! layer's `out_shift` after that), accumulates `Σ w·a` exactly in 32 bits
+//! (scale `2^-(sw + s_in)`), adds the bias and shifts right by
+//! `r = sw + s_in - out_shift` (round half up) to its own `out_shift`. The last
+//! layer's `out_shift` must be [`Z_SHIFT`]: its output is the tanh argument `z`
+//! in Q3.12.
+//!
+//! # No overflow for any accepted blob
+//!
+//! Activations are saturated to `[-ACT_MAX, ACT_MAX]` (ReLU outputs to
+//! `[0, ACT_MAX]`). The loader checks, for every row, that
+//! `Σ_i |w_i| · ACT_MAX ≤ i32::MAX`. Every partial sum of the dot product is
+//! bounded by that total, so the 32-bit accumulation of either kernel (which is
+//! defined as wrapping, like SMLAD) never wraps and never sets the Q flag for an
+//! accepted blob; bias addition and requantisation are done in `i64`.
+
+use crc::{Crc, CRC_32_ISO_HDLC};
+use heapless::Vec;
+use serde::{Deserialize, Serialize};
+
+/// The four magic bytes that open every policy blob.
+///
+/// ```
+/// assert_eq!(&firmware::policy::MAGIC, b"HWP\x01");
+/// ```
+pub const MAGIC: [u8; 4] = *b"HWP\x01";
+
+/// The blob format version this firmware reads.
+///
+/// ```
+/// assert_eq!(firmware::policy::FORMAT_VERSION, 1);
+/// ```
+pub const FORMAT_VERSION: u16 = 1;
+
+/// Most hidden layers a blob may have.
+///
+/// ```
+/// assert_eq!(firmware::policy::MAX_HIDDEN, 4);
+/// ```
+pub const MAX_HIDDEN: usize = 4;
+
+/// Most layers (hidden layers plus the output layer).
+///
+/// ```
+/// assert_eq!(firmware::policy::MAX_LAYERS, firmware::policy::MAX_HIDDEN + 1);
+/// ```
+pub const MAX_LAYERS: usize = MAX_HIDDEN + 1;
+
+/// Widest layer (and most inputs) the firmware's scratch buffers hold; a
+/// multiple of [`ROW_PAD`].
+///
+/// ```
+/// assert_eq!(firmware::policy::MAX_WIDTH % firmware::policy::blob::ROW_PAD, 0);
+/// ```
+pub const MAX_WIDTH: usize = 256;
+
+/// Most network inputs (each carries its own [`InputNorm`]).
+///
+/// ```
+/// assert!(firmware::policy::MAX_INPUTS >= 4);
+/// ```
+pub const MAX_INPUTS: usize = 16;
+
+/// Layer list capacity on the wire (a blob with more layers than
+/// [`MAX_LAYERS`] but at most this many decodes and is refused with
+/// [`BlobError::TooManyLayers`]).
+pub const WIRE_MAX_LAYERS: usize = 16;
+
+/// Rows of the weight matrix are padded to a multiple of this many `i16`.
+///
+/// ```
+/// assert_eq!(firmware::policy::blob::stride(4), 8);
+/// assert_eq!(firmware::policy::blob::stride(64), 64);
+/// ```
+pub const ROW_PAD: usize = 8;
+
+/// Largest shift (fractional bits) allowed for weights and activations.
+pub const MAX_SHIFT: u8 = 15;
+
+/// Largest requantisation shift `weight_shift + in_shift - out_shift`.
+pub const MAX_REQUANT_SHIFT: u8 = 30;
+
+/// Fractional bits of the tanh argument `z` (the last layer's `out_shift`):
+/// Q3.12, so `z ∈ [-8, 8)`.
+pub const Z_SHIFT: u8 = 12;
+
+/// Largest magnitude of an activation; `i16::MIN` is never produced, so the
+/// activation range is symmetric.
+pub const ACT_MAX: i16 = i16::MAX;
+
+/// Largest magnitude of an output range bound, milli-m/s² (±20 m/s²).
+pub const OUTPUT_LIMIT_MILLI: i32 = 20_000;
+
+/// Alignment (bytes) of the parameter section.
+pub const PARAMS_ALIGN: usize = 4;
+
+/// Bytes before the postcard header: magic and version.
+pub const PREAMBLE_LEN: usize = 6;
+
+/// Bytes of the trailing CRC.
+pub const CRC_LEN: usize = 4;
+
+/// The CRC used over the blob (CRC-32/ISO-HDLC, as zlib and PNG).
+pub const BLOB_CRC: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
+
+/// `n` rounded up to a multiple of [`ROW_PAD`]: the row stride in `i16`.
+///
+/// ```
+/// use firmware::policy::blob::stride;
+/// assert_eq!(stride(1), 8);
+/// assert_eq!(stride(9), 16);
+/// ```
+pub const fn stride(n: usize) -> usize {
+    n.div_ceil(ROW_PAD).saturating_mul(ROW_PAD)
+}
+
+/// A 4-byte aligned wrapper, for blobs in `static`s and on the stack.
+///
+/// ```
+/// use firmware::policy::AlignedBuf;
+/// let buf = AlignedBuf([0u8; 16]);
+/// assert_eq!(buf.0.as_ptr() as usize % 4, 0);
+/// static B: &AlignedBuf<[u8]> = &AlignedBuf([1, 2, 3]);
+/// assert_eq!(B.0.len(), 3);
+/// ```
+#[repr(C, align(4))]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AlignedBuf<B: ?Sized>(pub B);
+
+/// Per-input normalisation: the network sees `(x - offset) · scale`
+/// (spec §2b: `v/25, Δv/10, S/100, T/2`, i.e. offsets 0 and scales
+/// `1/25, 1/10, 1/100, 1/2`, or values learned from the training set).
+///
+/// ```
+/// let n = firmware::policy::InputNorm { offset: 0.0, scale: 0.04 };
+/// assert_eq!(n.apply(25.0), 1.0);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct InputNorm {
+    /// Subtracted from the physical value (physical units).
+    pub offset: f32,
+    /// Multiplies the offset value (1 / physical unit).
+    pub scale: f32,
+}
+
+impl InputNorm {
+    /// The normalised value `(x - offset) · scale` (spec §2b), in `f32`
+    /// (IEEE single precision, so the same bits on every platform).
+    ///
+    /// ```
+    /// let n = firmware::policy::InputNorm { offset: 1.0, scale: 0.5 };
+    /// assert_eq!(n.apply(3.0), 1.0);
+    /// ```
+    pub fn apply(&self, x: f32) -> f32 {
+        (x - self.offset) * self.scale
+    }
+}
+
+/// The output range the tanh head is mapped onto, milli-m/s²
+/// (`AccelCmd` resolution): `a = centre + half_range · tanh(z)`.
+///
+/// ```
+/// let r = firmware::policy::OutputRange::default();
+/// assert_eq!((r.min_milli, r.max_milli), (-4000, 2000));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct OutputRange {
+    /// `a_min` in milli-m/s².
+    pub min_milli: i32,
+    /// `a_max` in milli-m/s².
+    pub max_milli: i32,
+}
+
+impl Default for OutputRange {
+    /// Spec §1/§2b: `[a_min, a_max] = [-4, 2]` m/s².
+    fn default() -> Self {
+        Self {
+            min_milli: -4000,
+            max_milli: 2000,
+        }
+    }
+}
+
+/// Shape and scales of one layer.
+///
+/// ```
+/// let l = firmware::policy::LayerSpec { n_out: 64, weight_shift: 12, out_shift: 10 };
+/// assert_eq!(l.n_out, 64);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LayerSpec {
+    /// Number of outputs (neurons); 1 for the last layer.
+    pub n_out: u16,
+    /// Fractional bits of the weights (Q-format `w / 2^weight_shift`).
+    pub weight_shift: u8,
+    /// Fractional bits of the layer's output activations ([`Z_SHIFT`] for the
+    /// last layer).
+    pub out_shift: u8,
+}
+
+/// The postcard-encoded part of the blob: everything but the parameters.
+///
+/// ```
+/// use firmware::policy::{BlobHeader, OutputRange};
+/// let h = BlobHeader { n_inputs: 0, input_shift: 0, norm: Default::default(),
+///     layers: Default::default(), output: OutputRange::default() };
+/// assert_eq!(h.hidden_layers(), 0);
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BlobHeader {
+    /// Number of network inputs (4 for `(v, Δv, S, T)`).
+    pub n_inputs: u16,
+    /// Fractional bits of the quantised network input.
+    pub input_shift: u8,
+    /// One normalisation per input.
+    pub norm: Vec<InputNorm, MAX_INPUTS>,
+    /// The layers, input side first; the last one is the tanh head's `z`.
+    pub layers: Vec<LayerSpec, WIRE_MAX_LAYERS>,
+    /// The range the tanh head is mapped onto.
+    pub output: OutputRange,
+}
+
+impl BlobHeader {
+    /// Number of hidden layers (all layers but the last).
+    ///
+    /// ```
+    /// # use firmware::policy::{BlobHeader, OutputRange};
+    /// # let h = BlobHeader { n_inputs: 0, input_shift: 0, norm: Default::default(),
+    /// #     layers: Default::default(), output: OutputRange::default() };
+    /// assert_eq!(h.hidden_layers(), 0);
+    /// ```
+    pub fn hidden_layers(&self) -> usize {
+        self.layers.len().saturating_sub(1)
+    }
+
+    /// Number of inputs of layer `l` (`None` past the last layer).
+    ///
+    /// ```
+    /// # use firmware::policy::{BlobHeader, LayerSpec, OutputRange};
+    /// # let mut h = BlobHeader { n_inputs: 4, input_shift: 0, norm: Default::default(),
+    /// #     layers: Default::default(), output: OutputRange::default() };
+    /// h.layers.push(LayerSpec { n_out: 8, weight_shift: 0, out_shift: 0 }).unwrap();
+    /// assert_eq!(h.layer_inputs(0), Some(4));
+    /// assert_eq!(h.layer_inputs(1), None);
+    /// ```
+    pub fn layer_inputs(&self, l: usize) -> Option<usize> {
+        if l >= self.layers.len() {
+            return None;
+        }
+        match l.checked_sub(1) {
+            None => Some(usize::from(self.n_inputs)),
+            Some(prev) => self.layers.get(prev).map(|p| usize::from(p.n_out)),
+        }
+    }
+
+    /// Fractional bits of the activations layer `l` reads.
+    ///
+    /// ```
+    /// # use firmware::policy::{BlobHeader, LayerSpec, OutputRange};
+    /// # let mut h = BlobHeader { n_inputs: 4, input_shift: 11, norm: Default::default(),
+    /// #     layers: Default::default(), output: OutputRange::default() };
+    /// h.layers.push(LayerSpec { n_out: 8, weight_shift: 0, out_shift: 9 }).unwrap();
+    /// assert_eq!(h.layer_in_shift(0), Some(11));
+    /// assert_eq!(h.layer_in_shift(1), Some(9));
+    /// ```
+    pub fn layer_in_shift(&self, l: usize) -> Option<u8> {
+        match l.checked_sub(1) {
+            None => Some(self.input_shift),
+            Some(prev) => self.layers.get(prev).map(|p| p.out_shift),
+        }
+    }
+
+    /// Length in bytes of the parameter section these shapes imply
+    /// (`None` on arithmetic overflow).
+    ///
+    /// ```
+    /// # use firmware::policy::{BlobHeader, LayerSpec, OutputRange};
+    /// # let mut h = BlobHeader { n_inputs: 4, input_shift: 0, norm: Default::default(),
+    /// #     layers: Default::default(), output: OutputRange::default() };
+    /// h.layers.push(LayerSpec { n_out: 2, weight_shift: 0, out_shift: 12 }).unwrap();
+    /// assert_eq!(h.params_len(), Some(2 * 8 * 2 + 2 * 4));
+    /// ```
+    pub fn params_len(&self) -> Option<usize> {
+        let mut total = 0usize;
+        for l in 0..self.layers.len() {
+            let (w, b) = self.layer_lens(l)?;
+            total = total.checked_add(w)?.checked_add(b)?;
+        }
+        Some(total)
+    }
+
+    /// Byte lengths `(weights, biases)` of layer `l` in the parameter section.
+    fn layer_lens(&self, l: usize) -> Option<(usize, usize)> {
+        let n_in = self.layer_inputs(l)?;
+        let n_out = usize::from(self.layers.get(l)?.n_out);
+        let w = n_out.checked_mul(stride(n_in))?.checked_mul(2)?;
+        let b = n_out.checked_mul(4)?;
+        Some((w, b))
+    }
+}
+
+/// Why a blob was refused. Every check of [`Policy::load`] has its own variant.
+///
+/// ```
+/// use firmware::policy::{BlobError, Policy};
+/// assert_eq!(Policy::load(&[0u8; 3]).unwrap_err(), BlobError::TooShort { len: 3 });
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BlobError {
+    /// Shorter than magic, version and CRC together.
+    TooShort {
+        /// Length of the offered slice.
+        len: usize,
+    },
+    /// The first four bytes are not [`MAGIC`].
+    BadMagic,
+    /// The stored CRC-32 does not match the bytes.
+    CrcMismatch {
+        /// CRC stored in the last four bytes.
+        stored: u32,
+        /// CRC computed over the rest.
+        computed: u32,
+    },
+    /// A format version this firmware does not read.
+    UnsupportedVersion(u16),
+    /// The postcard header does not decode.
+    Header,
+    /// No layers at all.
+    NoLayers,
+    /// More hidden layers than [`MAX_HIDDEN`].
+    TooManyLayers {
+        /// Hidden layers in the blob.
+        hidden: usize,
+    },
+    /// Number of inputs is 0 or above [`MAX_INPUTS`].
+    BadInputCount(u16),
+    /// The number of [`InputNorm`] entries differs from `n_inputs`.
+    NormCount {
+        /// `n_inputs` in the header.
+        inputs: u16,
+        /// Normalisation entries.
+        norms: usize,
+    },
+    /// A normalisation offset or scale is NaN or infinite, or a scale is 0.
+    BadNorm {
+        /// Index of the input.
+        input: usize,
+    },
+    /// A layer width is 0 or above [`MAX_WIDTH`].
+    BadWidth {
+        /// Layer index.
+        layer: usize,
+        /// Its width.
+        width: u16,
+    },
+    /// The last layer must have exactly one output.
+    OutputWidth(u16),
+    /// A shift is above [`MAX_SHIFT`], or the input shift is.
+    BadShift {
+        /// Layer index (`None`: the input shift).
+        layer: Option<usize>,
+    },
+    /// `weight_shift + in_shift - out_shift` is negative or above
+    /// [`MAX_REQUANT_SHIFT`].
+    BadRequantShift {
+        /// Layer index.
+        layer: usize,
+    },
+    /// The last layer's `out_shift` is not [`Z_SHIFT`].
+    BadOutputShift(u8),
+    /// The output range is empty, inverted or beyond ±[`OUTPUT_LIMIT_MILLI`].
+    BadOutputRange,
+    /// A padding byte after the header is not zero.
+    NonZeroPadding,
+    /// The blob length differs from what the header implies.
+    LengthMismatch {
+        /// Length the header implies.
+        expected: usize,
+        /// Actual length.
+        actual: usize,
+    },
+    /// The parameter section is not at a 4-byte aligned address.
+    Misaligned,
+    /// A row-padding weight is not zero.
+    NonZeroWeightPadding {
+        /// Layer index.
+        layer: usize,
+        /// Row index.
+        row: usize,
+    },
+    /// `Σ|w| · ACT_MAX` of a row exceeds `i32::MAX`: the 32-bit accumulator
+    /// could wrap.
+    AccumulatorBound {
+        /// Layer index.
+        layer: usize,
+        /// Row index.
+        row: usize,
+    },
+}
+
+impl core::fmt::Display for BlobError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::TooShort { len } => write!(f, "policy blob too short ({len} bytes)"),
+            Self::BadMagic => write!(f, "policy blob: bad magic"),
+            Self::CrcMismatch { stored, computed } => write!(
+                f,
+                "policy blob: CRC mismatch (stored {stored:#010x}, computed {computed:#010x})"
+            ),
+            Self::UnsupportedVersion(v) => write!(f, "policy blob: unsupported version {v}"),
+            Self::Header => write!(f, "policy blob: header does not decode"),
+            Self::NoLayers => write!(f, "policy blob: no layers"),
+            Self::TooManyLayers { hidden } => write!(
+                f,
+                "policy blob: {hidden} hidden layers (at most {MAX_HIDDEN})"
+            ),
+            Self::BadInputCount(n) => {
+                write!(f, "policy blob: {n} inputs (1 to {MAX_INPUTS} allowed)")
+            }
+            Self::NormCount { inputs, norms } => write!(
+                f,
+                "policy blob: {norms} normalisation entries for {inputs} inputs"
+            ),
+            Self::BadNorm { input } => {
+                write!(f, "policy blob: bad normalisation of input {input}")
+            }
+            Self::BadWidth { layer, width } => write!(
+                f,
+                "policy blob: layer {layer} width {width} (1 to {MAX_WIDTH} allowed)"
+            ),
+            Self::OutputWidth(w) => {
+                write!(f, "policy blob: output layer width {w} (must be 1)")
+            }
+            Self::BadShift { layer: Some(l) } => {
+                write!(f, "policy blob: layer {l} shift out of range")
+            }
+            Self::BadShift { layer: None } => write!(f, "policy blob: input shift out of range"),
+            Self::BadRequantShift { layer } => {
+                write!(
+                    f,
+                    "policy blob: layer {layer} requantisation shift out of range"
+                )
+            }
+            Self::BadOutputShift(s) => {
+                write!(f, "policy blob: output layer shift {s} (must be {Z_SHIFT})")
+            }
+            Self::BadOutputRange => write!(f, "policy blob: bad output range"),
+            Self::NonZeroPadding => write!(f, "policy blob: non-zero header padding"),
+            Self::LengthMismatch { expected, actual } => {
+                write!(f, "policy blob: length {actual}, header implies {expected}")
+            }
+            Self::Misaligned => write!(f, "policy blob: parameter section not 4-byte aligned"),
+            Self::NonZeroWeightPadding { layer, row } => write!(
+                f,
+                "policy blob: non-zero padding weight in layer {layer} row {row}"
+            ),
+            Self::AccumulatorBound { layer, row } => write!(
+                f,
+                "policy blob: layer {layer} row {row} could overflow the 32-bit accumulator"
+            ),
+        }
+    }
+}
+
+/// One validated layer: its spec and its parameter slices in the blob.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LayerView<'a> {
+    /// Number of inputs.
+    pub n_in: usize,
+    /// Shape and shifts.
+    pub spec: LayerSpec,
+    /// Right shift from accumulator to output activation.
+    pub requant_shift: u8,
+    /// `n_out` rows of `stride(n_in)` i16 LE (4-byte aligned rows).
+    pub weights: &'a [u8],
+    /// `n_out` i32 LE biases.
+    pub biases: &'a [u8],
+}
+
+/// A validated policy that borrows its blob (weights stay in flash).
+///
+/// ```
+/// use firmware::policy::{reference::TestNet, Policy};
+/// let net = TestNet::generate(4, &[8, 8], 7);
+/// let mut buf = firmware::policy::AlignedBuf([0u8; 2048]);
+/// let n = net.build_blob(&mut buf.0).unwrap();
+/// let p = Policy::load(&buf.0[..n]).unwrap();
+/// assert_eq!(p.header().layers.len(), 3);
+/// ```
+#[derive(Debug, Clone)]
+pub struct Policy<'a> {
+    header: BlobHeader,
+    layers: Vec<LayerView<'a>, MAX_LAYERS>,
+    crc: u32,
+    blob: &'a [u8],
+}
+
+/// Reads a little-endian `u32` at `off` (`None` out of range).
+fn read_u32(bytes: &[u8], off: usize) -> Option<u32> {
+    let b = bytes.get(off..off.checked_add(4)?)?;
+    let arr: [u8; 4] = b.try_into().ok()?;
+    Some(u32::from_le_bytes(arr))
+}
+
+impl<'a> Policy<'a> {
+    /// Validates `blob` and borrows it. Checks, in order: length, magic, CRC,
+    /// version, header decoding, shapes and limits, shifts, normalisation,
+    /// output range, padding, exact length, alignment, weight padding and the
+    /// accumulator bound. Never panics.
+    ///
+    /// ```
+    /// use firmware::policy::{BlobError, Policy};
+    /// let mut bad = [0u8; 16];
+    /// bad[..4].copy_from_slice(b"NOPE");
+    /// assert_eq!(Policy::load(&bad).unwrap_err(), BlobError::BadMagic);
+    /// ```
+    pub fn load(blob: &'a [u8]) -> Result<Self, BlobError> {
+        let len = blob.len();
+        if len < PREAMBLE_LEN + CRC_LEN {
+            return Err(BlobError::TooShort { len });
+        }
+        if blob.get(..4) != Some(&MAGIC[..]) {
+            return Err(BlobError::BadMagic);
+        }
+        let body_len = len - CRC_LEN;
+        let body = blob.get(..body_len).ok_or(BlobError::TooShort { len })?;
+        let stored = read_u32(blob, body_len).ok_or(BlobError::TooShort { len })?;
+        let computed = BLOB_CRC.checksum(body);
+        if stored != computed {
+            return Err(BlobError::CrcMismatch { stored, computed });
+        }
+        let version = blob
+            .get(4..6)
+            .and_then(|b| <[u8; 2]>::try_from(b).ok())
+            .map(u16::from_le_bytes)
+            .ok_or(BlobError::TooShort { len })?;
+        if version != FORMAT_VERSION {
+            return Err(BlobError::UnsupportedVersion(version));
+        }
+        let after_preamble = body
+            .get(PREAMBLE_LEN..)
+            .ok_or(BlobError::TooShort { len })?;
+        let (header, rest) = postcard::take_from_bytes::<BlobHeader>(after_preamble)
+            .map_err(|_| BlobError::Header)?;
+        validate_header(&header)?;
+        let header_end = body_len - rest.len();
+        let params_start = header_end.next_multiple_of(PARAMS_ALIGN);
+        let params_len = header.params_len().ok_or(BlobError::LengthMismatch {
+            expected: usize::MAX,
+            actual: len,
+        })?;
+        let expected = params_start
+            .checked_add(params_len)
+            .and_then(|v| v.checked_add(CRC_LEN))
+            .ok_or(BlobError::LengthMismatch {
+                expected: usize::MAX,
+                actual: len,
+            })?;
+        if expected != len {
+            return Err(BlobError::LengthMismatch {
+                expected,
+                actual: len,
+            });
+        }
+        let pad = body
+            .get(header_end..params_start)
+            .ok_or(BlobError::NonZeroPadding)?;
+        if pad.iter().any(|&b| b != 0) {
+            return Err(BlobError::NonZeroPadding);
+        }
+        let params = body.get(params_start..).ok_or(BlobError::Misaligned)?;
+        if (params.as_ptr() as usize) % PARAMS_ALIGN != 0 {
+            return Err(BlobError::Misaligned);
+        }
+        let layers = split_layers(&header, params)?;
+        Ok(Self {
+            header,
+            layers,
+            crc: stored,
+            blob,
+        })
+    }
+
+    /// The CRC-32 stored in the blob: the `PolicyId` reported in `EcuStatus`.
+    ///
+    /// ```
+    /// # use firmware::policy::{reference::TestNet, Policy};
+    /// # let mut buf = firmware::policy::AlignedBuf([0u8; 2048]);
+    /// # let n = TestNet::generate(4, &[8], 1).build_blob(&mut buf.0).unwrap();
+    /// let p = Policy::load(&buf.0[..n]).unwrap();
+    /// let tail: [u8; 4] = buf.0[n - 4..n].try_into().unwrap();
+    /// assert_eq!(p.id(), u32::from_le_bytes(tail));
+    /// ```
+    pub fn id(&self) -> u32 {
+        self.crc
+    }
+
+    /// The decoded header (shapes, shifts, normalisation, output range).
+    ///
+    /// ```
+    /// # use firmware::policy::{reference::TestNet, Policy};
+    /// # let mut buf = firmware::policy::AlignedBuf([0u8; 2048]);
+    /// # let n = TestNet::generate(4, &[8], 1).build_blob(&mut buf.0).unwrap();
+    /// let p = Policy::load(&buf.0[..n]).unwrap();
+    /// assert_eq!(p.header().n_inputs, 4);
+    /// ```
+    pub fn header(&self) -> &BlobHeader {
+        &self.header
+    }
+
+    /// The whole blob this policy borrows.
+    ///
+    /// ```
+    /// # use firmware::policy::{reference::TestNet, Policy};
+    /// # let mut buf = firmware::policy::AlignedBuf([0u8; 2048]);
+    /// # let n = TestNet::generate(4, &[8], 1).build_blob(&mut buf.0).unwrap();
+    /// let p = Policy::load(&buf.0[..n]).unwrap();
+    /// assert_eq!(p.blob().len(), n);
+    /// ```
+    pub fn blob(&self) -> &'a [u8] {
+        self.blob
+    }
+
+    /// Total multiply-accumulates per inference (unpadded).
+    ///
+    /// ```
+    /// # use firmware::policy::{reference::TestNet, Policy};
+    /// # let mut buf = firmware::policy::AlignedBuf([0u8; 4096]);
+    /// # let n = TestNet::generate(4, &[8, 8], 1).build_blob(&mut buf.0).unwrap();
+    /// let p = Policy::load(&buf.0[..n]).unwrap();
+    /// assert_eq!(p.macs(), 4 * 8 + 8 * 8 + 8);
+    /// ```
+    pub fn macs(&self) -> usize {
+        self.layers
+            .iter()
+            .map(|l| l.n_in.saturating_mul(usize::from(l.spec.n_out)))
+            .fold(0usize, usize::saturating_add)
+    }
+
+    /// The validated layers.
+    pub(crate) fn layers(&self) -> &[LayerView<'a>] {
+        &self.layers
+    }
+}
+
+/// Shape, shift, normalisation and output-range checks on a decoded header.
+pub(crate) fn validate_header(h: &BlobHeader) -> Result<(), BlobError> {
+    if h.n_inputs == 0 || usize::from(h.n_inputs) > MAX_INPUTS {
+        return Err(BlobError::BadInputCount(h.n_inputs));
+    }
+    if h.norm.len() != usize::from(h.n_inputs) {
+        return Err(BlobError::NormCount {
+            inputs: h.n_inputs,
+            norms: h.norm.len(),
+        });
+    }
+    for (input, n) in h.norm.iter().enumerate() {
+        if !n.offset.is_finite() || !n.scale.is_finite() || n.scale == 0.0 {
+            return Err(BlobError::BadNorm { input });
+        }
+    }
+    if h.input_shift > MAX_SHIFT {
+        return Err(BlobError::BadShift { layer: None });
+    }
+    let last = match h.layers.len().checked_sub(1) {
+        None => return Err(BlobError::NoLayers),
+        Some(last) => last,
+    };
+    if last > MAX_HIDDEN {
+        return Err(BlobError::TooManyLayers { hidden: last });
+    }
+    for (layer, spec) in h.layers.iter().enumerate() {
+        if spec.n_out == 0 || usize::from(spec.n_out) > MAX_WIDTH {
+            return Err(BlobError::BadWidth {
+                layer,
+                width: spec.n_out,
+            });
+        }
+        if spec.weight_shift > MAX_SHIFT || spec.out_shift > MAX_SHIFT {
+            return Err(BlobError::BadShift { layer: Some(layer) });
+        }
+        let s_in = h.layer_in_shift(layer).unwrap_or(0);
+        let r = spec
+            .weight_shift
+            .saturating_add(s_in)
+            .checked_sub(spec.out_shift);
+        if !matches!(r, Some(r) if r <= MAX_REQUANT_SHIFT) {
+            return Err(BlobError::BadRequantShift { layer });
+        }
+    }
+    if let Some(out) = h.layers.get(last) {
+        if out.n_out != 1 {
+            return Err(BlobError::OutputWidth(out.n_out));
+        }
+        if out.out_shift != Z_SHIFT {
+            return Err(BlobError::BadOutputShift(out.out_shift));
+        }
+    }
+    let r = h.output;
+    if r.min_milli >= r.max_milli
+        || r.min_milli < -OUTPUT_LIMIT_MILLI
+        || r.max_milli > OUTPUT_LIMIT_MILLI
+    {
+        return Err(BlobError::BadOutputRange);
+    }
+    Ok(())
+}
+
+/// Splits the parameter section into per-layer slices and checks the weight
+/// padding and the accumulator bound of every row.
+fn split_layers<'a>(
+    h: &BlobHeader,
+    mut params: &'a [u8],
+) -> Result<Vec<LayerView<'a>, MAX_LAYERS>, BlobError> {
+    let mut out = Vec::new();
+    let short = BlobError::LengthMismatch {
+        expected: usize::MAX,
+        actual: params.len(),
+    };
+    for (layer, spec) in h.layers.iter().enumerate() {
+        let n_in = h.layer_inputs(layer).ok_or(short)?;
+        let (wl, bl) = h.layer_lens(layer).ok_or(short)?;
+        let (weights, rest) = params.split_at_checked(wl).ok_or(short)?;
+        let (biases, rest) = rest.split_at_checked(bl).ok_or(short)?;
+        params = rest;
+        let row_bytes = stride(n_in).saturating_mul(2);
+        for (row, r) in weights.chunks_exact(row_bytes.max(2)).enumerate() {
+            check_row(r, n_in).map_err(|pad| {
+                if pad {
+                    BlobError::NonZeroWeightPadding { layer, row }
+                } else {
+                    BlobError::AccumulatorBound { layer, row }
+                }
+            })?;
+        }
+        let s_in = h.layer_in_shift(layer).unwrap_or(0);
+        let requant_shift = spec
+            .weight_shift
+            .saturating_add(s_in)
+            .saturating_sub(spec.out_shift);
+        out.push(LayerView {
+            n_in,
+            spec: *spec,
+            requant_shift,
+            weights,
+            biases,
+        })
+        .map_err(|_| BlobError::TooManyLayers {
+            hidden: h.hidden_layers(),
+        })?;
+    }
+    Ok(out)
+}
+
+/// Checks one weight row: padding zero (`Err(true)`) and
+/// `Σ|w|·ACT_MAX ≤ i32::MAX` (`Err(false)`).
+fn check_row(row: &[u8], n_in: usize) -> Result<(), bool> {
+    let mut abs_sum: i64 = 0;
+    for (i, pair) in row.chunks_exact(2).enumerate() {
+        let w = i16::from_le_bytes([
+            pair.first().copied().unwrap_or(0),
+            pair.get(1).copied().unwrap_or(0),
+        ]);
+        if i >= n_in {
+            if w != 0 {
+                return Err(true);
+            }
+        } else {
+            abs_sum = abs_sum.saturating_add(i64::from(w.unsigned_abs()));
+        }
+    }
+    if abs_sum.saturating_mul(i64::from(ACT_MAX)) > i64::from(i32::MAX) {
+        return Err(false);
+    }
+    Ok(())
+}
+
+/// Reads the `j`-th little-endian `i32` of `bytes` (0 when out of range,
+/// which a validated [`LayerView`] never is).
+pub(crate) fn read_i32_at(bytes: &[u8], j: usize) -> i32 {
+    j.checked_mul(4)
+        .and_then(|off| read_u32(bytes, off))
+        .map_or(0, |u| u as i32)
+}

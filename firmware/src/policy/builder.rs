@@ -1,0 +1,427 @@
+//! [`BlobBuilder`]: float weights plus chosen shifts to a `.hwp` blob, without
+//! allocation (it writes into the caller's buffer). Used by the tests and by
+//! `policy_export`.
+
+use super::blob::{
+    stride, validate_header, BlobError, BlobHeader, InputNorm, LayerSpec, OutputRange, ACT_MAX,
+    BLOB_CRC, FORMAT_VERSION, MAGIC, MAX_INPUTS, MAX_SHIFT, PARAMS_ALIGN, PREAMBLE_LEN,
+    WIRE_MAX_LAYERS, Z_SHIFT,
+};
+use heapless::Vec;
+use serde::{Deserialize, Serialize};
+
+/// Default fractional bits of the quantised network input (Q3.12: normalised
+/// inputs in `[-8, 8)`).
+pub const DEFAULT_INPUT_SHIFT: u8 = 12;
+/// Default fractional bits of weights (Q4.11: `|w| < 16`, `Σ|w| ≤ 32` per row).
+pub const DEFAULT_WEIGHT_SHIFT: u8 = 11;
+/// Default fractional bits of hidden activations (Q5.10: `[0, 32)`).
+pub const DEFAULT_HIDDEN_SHIFT: u8 = 10;
+
+/// Everything about a blob except its parameters: normalisation, shapes,
+/// shifts and the output range.
+///
+/// ```
+/// use firmware::policy::BlobSpec;
+/// let s = BlobSpec::spec_default(&[64, 64]).unwrap();
+/// assert_eq!(s.layers.len(), 3);
+/// assert_eq!(s.norm[0].scale, 1.0 / 25.0);
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BlobSpec {
+    /// Fractional bits of the quantised input.
+    pub input_shift: u8,
+    /// One normalisation per input (its length is the number of inputs).
+    pub norm: Vec<InputNorm, MAX_INPUTS>,
+    /// The layers, input side first; the last has one output and
+    /// `out_shift` = [`Z_SHIFT`].
+    pub layers: Vec<LayerSpec, WIRE_MAX_LAYERS>,
+    /// The range the tanh head maps onto.
+    pub output: OutputRange,
+}
+
+/// The spec §2b observation scaling `(v/25, Δv/10, S/100, T/2)` as
+/// [`InputNorm`]s (offsets 0).
+///
+/// ```
+/// let n = firmware::policy::builder::spec_norm();
+/// assert_eq!(n[3].apply(2.0), 1.0);
+/// ```
+pub fn spec_norm() -> [InputNorm; 4] {
+    [25.0f32, 10.0, 100.0, 2.0].map(|d| InputNorm {
+        offset: 0.0,
+        scale: 1.0 / d,
+    })
+}
+
+impl BlobSpec {
+    /// The car-following actor: 4 inputs with the spec §2b scaling, the given
+    /// hidden widths, one output, the default shifts and the spec output range
+    /// `[-4, 2]` m/s².
+    ///
+    /// ```
+    /// use firmware::policy::{BlobSpec, BuildError};
+    /// assert!(BlobSpec::spec_default(&[256, 256]).is_ok());
+    /// assert_eq!(BlobSpec::spec_default(&[0]).unwrap_err(),
+    ///            BuildError::Spec(firmware::policy::BlobError::BadWidth { layer: 0, width: 0 }));
+    /// ```
+    pub fn spec_default(hidden: &[u16]) -> Result<Self, BuildError> {
+        Self::new(&spec_norm(), hidden, OutputRange::default())
+    }
+
+    /// Inputs with the given normalisation, the given hidden widths, one
+    /// output, the default shifts. Checked like a blob header.
+    ///
+    /// ```
+    /// use firmware::policy::{BlobSpec, InputNorm, OutputRange};
+    /// let n = [InputNorm { offset: 0.0, scale: 1.0 }; 2];
+    /// let s = BlobSpec::new(&n, &[16], OutputRange::default()).unwrap();
+    /// assert_eq!(s.norm.len(), 2);
+    /// ```
+    pub fn new(
+        norm: &[InputNorm],
+        hidden: &[u16],
+        output: OutputRange,
+    ) -> Result<Self, BuildError> {
+        let norm = Vec::from_slice(norm).map_err(|_| {
+            BuildError::Spec(BlobError::BadInputCount(
+                u16::try_from(norm.len()).unwrap_or(u16::MAX),
+            ))
+        })?;
+        let mut layers = Vec::new();
+        for &n_out in hidden {
+            layers
+                .push(LayerSpec {
+                    n_out,
+                    weight_shift: DEFAULT_WEIGHT_SHIFT,
+                    out_shift: DEFAULT_HIDDEN_SHIFT,
+                })
+                .map_err(|_| {
+                    BuildError::Spec(BlobError::TooManyLayers {
+                        hidden: hidden.len(),
+                    })
+                })?;
+        }
+        layers
+            .push(LayerSpec {
+                n_out: 1,
+                weight_shift: DEFAULT_WEIGHT_SHIFT,
+                out_shift: Z_SHIFT,
+            })
+            .map_err(|_| {
+                BuildError::Spec(BlobError::TooManyLayers {
+                    hidden: hidden.len(),
+                })
+            })?;
+        let spec = Self {
+            input_shift: DEFAULT_INPUT_SHIFT,
+            norm,
+            layers,
+            output,
+        };
+        validate_header(&spec.header()).map_err(BuildError::Spec)?;
+        Ok(spec)
+    }
+
+    /// The blob header this spec gives.
+    ///
+    /// ```
+    /// let s = firmware::policy::BlobSpec::spec_default(&[8]).unwrap();
+    /// assert_eq!(s.header().n_inputs, 4);
+    /// ```
+    pub fn header(&self) -> BlobHeader {
+        BlobHeader {
+            n_inputs: u16::try_from(self.norm.len()).unwrap_or(u16::MAX),
+            input_shift: self.input_shift,
+            norm: self.norm.clone(),
+            layers: self.layers.clone(),
+            output: self.output,
+        }
+    }
+
+    /// Number of inputs of layer `l`.
+    ///
+    /// ```
+    /// let s = firmware::policy::BlobSpec::spec_default(&[8]).unwrap();
+    /// assert_eq!((s.layer_inputs(0), s.layer_inputs(1)), (Some(4), Some(8)));
+    /// ```
+    pub fn layer_inputs(&self, l: usize) -> Option<usize> {
+        self.header().layer_inputs(l)
+    }
+}
+
+/// The float parameters of one layer.
+///
+/// ```
+/// let w = [0.5f32; 8];
+/// let b = [0.0f32; 2];
+/// let p = firmware::policy::LayerParams { weights: &w, biases: &b };
+/// assert_eq!(p.weights.len(), 8);
+/// ```
+#[derive(Debug, Clone, Copy)]
+pub struct LayerParams<'a> {
+    /// `n_out × n_in` weights, row-major (`weights[j * n_in + i]` multiplies
+    /// input `i` for output `j`; PyTorch's `Linear.weight` layout).
+    pub weights: &'a [f32],
+    /// `n_out` biases.
+    pub biases: &'a [f32],
+}
+
+/// Why a blob could not be built.
+///
+/// ```
+/// use firmware::policy::{BlobBuilder, BlobSpec, BuildError, LayerParams};
+/// let spec = BlobSpec::spec_default(&[2]).unwrap();
+/// let mut out = [0u8; 256];
+/// assert_eq!(BlobBuilder::new(&spec).build(&[], &mut out), Err(BuildError::LayerCount { expected: 2, got: 0 }));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BuildError {
+    /// The spec would give a blob the loader refuses.
+    Spec(BlobError),
+    /// Number of [`LayerParams`] differs from the spec's layers.
+    LayerCount {
+        /// Layers in the spec.
+        expected: usize,
+        /// Parameter sets given.
+        got: usize,
+    },
+    /// Weight or bias count of a layer differs from its shape.
+    ParamCount {
+        /// Layer index.
+        layer: usize,
+    },
+    /// A weight or bias is NaN or infinite.
+    NonFinite {
+        /// Layer index.
+        layer: usize,
+    },
+    /// A weight does not fit i16 at the layer's `weight_shift`.
+    WeightRange {
+        /// Layer index.
+        layer: usize,
+    },
+    /// A bias does not fit i32 in accumulator units.
+    BiasRange {
+        /// Layer index.
+        layer: usize,
+    },
+    /// A row breaks the accumulator bound `Σ|w|·ACT_MAX ≤ i32::MAX`
+    /// (lower the layer's `weight_shift`).
+    AccumulatorBound {
+        /// Layer index.
+        layer: usize,
+        /// Row index.
+        row: usize,
+    },
+    /// The output buffer is too small.
+    BufferTooSmall,
+}
+
+impl core::fmt::Display for BuildError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Spec(e) => write!(f, "blob spec: {e}"),
+            Self::LayerCount { expected, got } => {
+                write!(f, "{got} layer parameter sets for {expected} layers")
+            }
+            Self::ParamCount { layer } => write!(f, "layer {layer}: wrong weight or bias count"),
+            Self::NonFinite { layer } => write!(f, "layer {layer}: non-finite weight or bias"),
+            Self::WeightRange { layer } => {
+                write!(f, "layer {layer}: weight out of i16 range at its shift")
+            }
+            Self::BiasRange { layer } => write!(f, "layer {layer}: bias out of i32 range"),
+            Self::AccumulatorBound { layer, row } => write!(
+                f,
+                "layer {layer} row {row}: Σ|w| too large for the 32-bit accumulator at this shift"
+            ),
+            Self::BufferTooSmall => write!(f, "output buffer too small for the blob"),
+        }
+    }
+}
+
+/// `round(x · 2^shift)` half away from zero, in `f64` (`None` if not finite
+/// or outside `[-limit, limit]`).
+fn quantise(x: f32, shift: u8, limit: i64) -> Option<i64> {
+    let s = f64::from(x) * f64::from(1u32 << shift.min(31));
+    if !s.is_finite() {
+        return None;
+    }
+    let r = if s >= 0.0 { s + 0.5 } else { s - 0.5 };
+    if r.abs() > limit as f64 + 0.5 {
+        return None;
+    }
+    let q = r as i64;
+    (q.abs() <= limit).then_some(q)
+}
+
+/// The largest `weight_shift ≤ MAX_SHIFT` at which `weights` (rows of `n_in`)
+/// quantise into i16 and meet the accumulator bound; `None` if none does or a
+/// weight is not finite.
+///
+/// ```
+/// use firmware::policy::builder::fit_weight_shift;
+/// assert_eq!(fit_weight_shift(&[0.5, -0.25], 2), Some(15)); // (16384 + 8192) · 32767 ≤ i32::MAX
+/// assert_eq!(fit_weight_shift(&[1000.0], 1), Some(5));
+/// assert_eq!(fit_weight_shift(&[1.0e6], 1), None);
+/// ```
+pub fn fit_weight_shift(weights: &[f32], n_in: usize) -> Option<u8> {
+    (0..=MAX_SHIFT).rev().find(|&s| {
+        weights.chunks(n_in.max(1)).all(|row| {
+            let mut sum = 0i64;
+            for &w in row {
+                match quantise(w, s, i64::from(ACT_MAX)) {
+                    Some(q) => sum = sum.saturating_add(q.abs()),
+                    None => return false,
+                }
+            }
+            sum.saturating_mul(i64::from(ACT_MAX)) <= i64::from(i32::MAX)
+        })
+    })
+}
+
+/// Writes a `.hwp` blob (layout in [`super::blob`]) into a caller's buffer.
+///
+/// ```
+/// use firmware::policy::{AlignedBuf, BlobBuilder, BlobSpec, LayerParams, Policy};
+/// let spec = BlobSpec::spec_default(&[2]).unwrap();
+/// let (w1, b1) = ([0.1f32; 8], [0.0f32; 2]);
+/// let (w2, b2) = ([1.0f32; 2], [0.0f32; 1]);
+/// let layers = [LayerParams { weights: &w1, biases: &b1 }, LayerParams { weights: &w2, biases: &b2 }];
+/// let mut buf = AlignedBuf([0u8; 256]);
+/// let n = BlobBuilder::new(&spec).build(&layers, &mut buf.0).unwrap();
+/// assert!(Policy::load(&buf.0[..n]).is_ok());
+/// ```
+#[derive(Debug, Clone, Copy)]
+pub struct BlobBuilder<'s> {
+    spec: &'s BlobSpec,
+}
+
+/// A cursor over the output buffer.
+struct Writer<'o> {
+    out: &'o mut [u8],
+    pos: usize,
+}
+
+impl Writer<'_> {
+    fn put(&mut self, bytes: &[u8]) -> Result<(), BuildError> {
+        let end = self
+            .pos
+            .checked_add(bytes.len())
+            .ok_or(BuildError::BufferTooSmall)?;
+        self.out
+            .get_mut(self.pos..end)
+            .ok_or(BuildError::BufferTooSmall)?
+            .copy_from_slice(bytes);
+        self.pos = end;
+        Ok(())
+    }
+}
+
+impl<'s> BlobBuilder<'s> {
+    /// A builder for `spec`.
+    ///
+    /// ```
+    /// let s = firmware::policy::BlobSpec::spec_default(&[8]).unwrap();
+    /// let _b = firmware::policy::BlobBuilder::new(&s);
+    /// ```
+    pub fn new(spec: &'s BlobSpec) -> Self {
+        Self { spec }
+    }
+
+    /// Size in bytes of the blob [`BlobBuilder::build`] writes.
+    ///
+    /// ```
+    /// let s = firmware::policy::BlobSpec::spec_default(&[64, 64]).unwrap();
+    /// let n = firmware::policy::BlobBuilder::new(&s).blob_len().unwrap();
+    /// assert!(n > 2 * (64 * 8 + 64 * 64 + 64));
+    /// ```
+    pub fn blob_len(&self) -> Result<usize, BuildError> {
+        let header = self.spec.header();
+        validate_header(&header).map_err(BuildError::Spec)?;
+        let h = postcard::experimental::serialized_size(&header)
+            .map_err(|_| BuildError::BufferTooSmall)?;
+        let p = PREAMBLE_LEN
+            .checked_add(h)
+            .map(|v| v.next_multiple_of(PARAMS_ALIGN))
+            .ok_or(BuildError::BufferTooSmall)?;
+        header
+            .params_len()
+            .and_then(|l| p.checked_add(l))
+            .and_then(|v| v.checked_add(4))
+            .ok_or(BuildError::BufferTooSmall)
+    }
+
+    /// Quantises `layers` (one per spec layer) and writes the blob into
+    /// `out`, returning its length. The blob loads only from a 4-byte aligned
+    /// address (see [`super::blob`], "Alignment").
+    ///
+    /// ```
+    /// # use firmware::policy::{BlobBuilder, BlobSpec, BuildError, LayerParams};
+    /// let spec = BlobSpec::spec_default(&[2]).unwrap();
+    /// let (w1, b1) = ([0.1f32; 8], [0.0f32; 2]);
+    /// let (w2, b2) = ([1.0f32; 2], [0.0f32; 1]);
+    /// let layers = [LayerParams { weights: &w1, biases: &b1 }, LayerParams { weights: &w2, biases: &b2 }];
+    /// let mut small = [0u8; 16];
+    /// assert_eq!(BlobBuilder::new(&spec).build(&layers, &mut small), Err(BuildError::BufferTooSmall));
+    /// ```
+    pub fn build(&self, layers: &[LayerParams<'_>], out: &mut [u8]) -> Result<usize, BuildError> {
+        let header = self.spec.header();
+        validate_header(&header).map_err(BuildError::Spec)?;
+        if layers.len() != header.layers.len() {
+            return Err(BuildError::LayerCount {
+                expected: header.layers.len(),
+                got: layers.len(),
+            });
+        }
+        let mut w = Writer { out, pos: 0 };
+        w.put(&MAGIC)?;
+        w.put(&FORMAT_VERSION.to_le_bytes())?;
+        let used = postcard::to_slice(&header, w.out.get_mut(w.pos..).unwrap_or(&mut []))
+            .map_err(|_| BuildError::BufferTooSmall)?
+            .len();
+        w.pos = w.pos.saturating_add(used);
+        while w.pos % PARAMS_ALIGN != 0 {
+            w.put(&[0])?;
+        }
+        for (l, (spec, params)) in header.layers.iter().zip(layers).enumerate() {
+            let n_in = header.layer_inputs(l).unwrap_or(0);
+            let n_out = usize::from(spec.n_out);
+            if params.weights.len() != n_in.saturating_mul(n_out) || params.biases.len() != n_out {
+                return Err(BuildError::ParamCount { layer: l });
+            }
+            for (row, ws) in params.weights.chunks(n_in.max(1)).enumerate() {
+                let mut abs_sum = 0i64;
+                for &x in ws {
+                    if !x.is_finite() {
+                        return Err(BuildError::NonFinite { layer: l });
+                    }
+                    let q = quantise(x, spec.weight_shift, i64::from(ACT_MAX))
+                        .ok_or(BuildError::WeightRange { layer: l })?;
+                    abs_sum = abs_sum.saturating_add(q.abs());
+                    w.put(&(q as i16).to_le_bytes())?;
+                }
+                if abs_sum.saturating_mul(i64::from(ACT_MAX)) > i64::from(i32::MAX) {
+                    return Err(BuildError::AccumulatorBound { layer: l, row });
+                }
+                for _ in n_in..stride(n_in) {
+                    w.put(&[0, 0])?;
+                }
+            }
+            let bias_shift = spec
+                .weight_shift
+                .saturating_add(header.layer_in_shift(l).unwrap_or(0));
+            for &b in params.biases {
+                if !b.is_finite() {
+                    return Err(BuildError::NonFinite { layer: l });
+                }
+                let q = quantise(b, bias_shift, i64::from(i32::MAX))
+                    .ok_or(BuildError::BiasRange { layer: l })?;
+                w.put(&(q as i32).to_le_bytes())?;
+            }
+        }
+        let crc = BLOB_CRC.checksum(w.out.get(..w.pos).unwrap_or(&[]));
+        w.put(&crc.to_le_bytes())?;
+        Ok(w.pos)
+    }
+}

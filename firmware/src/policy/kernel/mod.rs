@@ -1,0 +1,112 @@
+//! Dot-product kernels of the forward pass and their selection.
+//!
+//! Every kernel computes the same function,
+//!
+//! ```text
+//! dot(w, x) = ( Σ_{i < n} w[i] · x[i] ) mod 2^32, as i32,   n = min(w.len() / 2, x.len())
+//! ```
+//!
+//! where `w` holds `i16` weights little-endian (the blob's bytes, read in
+//! place) and `x` the `i16` activations. The accumulation is defined as
+//! *wrapping* at 32 bits because that is what SMLAD does (it keeps bits
+//! `31:0` and only sets the sticky Q flag); wrapping addition is associative,
+//! so the kernels agree bit for bit whatever order or pairing they use. For an
+//! accepted blob the accumulation never wraps (see [`crate::policy::blob`],
+//! "No overflow for any accepted blob").
+//!
+//! - [`portable::dot`]: plain Rust, every platform.
+//! - `dsp::dot`: SMLAD through `core::arch::asm!`, only when compiled with
+//!   `target_arch = "arm"` and `target_feature = "dsp"` (thumbv7em).
+//! - [`model::dot`]: a host-side model of `dsp::dot` that mimics SMLAD's
+//!   pairing and 32-bit truncation; property-tested against the portable one.
+//!
+//! Calling them directly (as the on-target equivalence test does):
+//!
+//! ```
+//! use firmware::policy::kernel::{self, Kernel};
+//! let w: [u8; 6] = [1, 0, 0xff, 0xff, 3, 0]; // 1, -1, 3
+//! let x: [i16; 3] = [10, 20, 30];
+//! assert_eq!(kernel::portable::dot(&w, &x), 10 - 20 + 90);
+//! assert_eq!(kernel::model::dot(&w, &x), 80);
+//! // On thumbv7em: kernel::dsp::dot(&w, &x) == 80 as well.
+//! assert_eq!(Kernel::Dsp.dot(&w, &x), 80);
+//! assert_eq!(Kernel::Portable.dot(&w, &x), 80);
+//! ```
+//!
+//! The DSP kernel is fastest when both slices start at 4-byte aligned
+//! addresses (the blob's weight rows and the forward pass's scratch buffers
+//! do); it stays correct, only slower, otherwise.
+
+#[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+pub mod dsp;
+pub mod model;
+pub mod portable;
+
+/// Which dot-product kernel the forward pass uses.
+///
+/// ```
+/// use firmware::policy::Kernel;
+/// let k = Kernel::best();
+/// assert_eq!(k.dot(&[2, 0], &[21]), 42);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Kernel {
+    /// [`portable::dot`].
+    #[default]
+    Portable,
+    /// `dsp::dot` on thumbv7em with the DSP extension; elsewhere its
+    /// semantic model [`model::dot`], which gives the same bits.
+    Dsp,
+}
+
+impl Kernel {
+    /// The fastest kernel for the compilation target: [`Kernel::Dsp`] on a
+    /// target with the DSP extension, [`Kernel::Portable`] elsewhere.
+    ///
+    /// ```
+    /// # use firmware::policy::Kernel;
+    /// if cfg!(all(target_arch = "arm", target_feature = "dsp")) {
+    ///     assert_eq!(Kernel::best(), Kernel::Dsp);
+    /// } else {
+    ///     assert_eq!(Kernel::best(), Kernel::Portable);
+    /// }
+    /// ```
+    pub const fn best() -> Self {
+        if cfg!(all(target_arch = "arm", target_feature = "dsp")) {
+            Self::Dsp
+        } else {
+            Self::Portable
+        }
+    }
+
+    /// `true` when [`Kernel::Dsp`] runs real SMLAD instructions (not the model).
+    ///
+    /// ```
+    /// # use firmware::policy::Kernel;
+    /// assert_eq!(Kernel::dsp_native(), cfg!(target_feature = "dsp"));
+    /// ```
+    pub const fn dsp_native() -> bool {
+        cfg!(all(target_arch = "arm", target_feature = "dsp"))
+    }
+
+    /// The wrapping dot product of `w` (i16 LE bytes) and `x` with this kernel.
+    ///
+    /// ```
+    /// # use firmware::policy::Kernel;
+    /// let w = [0x00, 0x80, 0x00, 0x80]; // i16::MIN twice
+    /// let x = [i16::MIN, i16::MIN];
+    /// // 2 · 2^30 = 2^31 wraps to i32::MIN in every kernel.
+    /// assert_eq!(Kernel::Portable.dot(&w, &x), i32::MIN);
+    /// assert_eq!(Kernel::Dsp.dot(&w, &x), i32::MIN);
+    /// ```
+    #[inline]
+    pub fn dot(self, w: &[u8], x: &[i16]) -> i32 {
+        match self {
+            Self::Portable => portable::dot(w, x),
+            #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+            Self::Dsp => dsp::dot(w, x),
+            #[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
+            Self::Dsp => model::dot(w, x),
+        }
+    }
+}

@@ -1,0 +1,332 @@
+//! The fixed-point forward pass and the fixed-point tanh head.
+//!
+//! Pipeline (spec §2b actor, integer from the quantised input on):
+//! 1. normalise each physical input, `x_n = (x - offset) · scale` (f32,
+//!    IEEE, so the same bits everywhere), and quantise it,
+//!    `x_q = round(x_n · 2^input_shift)` saturated to `±ACT_MAX`;
+//! 2. per layer and output `j`: `acc = dot(w_j, a)` (i32, cannot wrap for an
+//!    accepted blob), `+ bias_j` in i64, rounding right shift by
+//!    `weight_shift + in_shift - out_shift` (round half up), saturate to
+//!    `±ACT_MAX`; ReLU on hidden layers;
+//! 3. the last layer gives `z` in Q3.12; [`tanh_q15`] gives `tanh(z)` in Q15
+//!    from a 513-point table with linear interpolation;
+//! 4. `a = centre + half_range · tanh(z)` in milli-m/s², rounded half up and
+//!    clamped to `[a_min, a_max]` ([`head_milli`]).
+
+use super::blob::{read_i32_at, stride, Policy, ACT_MAX, MAX_WIDTH};
+use super::kernel::Kernel;
+
+/// Why a forward pass was refused.
+///
+/// ```
+/// # use firmware::policy::{reference::TestNet, ForwardError, Policy};
+/// # let mut buf = firmware::policy::AlignedBuf([0u8; 2048]);
+/// # let n = TestNet::generate(4, &[8], 1).build_blob(&mut buf.0).unwrap();
+/// let p = Policy::load(&buf.0[..n]).unwrap();
+/// assert_eq!(p.forward(&[1.0, 2.0]), Err(ForwardError::InputCount { expected: 4, got: 2 }));
+/// assert_eq!(p.forward(&[f32::NAN, 0.0, 0.0, 0.0]), Err(ForwardError::NonFinite { input: 0 }));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ForwardError {
+    /// The number of inputs differs from the blob's `n_inputs`.
+    InputCount {
+        /// Inputs the blob expects.
+        expected: usize,
+        /// Inputs given.
+        got: usize,
+    },
+    /// An input is NaN or infinite.
+    NonFinite {
+        /// Index of the input.
+        input: usize,
+    },
+}
+
+impl core::fmt::Display for ForwardError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::InputCount { expected, got } => {
+                write!(f, "policy input: {got} values, expected {expected}")
+            }
+            Self::NonFinite { input } => write!(f, "policy input {input} is not finite"),
+        }
+    }
+}
+
+/// The result of one inference.
+///
+/// ```
+/// let o = firmware::policy::PolicyOutput { accel_milli: -1250, z_q12: 0, tanh_q15: 0 };
+/// assert_eq!(o.accel_mps2(), -1.25);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PolicyOutput {
+    /// The commanded acceleration in milli-m/s² (the `AccelCmd` resolution),
+    /// within the blob's output range.
+    pub accel_milli: i32,
+    /// The tanh argument `z` (Q3.12).
+    pub z_q12: i16,
+    /// `tanh(z)` (Q15).
+    pub tanh_q15: i16,
+}
+
+impl PolicyOutput {
+    /// The command in m/s² (`accel_milli / 1000`).
+    ///
+    /// ```
+    /// let o = firmware::policy::PolicyOutput { accel_milli: 2000, z_q12: 0, tanh_q15: 0 };
+    /// assert_eq!(o.accel_mps2(), 2.0);
+    /// ```
+    pub fn accel_mps2(&self) -> f32 {
+        self.accel_milli as f32 / 1000.0
+    }
+}
+
+/// Segments of the tanh table over `z ∈ [0, 8]`.
+pub const TANH_SEGMENTS: usize = 512;
+/// Q12 units per table segment (`8 · 4096 / 512`).
+const TANH_STEP_Q12: i32 = 64;
+/// log2 of [`TANH_STEP_Q12`].
+const TANH_STEP_BITS: u32 = 6;
+
+/// `exp(x)` for `x ≤ 0` in `f64`, usable in `const` context (range reduction
+/// by 2^-6, Taylor series, squaring): only used to build [`TANH_TABLE`] at
+/// compile time.
+const fn const_exp_neg(x: f64) -> f64 {
+    let r = x / 64.0;
+    let mut term = 1.0;
+    let mut sum = 1.0;
+    let mut k = 1;
+    while k < 24 {
+        term = term * r / (k as f64);
+        sum += term;
+        k += 1;
+    }
+    let mut i = 0;
+    while i < 6 {
+        sum *= sum;
+        i += 1;
+    }
+    sum
+}
+
+/// `tanh(z)` in Q15 at the table's knots `z = 8 k / 512`, computed at
+/// compile time as `(1 - e^{-2z}) / (1 + e^{-2z})` and rounded to nearest.
+pub const TANH_TABLE: [i16; TANH_SEGMENTS + 1] = {
+    let mut t = [0i16; TANH_SEGMENTS + 1];
+    let mut k = 0;
+    while k <= TANH_SEGMENTS {
+        let z = 8.0 * (k as f64) / (TANH_SEGMENTS as f64);
+        let e = const_exp_neg(-2.0 * z);
+        let v = (1.0 - e) / (1.0 + e) * 32768.0 + 0.5;
+        let q = v as i32;
+        t[k] = if q > i16::MAX as i32 {
+            i16::MAX
+        } else {
+            q as i16
+        };
+        k += 1;
+    }
+    t
+};
+
+/// Fixed-point `tanh`: `z` in Q3.12 to `tanh(z)` in Q15, odd-symmetric, by
+/// linear interpolation in [`TANH_TABLE`] (max error against f64 tanh is
+/// measured in the tests: below 4e-5).
+///
+/// ```
+/// use firmware::policy::mlp::tanh_q15;
+/// assert_eq!(tanh_q15(0), 0);
+/// let t = tanh_q15(4096) as f64 / 32768.0; // tanh(1)
+/// assert!((t - 0.761_594_155_955_764_9).abs() < 1e-4);
+/// assert_eq!(tanh_q15(-4096), -tanh_q15(4096));
+/// ```
+pub fn tanh_q15(z_q12: i16) -> i16 {
+    let mag = i32::from(z_q12.unsigned_abs()).min(i32::from(i16::MAX));
+    let idx = (mag >> TANH_STEP_BITS) as usize;
+    let frac = mag & (TANH_STEP_Q12 - 1);
+    let lo = i32::from(TANH_TABLE.get(idx).copied().unwrap_or(i16::MAX));
+    let hi = i32::from(
+        TANH_TABLE
+            .get(idx.saturating_add(1))
+            .copied()
+            .unwrap_or(i16::MAX),
+    );
+    let t = lo.saturating_add(
+        (hi.saturating_sub(lo).saturating_mul(frac) + (TANH_STEP_Q12 >> 1)) >> TANH_STEP_BITS,
+    );
+    let t = t.min(i32::from(i16::MAX));
+    let t = if z_q12 < 0 { -t } else { t };
+    t as i16
+}
+
+/// The tanh head `a = centre + half_range · tanh(z)` (spec §2b) in integers:
+/// `round((min + max)/2 + (max - min)/2 · t / 2^15)` milli-m/s², clamped to
+/// `[min, max]`.
+///
+/// ```
+/// use firmware::policy::mlp::head_milli;
+/// assert_eq!(head_milli(0, -4000, 2000), -1000);
+/// assert_eq!(head_milli(i16::MAX, -4000, 2000), 2000);
+/// assert_eq!(head_milli(-i16::MAX, -4000, 2000), -4000);
+/// ```
+pub fn head_milli(tanh_q15: i16, min_milli: i32, max_milli: i32) -> i32 {
+    let (lo, hi) = (i64::from(min_milli), i64::from(max_milli));
+    let num = (lo + hi) * 32768 + (hi - lo) * i64::from(tanh_q15);
+    let a = (num + 32768) >> 16;
+    a.clamp(lo.min(hi), hi.max(lo)) as i32
+}
+
+/// Quantises one normalised input: `round(x_n · 2^shift)` (half away from
+/// zero) saturated to `±ACT_MAX`. `x_n` must be finite.
+///
+/// ```
+/// use firmware::policy::mlp::quantise_input;
+/// assert_eq!(quantise_input(0.5, 12), 2048);
+/// assert_eq!(quantise_input(-100.0, 12), -32767);
+/// ```
+pub fn quantise_input(x_n: f32, shift: u8) -> i16 {
+    let scaled = x_n * (1u32 << shift.min(31)) as f32;
+    let r = if scaled >= 0.0 {
+        scaled + 0.5
+    } else {
+        scaled - 0.5
+    };
+    // `as` saturates at the i32 range and truncates toward zero.
+    (r as i32).clamp(-i32::from(ACT_MAX), i32::from(ACT_MAX)) as i16
+}
+
+/// Rounding right shift (round half up) of `v` by `r` bits, saturated to
+/// `±ACT_MAX`.
+///
+/// ```
+/// use firmware::policy::mlp::requantise;
+/// assert_eq!(requantise(5, 1), 3);
+/// assert_eq!(requantise(-5, 1), -2);
+/// assert_eq!(requantise(1 << 40, 3), i16::MAX);
+/// ```
+pub fn requantise(v: i64, r: u8) -> i16 {
+    let shifted = match r {
+        0 => v,
+        r => v.saturating_add(1i64 << (r.min(62) - 1)) >> r.min(62),
+    };
+    shifted.clamp(-i64::from(ACT_MAX), i64::from(ACT_MAX)) as i16
+}
+
+/// A 4-byte aligned activation buffer (the DSP kernel's `LDM` needs it).
+#[repr(C, align(4))]
+struct Acts([i16; MAX_WIDTH]);
+
+impl<'a> Policy<'a> {
+    /// Runs the network on physical inputs (for the car-following actor
+    /// `[v, Δv, S, T]` in m/s, m/s, m, s) with [`Kernel::best`].
+    ///
+    /// ```
+    /// # use firmware::policy::{reference::TestNet, Policy};
+    /// # let mut buf = firmware::policy::AlignedBuf([0u8; 2048]);
+    /// # let n = TestNet::generate(4, &[8], 1).build_blob(&mut buf.0).unwrap();
+    /// let p = Policy::load(&buf.0[..n]).unwrap();
+    /// let out = p.forward(&[15.0, 0.5, 25.0, 1.5]).unwrap();
+    /// assert!((-4000..=2000).contains(&out.accel_milli));
+    /// ```
+    pub fn forward(&self, input: &[f32]) -> Result<PolicyOutput, ForwardError> {
+        self.forward_with(Kernel::best(), input)
+    }
+
+    /// [`Policy::forward`] with a chosen kernel (every kernel gives the same
+    /// output bits).
+    ///
+    /// ```
+    /// # use firmware::policy::{reference::TestNet, Kernel, Policy};
+    /// # let mut buf = firmware::policy::AlignedBuf([0u8; 2048]);
+    /// # let n = TestNet::generate(4, &[8], 1).build_blob(&mut buf.0).unwrap();
+    /// let p = Policy::load(&buf.0[..n]).unwrap();
+    /// let x = [15.0, 0.5, 25.0, 1.5];
+    /// assert_eq!(p.forward_with(Kernel::Portable, &x), p.forward_with(Kernel::Dsp, &x));
+    /// ```
+    pub fn forward_with(
+        &self,
+        kernel: Kernel,
+        input: &[f32],
+    ) -> Result<PolicyOutput, ForwardError> {
+        let h = self.header();
+        let expected = usize::from(h.n_inputs);
+        if input.len() != expected {
+            return Err(ForwardError::InputCount {
+                expected,
+                got: input.len(),
+            });
+        }
+        let mut q = [0i16; MAX_WIDTH];
+        for (i, ((&x, norm), slot)) in input
+            .iter()
+            .zip(h.norm.iter())
+            .zip(q.iter_mut())
+            .enumerate()
+        {
+            let xn = norm.apply(x);
+            if !x.is_finite() || !xn.is_finite() {
+                return Err(ForwardError::NonFinite { input: i });
+            }
+            *slot = quantise_input(xn, h.input_shift);
+        }
+        Ok(self.forward_quantised(kernel, q.get(..expected).unwrap_or(&[])))
+    }
+
+    /// Runs the integer network on already quantised inputs (Q`input_shift`,
+    /// one per input; missing ones count as 0, extra ones are ignored).
+    ///
+    /// ```
+    /// # use firmware::policy::{reference::TestNet, Kernel, Policy};
+    /// # let mut buf = firmware::policy::AlignedBuf([0u8; 2048]);
+    /// # let n = TestNet::generate(4, &[8], 1).build_blob(&mut buf.0).unwrap();
+    /// let p = Policy::load(&buf.0[..n]).unwrap();
+    /// let out = p.forward_quantised(Kernel::Portable, &[100, -20, 3000, 1500]);
+    /// assert!((-4000..=2000).contains(&out.accel_milli));
+    /// ```
+    pub fn forward_quantised(&self, kernel: Kernel, input_q: &[i16]) -> PolicyOutput {
+        let mut a = Acts([0; MAX_WIDTH]);
+        let mut b = Acts([0; MAX_WIDTH]);
+        for (dst, &src) in
+            a.0.iter_mut()
+                .zip(input_q.iter().take(usize::from(self.header().n_inputs)))
+        {
+            *dst = src.clamp(-ACT_MAX, ACT_MAX);
+        }
+        let (mut cur, mut next) = (&mut a, &mut b);
+        let layers = self.layers();
+        let last = layers.len().saturating_sub(1);
+        let mut z: i16 = 0;
+        for (l, layer) in layers.iter().enumerate() {
+            let st = stride(layer.n_in);
+            let row_bytes = st.saturating_mul(2);
+            let xs = cur.0.get(..st).unwrap_or(&[]);
+            let n_out = usize::from(layer.spec.n_out);
+            for (j, (row, slot)) in layer
+                .weights
+                .chunks_exact(row_bytes.max(2))
+                .zip(next.0.iter_mut())
+                .enumerate()
+            {
+                let acc = i64::from(kernel.dot(row, xs)) + i64::from(read_i32_at(layer.biases, j));
+                let v = requantise(acc, layer.requant_shift);
+                *slot = if l == last { v } else { v.max(0) };
+            }
+            if l == last {
+                z = next.0.first().copied().unwrap_or(0);
+            }
+            // Zero the row padding the next layer's kernel reads.
+            for slot in next.0.iter_mut().take(stride(n_out)).skip(n_out) {
+                *slot = 0;
+            }
+            core::mem::swap(&mut cur, &mut next);
+        }
+        let t = tanh_q15(z);
+        let r = self.header().output;
+        PolicyOutput {
+            accel_milli: head_milli(t, r.min_milli, r.max_milli),
+            z_q12: z,
+            tanh_q15: t,
+        }
+    }
+}

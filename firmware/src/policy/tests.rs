@@ -1,0 +1,2 @@
+//! Unit tests of the policy blob, forward pass and kernels.
+extern crate std;

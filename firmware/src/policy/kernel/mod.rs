@@ -16,7 +16,9 @@
 //!
 //! - [`portable::dot`]: plain Rust, every platform.
 //! - `dsp::dot`: SMLAD through `core::arch::asm!`, only when compiled with
-//!   `target_arch = "arm"` and `target_feature = "dsp"` (thumbv7em).
+//!   `cfg(headway_dsp)`, which `firmware/build.rs` sets for thumbv7em targets
+//!   (Cortex-M4/M7) and any ARM target with the `dsp` feature (ARM target
+//!   features are not visible to `cfg(target_feature)` on stable Rust).
 //! - [`model::dot`]: a host-side model of `dsp::dot` that mimics SMLAD's
 //!   pairing and 32-bit truncation; property-tested against the portable one.
 //!
@@ -37,7 +39,7 @@
 //! addresses (the blob's weight rows and the forward pass's scratch buffers
 //! do); it stays correct, only slower, otherwise.
 
-#[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+#[cfg(headway_dsp)]
 pub mod dsp;
 pub mod model;
 pub mod portable;
@@ -65,14 +67,14 @@ impl Kernel {
     ///
     /// ```
     /// # use firmware::policy::Kernel;
-    /// if cfg!(all(target_arch = "arm", target_feature = "dsp")) {
+    /// if Kernel::dsp_native() {
     ///     assert_eq!(Kernel::best(), Kernel::Dsp);
     /// } else {
     ///     assert_eq!(Kernel::best(), Kernel::Portable);
     /// }
     /// ```
     pub const fn best() -> Self {
-        if cfg!(all(target_arch = "arm", target_feature = "dsp")) {
+        if cfg!(headway_dsp) {
             Self::Dsp
         } else {
             Self::Portable
@@ -83,10 +85,11 @@ impl Kernel {
     ///
     /// ```
     /// # use firmware::policy::Kernel;
-    /// assert_eq!(Kernel::dsp_native(), cfg!(target_feature = "dsp"));
+    /// // Only ARM targets with the DSP extension (thumbv7em) run real SMLAD.
+    /// assert!(!Kernel::dsp_native() || cfg!(target_arch = "arm"));
     /// ```
     pub const fn dsp_native() -> bool {
-        cfg!(all(target_arch = "arm", target_feature = "dsp"))
+        cfg!(headway_dsp)
     }
 
     /// The wrapping dot product of `w` (i16 LE bytes) and `x` with this kernel.
@@ -103,9 +106,9 @@ impl Kernel {
     pub fn dot(self, w: &[u8], x: &[i16]) -> i32 {
         match self {
             Self::Portable => portable::dot(w, x),
-            #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+            #[cfg(headway_dsp)]
             Self::Dsp => dsp::dot(w, x),
-            #[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
+            #[cfg(not(headway_dsp))]
             Self::Dsp => model::dot(w, x),
         }
     }

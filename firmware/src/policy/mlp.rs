@@ -132,7 +132,8 @@ pub const TANH_TABLE: [i16; TANH_SEGMENTS + 1] = {
 
 /// Fixed-point `tanh`: `z` in Q3.12 to `tanh(z)` in Q15, odd-symmetric, by
 /// linear interpolation in [`TANH_TABLE`] (max error against f64 tanh is
-/// measured in the tests: below 4e-5).
+/// measured over every Q3.12 input in the tests: below 5e-5, i.e. below
+/// 1.5e-4 m/s² on the ±3 m/s² half-range).
 ///
 /// ```
 /// use firmware::policy::mlp::tanh_q15;

@@ -1,0 +1,122 @@
+//! headway ECU for QEMU's mps2-an386 (Cortex-M4F): board glue only.
+//!
+//! UART0 carries SLCAN ([`firmware::slcan`]) to and from the node; SysTick
+//! gives the time; every 100 ms the node is polled and its frames are written
+//! as SLCAN `t` lines while the channel is open.
+//!
+//! Release builds link `panic-never`: the link fails if any panic is
+//! reachable, so a release build is the proof that the firmware has no panic
+//! path. Debug builds report a panic over semihosting and exit QEMU.
+#![no_std]
+#![no_main]
+
+mod clock;
+mod node;
+mod uart;
+
+use clock::Clock;
+use cortex_m_rt::entry;
+use firmware::slcan::{self, DeviceConfig, SlcanFrame};
+use node::{Node, StandIn, TxFrames};
+use uart::Uart0;
+
+#[cfg(not(debug_assertions))]
+use panic_never as _;
+
+/// Board constants of mps2-an386 and the cycle timing.
+pub struct BoardConfig {
+    /// System (processor and APB) clock, Hz: 25 MHz on mps2 (QEMU `SYSCLK_FRQ`).
+    pub sysclk_hz: u32,
+    /// SysTick rate, Hz: how often an idle `wfi` wakes up to poll UART0.
+    pub tick_hz: u32,
+    /// Controller cycle, ms (10 Hz).
+    pub cycle_ms: u32,
+    /// UART0 baud rate (ignored by QEMU).
+    pub baud: u32,
+    /// Stay awake (no `wfi`) this many ms after the last received byte, so a
+    /// line arriving byte by byte is read without a tick of delay per byte.
+    pub awake_after_rx_ms: u32,
+}
+
+/// The board configuration.
+pub const BOARD: BoardConfig = BoardConfig {
+    sysclk_hz: 25_000_000,
+    tick_hz: 10_000,
+    cycle_ms: 100,
+    baud: 115_200,
+    awake_after_rx_ms: 2,
+};
+
+#[entry]
+fn main() -> ! {
+    let Some(cp) = cortex_m::Peripherals::take() else {
+        halt()
+    };
+    let Some(mut uart) = Uart0::take(BOARD.sysclk_hz, BOARD.baud) else {
+        halt()
+    };
+    let Some(mut clock) = Clock::take(cp.SYST, BOARD.sysclk_hz, BOARD.tick_hz) else {
+        halt()
+    };
+    let mut node = StandIn::new(true);
+    run(&mut uart, &mut clock, &mut node)
+}
+
+/// The main loop: UART bytes → SLCAN → node; every cycle node → SLCAN → UART.
+fn run(uart: &mut Uart0, clock: &mut Clock, node: &mut impl Node) -> ! {
+    let mut link = slcan::Device::<{ slcan::MAX_LINE }>::new(DeviceConfig::default());
+    let mut next_cycle = clock.now_ms().wrapping_add(BOARD.cycle_ms);
+    let mut last_rx = clock.now_ms();
+    loop {
+        while let Some(byte) = uart.read() {
+            last_rx = clock.now_ms();
+            if let Some(out) = link.push::<SlcanFrame>(byte) {
+                uart.write_all(&out.reply);
+                if let Some(frame) = out.frame {
+                    node.on_frame(last_rx, &frame);
+                }
+            }
+        }
+        let now = clock.now_ms();
+        if is_due(now, next_cycle) {
+            next_cycle = next_cycle.wrapping_add(BOARD.cycle_ms);
+            if is_due(now, next_cycle) {
+                // More than a whole cycle late (should not happen): restart the
+                // schedule from now rather than bursting the missed cycles.
+                next_cycle = now.wrapping_add(BOARD.cycle_ms);
+            }
+            let mut tx = TxFrames::new();
+            node.cycle(now, &mut tx);
+            if link.is_open() {
+                for frame in &tx {
+                    if let Ok(line) = slcan::encode(frame) {
+                        uart.write_all(&line);
+                    }
+                }
+            }
+        }
+        if now.wrapping_sub(last_rx) > BOARD.awake_after_rx_ms {
+            cortex_m::asm::wfi();
+        }
+    }
+}
+
+/// True when `deadline` is at or before `now` on the wrapping ms clock.
+fn is_due(now: u32, deadline: u32) -> bool {
+    now.wrapping_sub(deadline) < u32::MAX / 2
+}
+
+/// Stop for good (nothing to run without the core peripherals or UART0).
+fn halt() -> ! {
+    loop {
+        cortex_m::asm::wfi();
+    }
+}
+
+#[cfg(debug_assertions)]
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    cortex_m_semihosting::hprintln!("headway-ecu panic: {}", info);
+    cortex_m_semihosting::debug::exit(cortex_m_semihosting::debug::EXIT_FAILURE);
+    halt()
+}

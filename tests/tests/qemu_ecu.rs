@@ -1,0 +1,127 @@
+//! End-to-end: the ECU binary booted under QEMU (mps2-an386), spoken to in
+//! SLCAN over UART0 on TCP. Needs `HEADWAY_QEMU` and `HEADWAY_ECU_ELF` (set by
+//! `cargo xtask test`); skipped without them, except under `CI=true`.
+
+use std::time::Duration;
+
+use embedded_can::{Frame, StandardId};
+use firmware::slcan::{encode, parse_line, Command, SlcanFrame};
+use tests::qemu::{require_env, QemuEcu};
+
+/// Heartbeat id of the ECU's stand-in node (`firmware/ecu/src/node.rs`).
+const HEARTBEAT_ID: u16 = 0x7F0;
+const T: Duration = Duration::from_secs(5);
+
+fn boot() -> Option<QemuEcu> {
+    let qemu = require_env("HEADWAY_QEMU")?;
+    let elf = require_env("HEADWAY_ECU_ELF")?;
+    Some(QemuEcu::start(&qemu, &elf).expect("start QEMU and connect to UART0"))
+}
+
+/// The frame of a `t` line, `None` for any other line.
+fn frame_of(line: &[u8]) -> Option<SlcanFrame> {
+    let body = line.strip_suffix(b"\r")?;
+    match parse_line::<SlcanFrame>(body) {
+        Ok(Command::Transmit(f)) => Some(f),
+        _ => None,
+    }
+}
+
+fn heartbeat_cycle(f: &SlcanFrame) -> Option<u32> {
+    match f.id() {
+        embedded_can::Id::Standard(id) if id.as_raw() == HEARTBEAT_ID => {
+            Some(u32::from_le_bytes(f.data().get(..4)?.try_into().ok()?))
+        }
+        _ => None,
+    }
+}
+
+fn expect_line(ecu: &mut QemuEcu, want: &[u8]) {
+    let got = ecu
+        .read_line(T)
+        .expect("read UART0")
+        .expect("reply before timeout");
+    assert_eq!(
+        got,
+        want,
+        "reply {:?}, wanted {:?}",
+        String::from_utf8_lossy(&got),
+        String::from_utf8_lossy(want)
+    );
+}
+
+#[test]
+fn boots_and_answers_the_python_can_open_sequence_and_identity() {
+    let Some(mut ecu) = boot() else { return };
+    // Closed: no frames flow, a `t` is refused with a bell, `F` too.
+    ecu.send(b"t1230\rF\r").unwrap();
+    expect_line(&mut ecu, b"\x07");
+    expect_line(&mut ecu, b"\x07");
+    // What python-can writes for `Bus(interface="slcan", bitrate=500000)`.
+    ecu.send(b"C\rS6\r\rO\rO\r").unwrap();
+    for _ in 0..5 {
+        expect_line(&mut ecu, b"\r");
+    }
+    ecu.send(b"V\rN\rT123456780\rS4\r").unwrap();
+    let version = ecu
+        .read_until(T, |l| l.starts_with(b"V"))
+        .unwrap()
+        .expect("V reply");
+    assert_eq!(version, b"V1001\r");
+    let serial = ecu
+        .read_until(T, |l| l.starts_with(b"N"))
+        .unwrap()
+        .expect("N reply");
+    assert_eq!(serial, b"NHW01\r");
+    // Extended frame refused; bitrate change while open refused.
+    let bell = ecu.read_until(T, |l| l == b"\x07").unwrap();
+    assert!(bell.is_some(), "extended frame must be refused with a bell");
+    let bell = ecu.read_until(T, |l| l == b"\x07").unwrap();
+    assert!(bell.is_some(), "S while open must be refused with a bell");
+}
+
+#[test]
+fn cycles_at_10_hz_and_echoes_frames() {
+    let Some(mut ecu) = boot() else { return };
+    ecu.send(b"O\r").unwrap();
+    let mut cycles = Vec::new();
+    while cycles.len() < 10 {
+        let line = ecu.read_line(T).unwrap().expect("heartbeat before timeout");
+        if let Some(c) = frame_of(&line).as_ref().and_then(heartbeat_cycle) {
+            cycles.push(c);
+        }
+    }
+    assert!(
+        cycles.windows(2).all(|w| w[1] == w[0] + 1),
+        "one heartbeat per cycle, none skipped: {cycles:?}"
+    );
+
+    let sent: Vec<SlcanFrame> = (0..5u8)
+        .map(|i| {
+            SlcanFrame::new(
+                StandardId::new(0x100 + u16::from(i)).unwrap(),
+                &[i, 0xA5, 0x5A][..usize::from(i % 4)],
+            )
+            .unwrap()
+        })
+        .collect();
+    for f in &sent {
+        ecu.send(&encode(f).unwrap()).unwrap();
+    }
+    let mut echoed = Vec::new();
+    while echoed.len() < sent.len() {
+        let line = ecu.read_line(T).unwrap().expect("echo before timeout");
+        if let Some(f) = frame_of(&line).filter(|f| heartbeat_cycle(f).is_none()) {
+            echoed.push(f);
+        }
+    }
+    assert_eq!(echoed, sent);
+
+    // Closed again: the ECU stops sending frames.
+    ecu.send(b"C\r").unwrap();
+    let _ = ecu.read_until(Duration::from_millis(300), |_| false);
+    let after = ecu
+        .read_until(Duration::from_millis(500), |l| l.starts_with(b"t"))
+        .unwrap();
+    assert_eq!(after, None, "no frames while closed");
+}

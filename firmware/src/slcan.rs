@@ -31,15 +31,19 @@
 //! `\n` bytes are ignored everywhere, so CR-LF terminated input works. Nothing
 //! here allocates or panics.
 //!
+//! Parser and encoder are generic over [`embedded_can::Frame`]; the ECU uses
+//! [`crate::wire::CanFrame`] (standard data frames only, like the bus).
+//!
 //! ```
 //! use embedded_can::Frame;
-//! use firmware::slcan::{Device, Output, SlcanFrame};
+//! use firmware::slcan::{Device, Output};
+//! use firmware::wire::CanFrame;
 //!
 //! let mut dev = Device::<32>::default();
-//! let mut frames = heapless::Vec::<SlcanFrame, 4>::new();
+//! let mut frames = heapless::Vec::<CanFrame, 4>::new();
 //! let mut replies = heapless::Vec::<u8, 32>::new();
 //! for &b in b"S6\rO\rt1232ABCD\r" {
-//!     if let Some(Output { reply, frame }) = dev.push::<SlcanFrame>(b) {
+//!     if let Some(Output { reply, frame }) = dev.push::<CanFrame>(b) {
 //!         replies.extend_from_slice(&reply).unwrap();
 //!         if let Some(f) = frame {
 //!             frames.push(f).unwrap();
@@ -52,6 +56,9 @@
 
 use embedded_can::{Frame, Id, StandardId};
 use heapless::Vec;
+
+#[cfg(doc)]
+use crate::wire::CanFrame;
 
 /// Line terminator of every command and reply (carriage return).
 pub const CR: u8 = b'\r';
@@ -68,75 +75,6 @@ pub const MAX_REPLY: usize = 8;
 /// Status flag of the `F` reply: a line was lost (overlong or malformed)
 /// since the last `F` command (Lawicel bit 3, "data overrun").
 pub const FLAG_DATA_OVERRUN: u8 = 1 << 3;
-
-/// A classic CAN frame as SLCAN carries it: a small local type implementing
-/// [`embedded_can::Frame`]; the parser and encoder are generic over that
-/// trait, so any frame type (for example `firmware::wire`'s) works as well.
-///
-/// ```
-/// use embedded_can::{Frame, StandardId};
-/// use firmware::slcan::SlcanFrame;
-/// let id = StandardId::new(0x123).unwrap();
-/// let f = SlcanFrame::new(id, &[1, 2, 3]).unwrap();
-/// assert_eq!(f.dlc(), 3);
-/// assert!(SlcanFrame::new(id, &[0; 9]).is_none());
-/// ```
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct SlcanFrame {
-    id: Id,
-    remote: bool,
-    dlc: u8,
-    data: [u8; 8],
-}
-
-impl Frame for SlcanFrame {
-    fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
-        let mut buf = [0u8; 8];
-        buf.get_mut(..data.len())?.copy_from_slice(data);
-        Some(Self {
-            id: id.into(),
-            remote: false,
-            dlc: data.len() as u8,
-            data: buf,
-        })
-    }
-
-    fn new_remote(id: impl Into<Id>, dlc: usize) -> Option<Self> {
-        if dlc > 8 {
-            return None;
-        }
-        Some(Self {
-            id: id.into(),
-            remote: true,
-            dlc: dlc as u8,
-            data: [0; 8],
-        })
-    }
-
-    fn is_extended(&self) -> bool {
-        matches!(self.id, Id::Extended(_))
-    }
-
-    fn is_remote_frame(&self) -> bool {
-        self.remote
-    }
-
-    fn id(&self) -> Id {
-        self.id
-    }
-
-    fn dlc(&self) -> usize {
-        usize::from(self.dlc)
-    }
-
-    fn data(&self) -> &[u8] {
-        if self.remote {
-            &[]
-        } else {
-            self.data.get(..usize::from(self.dlc)).unwrap_or(&[])
-        }
-    }
-}
 
 /// CAN bitrate selected by the `S0`…`S8` commands (Lawicel table).
 ///
@@ -272,11 +210,12 @@ pub enum Error {
 /// Streaming SLCAN line parser with a bounded line buffer of `N` bytes.
 ///
 /// ```
-/// use firmware::slcan::{Command, Parser, SlcanFrame};
+/// use firmware::slcan::{Command, Parser};
+/// use firmware::wire::CanFrame;
 /// let mut p = Parser::<32>::new();
 /// let mut out = None;
 /// for &b in b"O\r" {
-///     out = p.push::<SlcanFrame>(b).or(out);
+///     out = p.push::<CanFrame>(b).or(out);
 /// }
 /// assert_eq!(out, Some(Ok(Command::Open)));
 /// ```
@@ -330,10 +269,11 @@ impl<const N: usize> Parser<N> {
 ///
 /// ```
 /// use embedded_can::Frame;
-/// use firmware::slcan::{parse_line, Command, Error, SlcanFrame};
-/// let Ok(Command::Transmit(f)) = parse_line::<SlcanFrame>(b"t7FF1AA") else { panic!() };
+/// use firmware::slcan::{parse_line, Command, Error};
+/// use firmware::wire::CanFrame;
+/// let Ok(Command::Transmit(f)) = parse_line::<CanFrame>(b"t7FF1AA") else { panic!() };
 /// assert_eq!(f.data(), &[0xAA]);
-/// assert_eq!(parse_line::<SlcanFrame>(b"T123456781AA"), Err(Error::ExtendedUnsupported));
+/// assert_eq!(parse_line::<CanFrame>(b"T123456781AA"), Err(Error::ExtendedUnsupported));
 /// ```
 pub fn parse_line<F: Frame>(line: &[u8]) -> Result<Command<F>, Error> {
     let Some((&cmd, rest)) = line.split_first() else {
@@ -425,8 +365,9 @@ pub enum EncodeError {
 ///
 /// ```
 /// use embedded_can::{Frame, StandardId};
-/// use firmware::slcan::{encode, SlcanFrame};
-/// let f = SlcanFrame::new(StandardId::new(0x2A).unwrap(), &[0xBE, 0xEF]).unwrap();
+/// use firmware::slcan::encode;
+/// use firmware::wire::CanFrame;
+/// let f = CanFrame::new(StandardId::new(0x2A).unwrap(), &[0xBE, 0xEF]).unwrap();
 /// assert_eq!(&encode(&f).unwrap()[..], b"t02A2BEEF\r");
 /// ```
 pub fn encode<F: Frame>(frame: &F) -> Result<Vec<u8, MAX_FRAME_LINE>, EncodeError> {
@@ -508,10 +449,11 @@ pub struct DeviceStats {
 /// The device side of SLCAN: parser plus the open/closed state and replies.
 ///
 /// ```
-/// use firmware::slcan::{Device, SlcanFrame, BELL};
+/// use firmware::slcan::{Device, BELL};
+/// use firmware::wire::CanFrame;
 /// let mut dev = Device::<32>::default();
 /// // A frame while closed is refused with a bell.
-/// let out = b"t1230\r".iter().filter_map(|&b| dev.push::<SlcanFrame>(b)).last().unwrap();
+/// let out = b"t1230\r".iter().filter_map(|&b| dev.push::<CanFrame>(b)).last().unwrap();
 /// assert_eq!(&out.reply[..], &[BELL]);
 /// assert!(out.frame.is_none());
 /// ```
@@ -651,23 +593,24 @@ fn fill(reply: &mut Reply, bytes: &[u8]) {
 mod tests {
     extern crate std;
     use super::*;
+    use crate::wire::CanFrame;
     use proptest::prelude::*;
     use std::vec::Vec as StdVec;
 
     type P = Parser<MAX_LINE>;
 
-    fn parse_all(parser: &mut P, bytes: &[u8]) -> StdVec<Result<Command<SlcanFrame>, Error>> {
+    fn parse_all(parser: &mut P, bytes: &[u8]) -> StdVec<Result<Command<CanFrame>, Error>> {
         bytes
             .iter()
-            .filter_map(|&b| parser.push::<SlcanFrame>(b))
+            .filter_map(|&b| parser.push::<CanFrame>(b))
             .collect()
     }
 
-    fn run(dev: &mut Device, bytes: &[u8]) -> (StdVec<u8>, StdVec<SlcanFrame>) {
+    fn run(dev: &mut Device, bytes: &[u8]) -> (StdVec<u8>, StdVec<CanFrame>) {
         let mut replies = StdVec::new();
         let mut frames = StdVec::new();
         for &b in bytes {
-            if let Some(out) = dev.push::<SlcanFrame>(b) {
+            if let Some(out) = dev.push::<CanFrame>(b) {
                 replies.extend_from_slice(&out.reply);
                 frames.extend(out.frame);
             }
@@ -675,8 +618,8 @@ mod tests {
         (replies, frames)
     }
 
-    fn frame(id: u16, data: &[u8]) -> SlcanFrame {
-        SlcanFrame::new(StandardId::new(id).unwrap(), data).unwrap()
+    fn frame(id: u16, data: &[u8]) -> CanFrame {
+        CanFrame::new(StandardId::new(id).unwrap(), data).unwrap()
     }
 
     #[test]
@@ -773,13 +716,13 @@ mod tests {
         let mut p = Parser::<8>::new();
         let out: StdVec<_> = b"t12380102030405060708\rO\r"
             .iter()
-            .filter_map(|&b| p.push::<SlcanFrame>(b))
+            .filter_map(|&b| p.push::<CanFrame>(b))
             .collect();
         assert_eq!(out, [Err(Error::LineTooLong), Ok(Command::Open)]);
         let mut dev = Device::<8>::default();
         let mut replies = StdVec::new();
         for &b in b"O\rt12380102030405060708\rF\r" {
-            if let Some(o) = dev.push::<SlcanFrame>(b) {
+            if let Some(o) = dev.push::<CanFrame>(b) {
                 replies.extend_from_slice(&o.reply);
             }
         }
@@ -799,9 +742,9 @@ mod tests {
 
     #[test]
     fn encode_rejects_extended_and_remote() {
-        let ext = SlcanFrame::new(embedded_can::ExtendedId::new(0x1234).unwrap(), &[1]).unwrap();
+        let ext = AnyFrame::new(embedded_can::ExtendedId::new(0x1234).unwrap(), &[1]).unwrap();
         assert_eq!(encode(&ext), Err(EncodeError::Unsupported));
-        let rtr = SlcanFrame::new_remote(StandardId::new(1).unwrap(), 2).unwrap();
+        let rtr = AnyFrame::new_remote(StandardId::new(1).unwrap(), 2).unwrap();
         assert_eq!(encode(&rtr), Err(EncodeError::Unsupported));
         assert_eq!(&encode(&frame(0, &[])).unwrap()[..], b"t0000\r");
         assert_eq!(
@@ -810,7 +753,65 @@ mod tests {
         );
     }
 
-    fn arb_frame() -> impl Strategy<Value = SlcanFrame> {
+    /// A frame type that, unlike `CanFrame`, can be extended or remote.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    struct AnyFrame {
+        id: Id,
+        remote: bool,
+        dlc: u8,
+        data: [u8; 8],
+    }
+
+    impl Frame for AnyFrame {
+        fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
+            let mut buf = [0u8; 8];
+            buf.get_mut(..data.len())?.copy_from_slice(data);
+            Some(Self {
+                id: id.into(),
+                remote: false,
+                dlc: data.len() as u8,
+                data: buf,
+            })
+        }
+
+        fn new_remote(id: impl Into<Id>, dlc: usize) -> Option<Self> {
+            if dlc > 8 {
+                return None;
+            }
+            Some(Self {
+                id: id.into(),
+                remote: true,
+                dlc: dlc as u8,
+                data: [0; 8],
+            })
+        }
+
+        fn is_extended(&self) -> bool {
+            matches!(self.id, Id::Extended(_))
+        }
+
+        fn is_remote_frame(&self) -> bool {
+            self.remote
+        }
+
+        fn id(&self) -> Id {
+            self.id
+        }
+
+        fn dlc(&self) -> usize {
+            usize::from(self.dlc)
+        }
+
+        fn data(&self) -> &[u8] {
+            if self.remote {
+                &[]
+            } else {
+                self.data.get(..usize::from(self.dlc)).unwrap_or(&[])
+            }
+        }
+    }
+
+    fn arb_frame() -> impl Strategy<Value = CanFrame> {
         (0u16..=0x7FF, proptest::collection::vec(any::<u8>(), 0..=8))
             .prop_map(|(id, d)| frame(id, &d))
     }
@@ -852,7 +853,7 @@ mod tests {
             let mut dev = Device::<16>::default();
             let mut replies = 0usize;
             for &b in &bytes {
-                if let Some(out) = dev.push::<SlcanFrame>(b) {
+                if let Some(out) = dev.push::<CanFrame>(b) {
                     replies += 1;
                     prop_assert!(out.reply.last() == Some(&CR) || out.reply[..] == [BELL]);
                 }

@@ -4,8 +4,9 @@
 
 use std::time::Duration;
 
-use embedded_can::{Frame, StandardId};
-use firmware::slcan::{encode, parse_line, Command, SlcanFrame};
+use firmware::policy::{AlignedBuf, Kernel, Policy};
+use firmware::slcan::{encode, parse_line, Command};
+use firmware::wire::CanFrame;
 use tests::qemu::{require_env, QemuEcu};
 
 /// Heartbeat id of the ECU's stand-in node (`firmware/ecu/src/node.rs`).
@@ -19,22 +20,28 @@ fn boot() -> Option<QemuEcu> {
 }
 
 /// The frame of a `t` line, `None` for any other line.
-fn frame_of(line: &[u8]) -> Option<SlcanFrame> {
+fn frame_of(line: &[u8]) -> Option<CanFrame> {
     let body = line.strip_suffix(b"\r")?;
-    match parse_line::<SlcanFrame>(body) {
+    match parse_line::<CanFrame>(body) {
         Ok(Command::Transmit(f)) => Some(f),
         _ => None,
     }
 }
 
-fn heartbeat_cycle(f: &SlcanFrame) -> Option<u32> {
-    match f.id() {
-        embedded_can::Id::Standard(id) if id.as_raw() == HEARTBEAT_ID => {
-            Some(u32::from_le_bytes(f.data().get(..4)?.try_into().ok()?))
-        }
+/// The stand-in's heartbeat: (cycle, policy id, AccelCmd in 0.001 m/s²).
+fn heartbeat(f: &CanFrame) -> Option<(u16, u32, i16)> {
+    match f.data() {
+        &[c0, c1, i0, i1, i2, i3, a0, a1] if f.raw_id() == HEARTBEAT_ID => Some((
+            u16::from_le_bytes([c0, c1]),
+            u32::from_le_bytes([i0, i1, i2, i3]),
+            i16::from_le_bytes([a0, a1]),
+        )),
         _ => None,
     }
 }
+
+/// The state the stand-in feeds its policy (`firmware/ecu/src/node.rs`).
+const STANDIN_STATE: [f32; 4] = [20.0, -1.0, 30.0, 1.5];
 
 fn expect_line(ecu: &mut QemuEcu, want: &[u8]) {
     let got = ecu
@@ -87,22 +94,44 @@ fn cycles_at_10_hz_and_echoes_frames() {
     let mut cycles = Vec::new();
     while cycles.len() < 10 {
         let line = ecu.read_line(T).unwrap().expect("heartbeat before timeout");
-        if let Some(c) = frame_of(&line).as_ref().and_then(heartbeat_cycle) {
-            cycles.push(c);
+        if let Some(hb) = frame_of(&line).as_ref().and_then(heartbeat) {
+            cycles.push(hb);
         }
     }
     assert!(
-        cycles.windows(2).all(|w| w[1] == w[0] + 1),
+        cycles.windows(2).all(|w| w[1].0 == w[0].0.wrapping_add(1)),
         "one heartbeat per cycle, none skipped: {cycles:?}"
     );
 
-    let sent: Vec<SlcanFrame> = (0..5u8)
+    // The boot check passed and the policy on the target computes what the
+    // same blob computes in-process (both kernels agree bit for bit).
+    let bytes = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../firmware/ecu/policy/synthetic-4-64-64-1.hwp"
+    ))
+    .expect("read the embedded blob");
+    let mut buf = AlignedBuf([0u8; 16384]);
+    buf.0[..bytes.len()].copy_from_slice(&bytes);
+    let policy = Policy::load(&buf.0[..bytes.len()]).expect("blob loads on the host");
+    let host = policy
+        .forward_with(Kernel::Portable, &STANDIN_STATE)
+        .unwrap();
+    assert_eq!(
+        policy.forward_with(Kernel::Dsp, &STANDIN_STATE).unwrap(),
+        host
+    );
+    for &(_, id, accel) in &cycles {
+        assert_eq!(id, policy.id(), "policy id (CRC-32) reported by the ECU");
+        assert_eq!(
+            i32::from(accel),
+            host.accel_milli,
+            "target vs host inference"
+        );
+    }
+
+    let sent: Vec<CanFrame> = (0..5u8)
         .map(|i| {
-            SlcanFrame::new(
-                StandardId::new(0x100 + u16::from(i)).unwrap(),
-                &[i, 0xA5, 0x5A][..usize::from(i % 4)],
-            )
-            .unwrap()
+            CanFrame::try_new(0x100 + u16::from(i), &[i, 0xA5, 0x5A][..usize::from(i % 4)]).unwrap()
         })
         .collect();
     for f in &sent {
@@ -111,7 +140,7 @@ fn cycles_at_10_hz_and_echoes_frames() {
     let mut echoed = Vec::new();
     while echoed.len() < sent.len() {
         let line = ecu.read_line(T).unwrap().expect("echo before timeout");
-        if let Some(f) = frame_of(&line).filter(|f| heartbeat_cycle(f).is_none()) {
+        if let Some(f) = frame_of(&line).filter(|f| heartbeat(f).is_none()) {
             echoed.push(f);
         }
     }

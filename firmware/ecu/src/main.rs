@@ -1,7 +1,7 @@
 //! headway ECU for QEMU's mps2-an386 (Cortex-M4F): board glue only.
 //!
-//! UART0 carries SLCAN ([`firmware::slcan`]) to and from the node; SysTick
-//! gives the time; every 100 ms the node is polled and its frames are written
+//! UART0 carries SLCAN ([`firmware::slcan`]) to and from the node; the CMSDK
+//! dual timer gives the time; the embedded policy blob is checked at boot; every 100 ms the node is polled and its frames are written
 //! as SLCAN `t` lines while the channel is open.
 //!
 //! Release builds link `panic-never`: the link fails if any panic is
@@ -16,7 +16,9 @@ mod uart;
 
 use clock::Clock;
 use cortex_m_rt::entry;
-use firmware::slcan::{self, DeviceConfig, SlcanFrame};
+use firmware::policy::{AlignedBuf, Policy};
+use firmware::slcan::{self, DeviceConfig};
+use firmware::wire::CanFrame;
 use node::{Node, StandIn, TxFrames};
 use uart::Uart0;
 
@@ -47,6 +49,11 @@ pub const BOARD: BoardConfig = BoardConfig {
     awake_after_rx_ms: 2,
 };
 
+/// The embedded policy blob, 4-byte aligned in flash and read in place
+/// (synthetic until a trained policy exists: see `policy/README.md`).
+static POLICY_BLOB: &AlignedBuf<[u8]> =
+    &AlignedBuf(*include_bytes!("../policy/synthetic-4-64-64-1.hwp"));
+
 #[entry]
 fn main() -> ! {
     let Some(cp) = cortex_m::Peripherals::take() else {
@@ -58,7 +65,9 @@ fn main() -> ! {
     let Some(mut clock) = Clock::take(cp.SYST, BOARD.sysclk_hz, BOARD.tick_hz) else {
         halt()
     };
-    let mut node = StandIn::new(true);
+    // Boot check: a blob that fails any check leaves the node without a
+    // policy (Fault: it never engages).
+    let mut node = StandIn::new(Policy::load(&POLICY_BLOB.0).ok());
     run(&mut uart, &mut clock, &mut node)
 }
 
@@ -70,7 +79,7 @@ fn run(uart: &mut Uart0, clock: &mut Clock, node: &mut impl Node) -> ! {
     loop {
         while let Some(byte) = uart.read() {
             last_rx = clock.now_ms();
-            if let Some(out) = link.push::<SlcanFrame>(byte) {
+            if let Some(out) = link.push::<CanFrame>(byte) {
                 uart.write_all(&out.reply);
                 if let Some(frame) = out.frame {
                     node.on_frame(last_rx, &frame);

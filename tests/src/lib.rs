@@ -6,6 +6,8 @@
 //! lacks its tool says why and returns, **unless** `CI=true`, where a missing
 //! tool is a failure (the CI must never skip silently).
 
+pub mod qemu;
+
 use std::path::{Path, PathBuf};
 
 /// Whether this run is CI (`CI=true` or `CI=1`, as GitHub Actions and most

@@ -727,25 +727,11 @@ mod tests {
         Envelope::new(EnvelopeConfig::default())
     }
 
-    /// An envelope whose last command is already `last` (by walking there).
+    /// An envelope whose last sent command is `last`.
     fn env_at(last: i32) -> Envelope {
-        let mut e = Envelope::new(EnvelopeConfig {
-            limits: ModeLimits {
-                active: TxLimits {
-                    jerk_max_milli: None,
-                    ..TX_LIMITS[1].1
-                },
-                ..ModeLimits::default()
-            },
-            ..EnvelopeConfig::default()
-        });
-        e.apply(Mode::Active, last, None);
-        let mut cfg = EnvelopeConfig::default();
-        cfg.ttc = e.config.ttc;
         Envelope {
-            config: cfg,
-            last_milli: e.last_milli,
-            counters: InterventionCounters::default(),
+            last_milli: last,
+            ..env()
         }
     }
 
@@ -1032,7 +1018,8 @@ mod tests {
 
     #[test]
     fn validate_names_each_row() {
-        let rows: [(fn(&mut ModeLimits) -> &mut TxLimits, &str); 4] = [
+        type Row = fn(&mut ModeLimits) -> &mut TxLimits;
+        let rows: [(Row, &str); 4] = [
             (|l| &mut l.standby, "limits.standby"),
             (|l| &mut l.active, "limits.active"),
             (|l| &mut l.fallback, "limits.fallback"),

@@ -45,45 +45,16 @@ use serde::{Deserialize, Serialize};
 /// Acceleration in milli-m/s² (the `AccelCmd` resolution, 0.001 m/s²).
 pub type MilliAccel = i32;
 
-/// The controller's operating mode, as carried by `AccelCommand.Mode`.
-///
-/// ```
-/// use firmware::envelope::Mode;
-/// assert_eq!(Mode::Fallback.index(), 2);
-/// assert_eq!(Mode::ALL[Mode::Active.index()], Mode::Active);
-/// ```
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[repr(u8)]
-pub enum Mode {
-    /// Not engaged: no actuation, the command is 0.
-    Standby = 0,
-    /// Engaged, the policy drives (through the envelope).
-    Active = 1,
-    /// Engaged but inputs are stale or invalid: minimal-risk manoeuvre.
-    Fallback = 2,
-    /// The policy blob or the configuration failed its checks: never engages.
-    Fault = 3,
-}
-
-impl Mode {
-    /// Every mode, in the order of their raw values (the order of [`TX_LIMITS`]).
-    pub const ALL: [Mode; 4] = [Mode::Standby, Mode::Active, Mode::Fallback, Mode::Fault];
-
-    /// The mode's raw value, also its index in [`TX_LIMITS`] and [`ModeLimits`].
-    ///
-    /// ```
-    /// assert_eq!(firmware::envelope::Mode::Fault.index(), 3);
-    /// ```
-    pub const fn index(self) -> usize {
-        self as usize
-    }
-}
+/// The controller's operating mode, the `Mode` signal of `AccelCommand`
+/// (defined with the wire format; re-exported here because every row of
+/// [`TX_LIMITS`] is keyed by it).
+pub use crate::wire::Mode;
 
 /// Transmit limits of one mode (one row of [`TX_LIMITS`]).
 ///
 /// ```
 /// use firmware::envelope::{Mode, TX_LIMITS};
-/// let active = TX_LIMITS[Mode::Active.index()].1;
+/// let active = TX_LIMITS[Mode::Active.raw() as usize].1;
 /// assert_eq!((active.a_min_milli, active.a_max_milli), (-4_000, 2_000));
 /// ```
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -117,7 +88,7 @@ pub const JERK_ACTIVE_MILLI: u32 = 5_000;
 pub const JERK_FALLBACK_MILLI: u32 = 2_500;
 
 /// The transmit limits per mode, opendbc style: one row per [`Mode`], in the
-/// order of [`Mode::ALL`]. These are the defaults of [`EnvelopeConfig`].
+/// order of [`Mode::ALL`] (raw value order). These are the defaults of [`EnvelopeConfig`].
 ///
 /// | mode | a_min | a_max | jerk |
 /// |---|---|---|---|
@@ -133,7 +104,7 @@ pub const JERK_FALLBACK_MILLI: u32 = 2_500;
 /// ```
 /// use firmware::envelope::{Mode, TX_LIMITS};
 /// for (i, (mode, _)) in TX_LIMITS.iter().enumerate() {
-///     assert_eq!(mode.index(), i);
+///     assert_eq!(mode.raw(), i as i64);
 /// }
 /// ```
 pub const TX_LIMITS: [(Mode, TxLimits); 4] = [
@@ -745,7 +716,7 @@ mod tests {
     #[test]
     fn table_rows_are_in_mode_order_and_defaults_are_the_table() {
         for (i, (mode, row)) in TX_LIMITS.iter().enumerate() {
-            assert_eq!(mode.index(), i);
+            assert_eq!(mode.raw(), i as i64);
             assert_eq!(Mode::ALL[i], *mode);
             assert_eq!(ModeLimits::default().get(*mode), row);
         }

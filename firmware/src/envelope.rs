@@ -331,13 +331,13 @@ impl Interventions {
     /// No rule intervened.
     pub const NONE: Self = Self(0);
     /// Rule 1: the raw command was above the mode's `a_max`.
-    pub const CLAMP_HIGH: Self = Self(1 << 0);
+    pub const CLAMP_HIGH: Self = Self(0x01);
     /// Rule 1: the raw command was below the mode's `a_min`.
-    pub const CLAMP_LOW: Self = Self(1 << 1);
+    pub const CLAMP_LOW: Self = Self(0x02);
     /// Rule 2: the jerk limit moved the command.
-    pub const JERK: Self = Self(1 << 2);
+    pub const JERK: Self = Self(0x04);
     /// Rule 3: the TTC guard braked.
-    pub const TTC_GUARD: Self = Self(1 << 3);
+    pub const TTC_GUARD: Self = Self(0x08);
 
     /// The raw bits.
     ///

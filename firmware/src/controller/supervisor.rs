@@ -41,6 +41,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::e2e::E2eConfig;
 use crate::envelope::{
     Envelope, EnvelopeConfig, GuardInputs, InterventionCounters, Interventions, MilliAccel, Mode,
 };
@@ -54,6 +55,9 @@ use crate::envelope::{
 /// ```
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ControllerConfig {
+    /// Receive checks of the input messages (period, lateness, counter jump);
+    /// default [`crate::e2e::RX_CHECKS`].
+    pub e2e: E2eConfig,
     /// The safety envelope (its `cycle_ms` is the control period ΔT of spec §1).
     pub envelope: EnvelopeConfig,
     /// Consecutive cycles of fresh, valid inputs before Fallback returns to
@@ -71,14 +75,15 @@ pub struct ControllerConfig {
     /// Speed of the virtual leader, cm/s: the speed limit v_lim = 25 m/s of
     /// spec §2.
     pub speed_limit_cms: u32,
-    /// `EcuStatus` is sent every this many cycles. Default 10 (1 Hz); 1 gives
-    /// 10 Hz.
+    /// `EcuStatus` is sent every this many cycles. Default 10: 1 Hz, the
+    /// message's `GenMsgCycleTime` of 1000 ms in `headway.dbc`; 0: never.
     pub status_period_cycles: u16,
 }
 
 impl Default for ControllerConfig {
     fn default() -> Self {
         Self {
+            e2e: E2eConfig::default(),
             envelope: EnvelopeConfig::default(),
             recovery_cycles: 10,
             fallback_decel_milli: 2_000,
@@ -106,15 +111,15 @@ impl Faults {
     pub const NONE: Self = Self(0);
     /// No fresh, valid `RadarTarget` this cycle (silent, stale, bad CRC or
     /// counter, or `TargetStatus = sensor_fault`).
-    pub const RADAR_LOST: Self = Self(1 << 4);
+    pub const RADAR_LOST: Self = Self(0x0010);
     /// No fresh, valid `EgoMotion` this cycle.
-    pub const EGO_LOST: Self = Self(1 << 5);
+    pub const EGO_LOST: Self = Self(0x0020);
     /// The policy's forward pass failed this cycle.
-    pub const POLICY_ERROR: Self = Self(1 << 6);
+    pub const POLICY_ERROR: Self = Self(0x0040);
     /// The policy blob failed its checks (mode Fault).
-    pub const BLOB_INVALID: Self = Self(1 << 7);
+    pub const BLOB_INVALID: Self = Self(0x0080);
     /// The configuration failed [`EnvelopeConfig::validate`] (mode Fault).
-    pub const CONFIG_INVALID: Self = Self(1 << 8);
+    pub const CONFIG_INVALID: Self = Self(0x0100);
 
     /// Faults from raw bits.
     ///

@@ -20,6 +20,7 @@ use crate::fuel::{compare, BinConfig, BinTable, Comparison, Units, VtCpfmParams}
 use crate::leaders::events::read_events;
 use crate::leaders::Event;
 use crate::output::{OutDir, RunInfo};
+use crate::plot::{xy_chart, ChartSpec, Series, SeriesStyle};
 use crate::sim::platoon::simulate_events;
 
 /// `--units`: which form of VT-CPFM-1's equations (spec §3).
@@ -174,8 +175,21 @@ pub fn analyse(
     })
 }
 
-/// Write `fuel.csv` then `fuel.json` (last, so its presence marks a finished run).
-pub fn write(out: &OutDir, report: &FuelReport) -> Result<()> {
+/// Write `fuel.csv`, the plots (`fuel_efficiency`, `accel_share`, PNG and
+/// SVG), then `fuel.json` last, so its presence marks a finished run; if any
+/// step fails, the files of this run written so far are removed.
+pub fn write(out: &OutDir, report: &FuelReport) -> Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    let result = write_all(out, report, &mut files);
+    if result.is_err() {
+        for f in &files {
+            let _ = std::fs::remove_file(f);
+        }
+    }
+    result.map(|()| files)
+}
+
+fn write_all(out: &OutDir, report: &FuelReport, files: &mut Vec<PathBuf>) -> Result<()> {
     let mut rows = Vec::new();
     for (source, t) in [
         ("model", &report.model),
@@ -195,11 +209,52 @@ pub fn write(out: &OutDir, report: &FuelReport) -> Result<()> {
             });
         }
     }
-    let csv = out.write_csv("fuel.csv", &rows)?;
-    if let Err(e) = out.write_json("fuel.json", report) {
-        let _ = std::fs::remove_file(&csv);
-        return Err(e);
-    }
+    files.push(out.write_csv("fuel.csv", &rows)?);
+    let series = |f: fn(&crate::fuel::bins::Bin) -> Option<f64>| {
+        [
+            ("model", &report.model),
+            ("NGSIM follower", &report.ngsim_follower),
+        ]
+        .into_iter()
+        .map(|(name, t)| {
+            let pts = t
+                .bins
+                .iter()
+                .filter_map(|b| f(b).map(|y| (0.5 * (b.lo_kmh + b.hi_kmh), y)))
+                .collect();
+            Series {
+                style: SeriesStyle::LineAndPoints,
+                ..Series::line(name, pts)
+            }
+        })
+        .collect::<Vec<_>>()
+    };
+    let spec = ChartSpec::new(
+        "Fuel efficiency per speed bin (VT-CPFM-1)",
+        "ego speed, bin centre (km/h)",
+        "fuel efficiency (km/L)",
+    );
+    files.extend(xy_chart(
+        out,
+        "fuel_efficiency",
+        &spec,
+        &series(|b| b.km_per_l),
+    )?);
+    let spec = ChartSpec {
+        y_range: Some((0.0, 1.0)),
+        ..ChartSpec::new(
+            "Share of time with a >= 0 per speed bin",
+            "ego speed, bin centre (km/h)",
+            "share of steps with a >= 0 (-)",
+        )
+    };
+    files.extend(xy_chart(
+        out,
+        "accel_share",
+        &spec,
+        &series(|b| b.share_accel_nonneg),
+    )?);
+    files.push(out.write_json("fuel.json", report)?);
     Ok(())
 }
 
@@ -276,7 +331,10 @@ mod tests {
         assert!(r.collided_events.is_empty());
         let dir = tempfile::tempdir().unwrap();
         let out = OutDir::create(dir.path()).unwrap();
-        write(&out, &r).unwrap();
+        let files = write(&out, &r).unwrap();
+        assert_eq!(files.len(), 6);
+        assert!(files.iter().all(|f| f.exists()));
+        assert!(dir.path().join("fuel_efficiency.png").exists());
         let csv = std::fs::read_to_string(dir.path().join("fuel.csv")).unwrap();
         assert_eq!(csv.lines().count(), 1 + 2 * 9);
         let j: serde_json::Value =

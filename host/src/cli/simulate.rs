@@ -18,6 +18,7 @@ use crate::leaders::Leader;
 use crate::models::idm::{Idm, IdmParams};
 use crate::models::CarFollowingModel;
 use crate::output::{OutDir, RunInfo};
+use crate::plot::{time_space_diagram, ChartSpec, TimeSpaceSpec};
 use crate::sim::platoon::{simulate, Collision, PlatoonConfig, PlatoonRun};
 
 /// Which car-following model drives the followers.
@@ -269,14 +270,44 @@ pub fn simulate_to(args: &Args, source: &LeaderSource) -> Result<SimulateSummary
     });
     let mut summary = summarise(RunInfo::new("simulate", Some(args.seed), config), &run);
     let out = OutDir::create(&args.out)?;
-    let csv = out.write_csv("trajectories.csv", &run.trajectories.rows())?;
-    summary.files = vec!["trajectories.csv".into()];
-    if let Err(e) = out.write_json("simulate.json", &summary) {
-        // Do not leave a trajectory file that looks like a finished run.
-        let _ = std::fs::remove_file(&csv);
-        return Err(e);
+    let mut written = Vec::new();
+    let result = write_outputs(&out, &run, &mut summary, &mut written);
+    if result.is_err() {
+        // Do not leave files that look like a finished run.
+        for f in &written {
+            let _ = std::fs::remove_file(f);
+        }
     }
+    result?;
     Ok(summary)
+}
+
+/// `trajectories.csv`, the time-space diagram, then `simulate.json` last.
+fn write_outputs(
+    out: &OutDir,
+    run: &PlatoonRun,
+    summary: &mut SimulateSummary,
+    written: &mut Vec<PathBuf>,
+) -> Result<()> {
+    written.push(out.write_csv("trajectories.csv", &run.trajectories.rows())?);
+    let spec = TimeSpaceSpec::new(ChartSpec::new(
+        "Platoon trajectories (colour: speed)",
+        "time (s)",
+        "position (m)",
+    ));
+    written.extend(time_space_diagram(
+        out,
+        "time_space",
+        &spec,
+        &run.trajectories,
+        &[],
+    )?);
+    summary.files = written
+        .iter()
+        .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .collect();
+    written.push(out.write_json("simulate.json", summary)?);
+    Ok(())
 }
 
 fn summarise(run_info: RunInfo, run: &PlatoonRun) -> SimulateSummary {
@@ -357,6 +388,11 @@ mod tests {
         assert_eq!((s.vehicles, s.steps), (8, 600));
         assert!(s.collisions.is_empty());
         assert!(s.min_gap_m > 0.0);
+        assert_eq!(
+            s.files,
+            ["trajectories.csv", "time_space.png", "time_space.svg"]
+        );
+        assert!(dir.path().join("a/time_space.png").exists());
         let csv = std::fs::read_to_string(dir.path().join("a/trajectories.csv")).unwrap();
         assert!(csv.starts_with("vehicle,t_s,x_m,v_mps,a_mps2\n"));
         assert_eq!(csv.lines().count(), 1 + 8 * 600);

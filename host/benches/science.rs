@@ -10,7 +10,7 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use host::leaders::ou::{self, OuConfig};
 use host::leaders::Leader;
 use host::models::idm::{Idm, IdmParams};
-use host::sim::platoon::{simulate, PlatoonConfig};
+use host::sim::platoon::{simulate, simulate_into, PlatoonConfig};
 
 /// Followers in the paper's platoon (spec §5).
 const FOLLOWERS: usize = 100;
@@ -117,6 +117,14 @@ fn idm_platoon<M: Measurement>(c: &mut Criterion<M>, label: &str) {
             let run = simulate(&cfg, &leader, &mut [&mut idm]).expect("valid platoon");
             assert!(run.collisions.is_empty());
             run
+        })
+    });
+    g.bench_function("100_followers_900s_10hz_reused_buffers", |b| {
+        let mut idm = Idm::new(IdmParams::default()).expect("spec IDM parameters are valid");
+        let mut run = simulate(&cfg, &leader, &mut [&mut idm]).expect("valid platoon");
+        b.iter(|| {
+            simulate_into(&cfg, &leader, &mut [&mut idm], &mut run).expect("valid platoon");
+            assert!(run.collisions.is_empty());
         })
     });
     g.finish();

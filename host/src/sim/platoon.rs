@@ -327,7 +327,54 @@ pub fn simulate(
     leader: &Leader,
     models: &mut [&mut dyn CarFollowingModel],
 ) -> Result<PlatoonRun> {
-    cfg.validate(models.len())?;
+    let mut run = PlatoonRun {
+        trajectories: Trajectories {
+            dt: leader.dt,
+            t0: 0.0,
+            vehicles: Vec::new(),
+        },
+        collisions: Vec::new(),
+    };
+    simulate_into(cfg, leader, models, &mut run)?;
+    Ok(run)
+}
+
+/// [`simulate`] into an existing [`PlatoonRun`], reusing its buffers: for
+/// many runs in a row (seeds, scenarios) this saves allocating and
+/// page-faulting the trajectory memory each time. The result is identical
+/// to [`simulate`]'s; on error `run` is left empty.
+///
+/// ```
+/// use host::leaders::Leader;
+/// use host::models::idm::{Idm, IdmParams};
+/// use host::sim::platoon::{simulate, simulate_into, PlatoonConfig};
+/// let leader = Leader { dt: 0.1, speed_mps: vec![10.0; 50], accel_mps2: vec![0.0; 50] };
+/// let mut idm = Idm::new(IdmParams::default()).unwrap();
+/// let cfg = PlatoonConfig::uniform(5, 1.5, 1);
+/// let mut run = simulate(&PlatoonConfig::uniform(9, 1.0, 2), &leader, &mut [&mut idm]).unwrap();
+/// simulate_into(&cfg, &leader, &mut [&mut idm], &mut run).unwrap();
+/// assert_eq!(run, simulate(&cfg, &leader, &mut [&mut idm]).unwrap());
+/// ```
+pub fn simulate_into(
+    cfg: &PlatoonConfig,
+    leader: &Leader,
+    models: &mut [&mut dyn CarFollowingModel],
+    run: &mut PlatoonRun,
+) -> Result<()> {
+    run.trajectories.vehicles.truncate(cfg.slots.len() + 1);
+    for p in &mut run.trajectories.vehicles {
+        p.x_m.clear();
+        p.v_mps.clear();
+        p.a_mps2.clear();
+    }
+    run.collisions.clear();
+    if let Err(e) = cfg
+        .validate(models.len())
+        .and_then(|()| validate_leader(leader))
+    {
+        run.trajectories.vehicles.clear();
+        return Err(e);
+    }
     validate_leader(leader)?;
     let n = cfg.slots.len();
     let steps = leader.steps();
@@ -345,14 +392,19 @@ pub fn simulate(
         x[k] = x[k - 1] - len - g;
     }
 
-    let mut paths: Vec<VehiclePath> = (0..=n)
-        .map(|_| VehiclePath {
-            length_m: len,
-            x_m: Vec::with_capacity(steps),
-            v_mps: Vec::with_capacity(steps),
-            a_mps2: Vec::with_capacity(steps),
-        })
-        .collect();
+    let paths = &mut run.trajectories.vehicles;
+    paths.resize_with(n + 1, || VehiclePath {
+        length_m: len,
+        x_m: Vec::new(),
+        v_mps: Vec::new(),
+        a_mps2: Vec::new(),
+    });
+    for p in paths.iter_mut() {
+        p.length_m = len;
+        p.x_m.reserve(steps);
+        p.v_mps.reserve(steps);
+        p.a_mps2.reserve(steps);
+    }
     let a0 = leader.accel_mps2[0];
     for (p, (&xk, &vk)) in paths.iter_mut().zip(x.iter().zip(&v)) {
         p.x_m.push(xk);
@@ -387,13 +439,13 @@ pub fn simulate(
         .collect();
     let single = groups.iter().position(|g| g.positions.len() == n);
     let mut collided = vec![false; n];
-    let mut collisions = Vec::new();
+    let collisions = &mut run.collisions;
 
     for i in 0..steps {
         // 1. Inputs from positions (spec §1: S = x_ahead - x - L_ahead).
         follower_inputs(&x, &v, len, &mut gap, &mut rel);
         if gap.iter().any(|&s| s <= 0.0) {
-            record_collisions(&gap, i, i as f64 * dt, &mut collided, &mut collisions);
+            record_collisions(&gap, i, i as f64 * dt, &mut collided, collisions);
         }
         if i + 1 == steps {
             break;
@@ -454,14 +506,9 @@ pub fn simulate(
         }
     }
     collisions.sort_by_key(|c: &Collision| c.vehicle);
-    Ok(PlatoonRun {
-        trajectories: Trajectories {
-            dt,
-            t0: 0.0,
-            vehicles: paths,
-        },
-        collisions,
-    })
+    run.trajectories.dt = dt;
+    run.trajectories.t0 = 0.0;
+    Ok(())
 }
 
 /// Gaps and relative speeds of the followers from the current state.
@@ -783,6 +830,38 @@ mod tests {
             r1.trajectories.vehicles[1].x_m[0],
             r3.trajectories.vehicles[1].x_m[0]
         );
+    }
+
+    #[test]
+    fn reusing_a_run_gives_the_same_result() {
+        let leader = stop_and_go(500);
+        let cfg = PlatoonConfig::uniform(12, 1.5, 4);
+        let fresh = simulate(&cfg, &leader, &mut [&mut idm()]).unwrap();
+        // From a smaller run (buffers must grow) and a run with collisions.
+        let mut run = simulate(
+            &PlatoonConfig::uniform(3, 1.0, 1),
+            &stop_and_go(20),
+            &mut [&mut Reckless],
+        )
+        .unwrap();
+        simulate_into(&cfg, &leader, &mut [&mut idm()], &mut run).unwrap();
+        assert_eq!(run, fresh);
+        let mut crashed = simulate(
+            &PlatoonConfig::uniform(30, 1.0, 1),
+            &leader,
+            &mut [&mut Reckless],
+        )
+        .unwrap();
+        assert!(!crashed.collisions.is_empty());
+        simulate_into(&cfg, &leader, &mut [&mut idm()], &mut crashed).unwrap();
+        assert_eq!(crashed, fresh);
+        // A failed run leaves nothing that looks like a result.
+        let bad = PlatoonConfig {
+            initial_gap_min_m: -1.0,
+            ..cfg
+        };
+        assert!(simulate_into(&bad, &leader, &mut [&mut idm()], &mut crashed).is_err());
+        assert!(crashed.trajectories.vehicles.is_empty() && crashed.collisions.is_empty());
     }
 
     #[test]

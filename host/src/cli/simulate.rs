@@ -19,7 +19,7 @@ use crate::models::idm::{Idm, IdmParams};
 use crate::models::CarFollowingModel;
 use crate::output::{OutDir, RunInfo};
 use crate::plot::{time_space_diagram, ChartSpec, TimeSpaceSpec};
-use crate::sim::platoon::{simulate, Collision, PlatoonConfig, PlatoonRun};
+use crate::sim::platoon::{simulate, time_gap_mixture, Collision, PlatoonConfig, PlatoonRun};
 
 /// Which car-following model drives the followers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
@@ -111,6 +111,34 @@ fn parse_followers(s: &str) -> std::result::Result<usize, String> {
     }
 }
 
+/// A parsed `--mix`: `(time gap s, percent)` shares.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mix(pub Vec<(f64, f64)>);
+
+/// Parse `--mix` (`T:percent,...`, percentages adding up to 100).
+pub fn parse_mix(s: &str) -> std::result::Result<Mix, String> {
+    let mut shares = Vec::new();
+    for part in s.split(',') {
+        let (t, p) = part
+            .split_once(':')
+            .ok_or_else(|| format!("`{part}` is not `T:percent`"))?;
+        let t = parse_time_gap(t)?;
+        let p: f64 = p
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{p}` in `{part}` is not a percentage"))?;
+        if !(p.is_finite() && (0.0..=100.0).contains(&p)) {
+            return Err(format!("percentage {p} in `{part}` is outside 0..=100"));
+        }
+        shares.push((t, p));
+    }
+    let total: f64 = shares.iter().map(|(_, p)| p).sum();
+    if (total - 100.0).abs() > 1e-6 {
+        return Err(format!("percentages add up to {total}, not 100"));
+    }
+    Ok(Mix(shares))
+}
+
 /// Where the platoon leader comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -130,6 +158,10 @@ pub struct Args {
     /// Number of followers behind the leader.
     #[arg(long, default_value_t = 100, value_parser = parse_followers)]
     pub followers: usize,
+    /// Time-gap mixture instead of one --time-gap, as `T:percent,...` adding up to 100
+    /// (e.g. `1.0:60,1.5:20,2.0:20`); exact counts, randomised over positions with --seed (spec §5).
+    #[arg(long, value_name = "T:PCT,...", value_parser = parse_mix, conflicts_with = "time_gap")]
+    pub mix: Option<Mix>,
     /// Seed of the initial gaps and of the OU leader (recorded in the output).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -253,10 +285,14 @@ pub fn load_leader(args: &Args) -> Result<LeaderSource> {
 /// Simulate behind `source` and write the outputs into `args.out`.
 pub fn simulate_to(args: &Args, source: &LeaderSource) -> Result<SimulateSummary> {
     let mut model = args.model.build()?;
-    let cfg = PlatoonConfig::uniform(args.followers, args.model.time_gap, args.seed);
+    let mut cfg = PlatoonConfig::uniform(args.followers, args.model.time_gap, args.seed);
+    if let Some(mix) = &args.mix {
+        cfg.slots = time_gap_mixture(args.followers, 0, &mix.0, args.seed).context("--mix")?;
+    }
     let run = simulate(&cfg, &source.leader, &mut [model.as_mut()])?;
     let config = serde_json::json!({
         "model": args.model.config_json(),
+        "mix": args.mix.as_ref().map(|m| &m.0),
         "platoon": {
             "followers": args.followers,
             "vehicle_length_m": cfg.vehicle_length_m,
@@ -446,6 +482,30 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("--leader"), "{e}");
+    }
+
+    #[test]
+    fn mix_assigns_exact_counts() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("m");
+        let a = parse(&[
+            "--followers",
+            "10",
+            "--mix",
+            "1.0:60,2.0:40",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .unwrap();
+        simulate_to(&a, &source()).unwrap();
+        let json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("simulate.json")).unwrap()).unwrap();
+        let slots = json["run"]["config"]["platoon"]["slots"]
+            .as_array()
+            .unwrap();
+        let ones = slots.iter().filter(|s| s["time_gap_s"] == 1.0).count();
+        let twos = slots.iter().filter(|s| s["time_gap_s"] == 2.0).count();
+        assert_eq!((ones, twos), (6, 4));
     }
 
     #[test]

@@ -29,10 +29,12 @@ use crate::leaders::{Event, Leader};
 use crate::models::{BatchInputs, CarFollowingModel};
 use crate::sim::trajectory::{Trajectories, VehiclePath};
 
-/// RNG stream used for the initial gaps (stream 0 of the run's seed).
-const GAP_STREAM: u64 = 0;
-/// RNG stream used for shuffling model/time-gap assignments over positions.
-const ASSIGN_STREAM: u64 = 1;
+/// RNG stream of the initial gaps. Not stream 0, so that a run whose
+/// leader is drawn from the same seed (the OU generator uses stream 0)
+/// gets gaps independent of the leader ("gaps" in ASCII).
+const GAP_STREAM: u64 = 0x6761_7073;
+/// RNG stream of the model/time-gap assignment over positions ("slot").
+const ASSIGN_STREAM: u64 = 0x736c_6f74;
 
 /// What drives one platoon position: which model (index into the models
 /// passed to [`simulate`]) and with which desired time gap T.

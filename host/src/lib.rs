@@ -18,5 +18,6 @@ pub mod leaders;
 pub mod models;
 pub mod output;
 pub mod plot;
+pub mod report;
 pub mod reward;
 pub mod sim;

@@ -75,11 +75,16 @@ pub fn run(args: &Args) -> Result<()> {
 /// Run `headway data build`.
 pub fn run_build(args: &BuildArgs) -> Result<()> {
     let data = args.data.resolve()?;
-    let cfg = DatasetConfig { validation_fraction: args.validation_fraction, ..DatasetConfig::default() };
+    let cfg = DatasetConfig {
+        validation_fraction: args.validation_fraction,
+        ..DatasetConfig::default()
+    };
     let bar = ProgressBar::new(0);
     bar.set_style(
-        ProgressStyle::with_template("duplicate search {bar:40} {pos}/{len} test events [{elapsed}]")
-            .context("progress bar template")?,
+        ProgressStyle::with_template(
+            "duplicate search {bar:40} {pos}/{len} test events [{elapsed}]",
+        )
+        .context("progress bar template")?,
     );
     let ds = build(&data, &cfg, args.seed, &bar)?;
     bar.finish_and_clear();
@@ -101,7 +106,9 @@ pub fn run_build(args: &BuildArgs) -> Result<()> {
     println!("distinct events:    {}", s.distinct_events);
     println!(
         "duplicates (files): {} test events inside {} of {} files",
-        s.overlap_file_level.test_events_found, s.overlap_file_level.candidates_with_test_event, s.candidate_files
+        s.overlap_file_level.test_events_found,
+        s.overlap_file_level.candidates_with_test_event,
+        s.candidate_files
     );
     println!(
         "duplicates (events): {} test events inside {} of {} distinct events; {} removed",

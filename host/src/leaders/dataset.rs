@@ -45,7 +45,10 @@ pub struct MatchConfig {
 
 impl Default for MatchConfig {
     fn default() -> Self {
-        Self { speed_rmse_mps: 0.5, gap_rmse_m: 2.0 }
+        Self {
+            speed_rmse_mps: 0.5,
+            gap_rmse_m: 2.0,
+        }
     }
 }
 
@@ -131,7 +134,11 @@ pub fn merge_pairs(pairs: &[TeryzhPair], tol: f64) -> Result<Vec<Candidate>> {
                 out.push(merge_cluster(&period, f, l, &cluster, tol)?);
                 cluster.clear();
             }
-            end = if cluster.is_empty() { first + p.len() as i64 - 1 } else { end.max(first + p.len() as i64 - 1) };
+            end = if cluster.is_empty() {
+                first + p.len() as i64 - 1
+            } else {
+                end.max(first + p.len() as i64 - 1)
+            };
             cluster.push(p);
         }
         if !cluster.is_empty() {
@@ -143,13 +150,19 @@ pub fn merge_pairs(pairs: &[TeryzhPair], tol: f64) -> Result<Vec<Candidate>> {
 
 fn merge_cluster(period: &str, f: u32, l: u32, ps: &[&TeryzhPair], tol: f64) -> Result<Candidate> {
     let first = ps.iter().map(|p| p.first_frame()).min().unwrap_or(0);
-    let last = ps.iter().map(|p| p.first_frame() + p.len() as i64 - 1).max().unwrap_or(first);
+    let last = ps
+        .iter()
+        .map(|p| p.first_frame() + p.len() as i64 - 1)
+        .max()
+        .unwrap_or(first);
     let n = (last - first + 1) as usize;
     let dt = ps[0].dt;
     // Per frame: gap, follower speed, relative speed, leader speed; and which file set it.
     let mut vals: Vec<Option<([f64; 4], usize)>> = vec![None; n];
     for (k, p) in ps.iter().enumerate() {
-        if (p.dt - dt).abs() > 1e-12 || (p.leader_length_m - ps[0].leader_length_m).abs() > tol.max(1e-9) {
+        if (p.dt - dt).abs() > 1e-12
+            || (p.leader_length_m - ps[0].leader_length_m).abs() > tol.max(1e-9)
+        {
             bail!(
                 "{} and {}: the same pair with a different time step or leader length",
                 ps[0].path.display(),
@@ -158,7 +171,12 @@ fn merge_cluster(period: &str, f: u32, l: u32, ps: &[&TeryzhPair], tol: f64) -> 
         }
         let off = (p.first_frame() - first) as usize;
         for i in 0..p.len() {
-            let v = [p.gap_m[i], p.v_follower_mps[i], p.relative_speed_mps[i], p.v_leader_mps[i]];
+            let v = [
+                p.gap_m[i],
+                p.v_follower_mps[i],
+                p.relative_speed_mps[i],
+                p.v_leader_mps[i],
+            ];
             match &vals[off + i] {
                 Some((old, j)) => {
                     if old.iter().zip(&v).any(|(a, b)| (a - b).abs() > tol) {
@@ -184,7 +202,10 @@ fn merge_cluster(period: &str, f: u32, l: u32, ps: &[&TeryzhPair], tol: f64) -> 
     };
     for (i, v) in vals.iter().enumerate() {
         let Some((v, _)) = v else {
-            bail!("{period} f{f} l{l}: frame {} is covered by no file (internal merge error)", first + i as i64);
+            bail!(
+                "{period} f{f} l{l}: frame {} is covered by no file (internal merge error)",
+                first + i as i64
+            );
         };
         e.gap_m.push(v[0]);
         e.follower_speed_mps.push(v[1]);
@@ -199,7 +220,12 @@ fn merge_cluster(period: &str, f: u32, l: u32, ps: &[&TeryzhPair], tol: f64) -> 
         leader_length_m: ps[0].leader_length_m,
         files: ps
             .iter()
-            .map(|p| p.path.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default())
+            .map(|p| {
+                p.path
+                    .file_name()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default()
+            })
             .collect(),
         event: e,
     })
@@ -284,7 +310,14 @@ struct Prepared<'a> {
 
 impl<'a> Prepared<'a> {
     fn new(e: &'a Event) -> Self {
-        Self { e, p: [prefix(&e.follower_speed_mps), prefix(&e.leader_speed_mps), prefix(&e.gap_m)] }
+        Self {
+            e,
+            p: [
+                prefix(&e.follower_speed_mps),
+                prefix(&e.leader_speed_mps),
+                prefix(&e.gap_m),
+            ],
+        }
     }
     fn series(&self, k: usize) -> &[f64] {
         match k {
@@ -304,11 +337,22 @@ impl TestStats {
     fn new(t: &Event) -> Self {
         let n = t.len().max(1) as f64;
         let m = |x: &[f64]| x.iter().sum::<f64>() / n;
-        Self { mean: [m(&t.follower_speed_mps), m(&t.leader_speed_mps), m(&t.gap_m)] }
+        Self {
+            mean: [
+                m(&t.follower_speed_mps),
+                m(&t.leader_speed_mps),
+                m(&t.gap_m),
+            ],
+        }
     }
 }
 
-fn match_prepared(test: &Event, ts: &TestStats, c: &Prepared, cfg: &MatchConfig) -> Option<(usize, [f64; 3])> {
+fn match_prepared(
+    test: &Event,
+    ts: &TestStats,
+    c: &Prepared,
+    cfg: &MatchConfig,
+) -> Option<(usize, [f64; 3])> {
     let n = test.len();
     let m = c.e.len();
     if n == 0 || m < n || (test.dt - c.e.dt).abs() > 1e-9 {
@@ -316,13 +360,16 @@ fn match_prepared(test: &Event, ts: &TestStats, c: &Prepared, cfg: &MatchConfig)
     }
     let thr = [cfg.speed_rmse_mps, cfg.speed_rmse_mps, cfg.gap_rmse_m];
     let limit = thr.map(|t| t * t * n as f64);
-    let tser = [&test.follower_speed_mps[..], &test.leader_speed_mps[..], &test.gap_m[..]];
+    let tser = [
+        &test.follower_speed_mps[..],
+        &test.leader_speed_mps[..],
+        &test.gap_m[..],
+    ];
     let nf = n as f64;
     let mut best: Option<(usize, [f64; 3], f64)> = None;
     'offsets: for o in 0..=(m - n) {
-        for k in 0..3 {
-            let mean = (c.p[k][o + n] - c.p[k][o]) / nf;
-            if (mean - ts.mean[k]).abs() > thr[k] {
+        for ((p, mean), t) in c.p.iter().zip(ts.mean).zip(thr) {
+            if ((p[o + n] - p[o]) / nf - mean).abs() > t {
                 continue 'offsets;
             }
         }
@@ -344,7 +391,12 @@ fn match_prepared(test: &Event, ts: &TestStats, c: &Prepared, cfg: &MatchConfig)
 /// Search every test event in every candidate (in parallel over test
 /// events); `progress` is advanced once per test event. Matches come sorted
 /// by (test event, candidate).
-pub fn find_duplicates(test: &[Event], cands: &[&Event], cfg: &MatchConfig, progress: &ProgressBar) -> Vec<Match> {
+pub fn find_duplicates(
+    test: &[Event],
+    cands: &[&Event],
+    cfg: &MatchConfig,
+    progress: &ProgressBar,
+) -> Vec<Match> {
     let prepared: Vec<Prepared> = cands.iter().map(|e| Prepared::new(e)).collect();
     let mut out: Vec<Match> = test
         .par_iter()
@@ -369,8 +421,17 @@ pub fn find_duplicates(test: &[Event], cands: &[&Event], cfg: &MatchConfig, prog
             found
         })
         .collect();
-    let pos: BTreeMap<&str, usize> = test.iter().enumerate().map(|(i, e)| (e.id.as_str(), i)).collect();
-    out.sort_by_key(|m| (pos.get(m.test_id.as_str()).copied().unwrap_or(usize::MAX), m.candidate));
+    let pos: BTreeMap<&str, usize> = test
+        .iter()
+        .enumerate()
+        .map(|(i, e)| (e.id.as_str(), i))
+        .collect();
+    out.sort_by_key(|m| {
+        (
+            pos.get(m.test_id.as_str()).copied().unwrap_or(usize::MAX),
+            m.candidate,
+        )
+    });
     out
 }
 
@@ -383,7 +444,11 @@ pub fn find_duplicates(test: &[Event], cands: &[&Event], cfg: &MatchConfig, prog
 /// let (tr, va) = host::leaders::dataset::split_by_follower(&keys, 0.2, 1).unwrap();
 /// assert_eq!((tr.len(), va.len()), (16, 4));
 /// ```
-pub fn split_by_follower(keys: &[(String, u32)], fraction: f64, seed: u64) -> Result<(Vec<usize>, Vec<usize>)> {
+pub fn split_by_follower(
+    keys: &[(String, u32)],
+    fraction: f64,
+    seed: u64,
+) -> Result<(Vec<usize>, Vec<usize>)> {
     if !(0.0..1.0).contains(&fraction) {
         bail!("validation_fraction must be in [0, 1), got {fraction}");
     }
@@ -421,8 +486,16 @@ impl OverlapCount {
     fn of(matches: &[Match], searched: usize) -> Self {
         Self {
             candidates_searched: searched,
-            test_events_found: matches.iter().map(|m| &m.test_id).collect::<BTreeSet<_>>().len(),
-            candidates_with_test_event: matches.iter().map(|m| m.candidate).collect::<BTreeSet<_>>().len(),
+            test_events_found: matches
+                .iter()
+                .map(|m| &m.test_id)
+                .collect::<BTreeSet<_>>()
+                .len(),
+            candidates_with_test_event: matches
+                .iter()
+                .map(|m| m.candidate)
+                .collect::<BTreeSet<_>>()
+                .len(),
             matches: matches.len(),
         }
     }
@@ -490,13 +563,22 @@ pub struct Dataset {
 /// Build the dataset from the data folder (holding `ngsim-i80/`).
 /// `progress` is set to the number of test events × 2 (file level, then
 /// event level) and advanced per test event.
-pub fn build(data: &Path, cfg: &DatasetConfig, seed: u64, progress: &ProgressBar) -> Result<Dataset> {
+pub fn build(
+    data: &Path,
+    cfg: &DatasetConfig,
+    seed: u64,
+    progress: &ProgressBar,
+) -> Result<Dataset> {
     if !(0.0..1.0).contains(&cfg.validation_fraction) {
-        bail!("validation_fraction must be in [0, 1), got {}", cfg.validation_fraction);
+        bail!(
+            "validation_fraction must be in [0, 1), got {}",
+            cfg.validation_fraction
+        );
     }
     let test_path = crate::data_dir::test_events(data);
     let test = read_events_with(&test_path, &cfg.events).context("reading the test events")?;
-    let pairs = read_folder(&crate::data_dir::teryzh_pairs(data), &cfg.teryzh).context("reading the TeRyZh pairs")?;
+    let pairs = read_folder(&crate::data_dir::teryzh_pairs(data), &cfg.teryzh)
+        .context("reading the TeRyZh pairs")?;
     let cands = merge_pairs(&pairs, cfg.merge_tolerance)?;
 
     progress.set_length(2 * test.len() as u64);
@@ -515,10 +597,16 @@ pub fn build(data: &Path, cfg: &DatasetConfig, seed: u64, progress: &ProgressBar
     }
     let mut dup: BTreeMap<usize, BTreeSet<String>> = BTreeMap::new();
     for m in &event_matches {
-        dup.entry(m.candidate).or_default().insert(m.test_id.clone());
+        dup.entry(m.candidate)
+            .or_default()
+            .insert(m.test_id.clone());
     }
     for m in &file_matches {
-        let fname = pairs[m.candidate].path.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let fname = pairs[m.candidate]
+            .path
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
         if let Some(&ci) = of_file.get(&fname) {
             dup.entry(ci).or_default().insert(m.test_id.clone());
         }
@@ -530,11 +618,20 @@ pub fn build(data: &Path, cfg: &DatasetConfig, seed: u64, progress: &ProgressBar
             candidate_id: cands[ci].event.id.clone(),
             files: cands[ci].files.clone(),
             test_events: tests.iter().cloned().collect(),
-            matches: event_matches.iter().filter(|m| m.candidate == ci).cloned().collect(),
+            matches: event_matches
+                .iter()
+                .filter(|m| m.candidate == ci)
+                .cloned()
+                .collect(),
         })
         .collect();
 
-    let kept: Vec<&Candidate> = cands.iter().enumerate().filter(|(i, _)| !dup.contains_key(i)).map(|(_, c)| c).collect();
+    let kept: Vec<&Candidate> = cands
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !dup.contains_key(i))
+        .map(|(_, c)| c)
+        .collect();
     let keys: Vec<(String, u32)> = kept.iter().map(|c| c.follower_key()).collect();
     let (tr, va) = split_by_follower(&keys, cfg.validation_fraction, seed)?;
     let train: Vec<Event> = tr.iter().map(|&i| kept[i].event.clone()).collect();
@@ -558,7 +655,11 @@ pub fn build(data: &Path, cfg: &DatasetConfig, seed: u64, progress: &ProgressBar
         removed,
         file_level_matches: file_matches,
     };
-    Ok(Dataset { train, validation, summary })
+    Ok(Dataset {
+        train,
+        validation,
+        summary,
+    })
 }
 
 #[cfg(test)]
@@ -569,10 +670,17 @@ mod tests {
 
     fn pair(f: u32, l: u32, run: u32, first_frame: i64, v: &[f64]) -> TeryzhPair {
         let n = v.len();
-        let t: Vec<f64> = (0..n).map(|i| (first_frame + i as i64) as f64 * 0.1).collect();
+        let t: Vec<f64> = (0..n)
+            .map(|i| (first_frame + i as i64) as f64 * 0.1)
+            .collect();
         TeryzhPair {
             path: format!("/x/train/a_0400pm-0415pm_f{f}_l{l}_{run:05}.csv").into(),
-            name: PairName { period: "0400pm-0415pm".into(), follower_id: f, leader_id: l, run },
+            name: PairName {
+                period: "0400pm-0415pm".into(),
+                follower_id: f,
+                leader_id: l,
+                run,
+            },
             dt: 0.1,
             x_follower_m: t.clone(),
             t_s: t,
@@ -588,7 +696,9 @@ mod tests {
     }
 
     fn series(n: usize, phase: f64) -> Vec<f64> {
-        (0..n).map(|i| 10.0 + 3.0 * (i as f64 * 0.05 + phase).sin()).collect()
+        (0..n)
+            .map(|i| 10.0 + 3.0 * (i as f64 * 0.05 + phase).sin())
+            .collect()
     }
 
     #[test]
@@ -608,7 +718,12 @@ mod tests {
         let ids: Vec<&str> = m.iter().map(|c| c.event.id.as_str()).collect();
         assert_eq!(
             ids,
-            vec!["0400pm-0415pm_f5_l4_t100.0", "0400pm-0415pm_f5_l4_t200.0", "0400pm-0415pm_f6_l5_t100.0", "0500pm-0515pm_f5_l4_t200.0"]
+            vec![
+                "0400pm-0415pm_f5_l4_t100.0",
+                "0400pm-0415pm_f5_l4_t200.0",
+                "0400pm-0415pm_f6_l5_t100.0",
+                "0500pm-0515pm_f5_l4_t200.0"
+            ]
         );
         assert_eq!(m[0].event.len(), 310);
         assert_eq!(m[0].files.len(), 3);
@@ -625,12 +740,22 @@ mod tests {
         t[120] += 0.5;
         let b = pair(5, 4, 2, 1000, &t[0..200]);
         let m = format!("{:#}", merge_pairs(&[a, b], 1e-6).unwrap_err());
-        assert!(m.contains("_00001.csv") && m.contains("_00002.csv") && m.contains("disagree"), "{m}");
+        assert!(
+            m.contains("_00001.csv") && m.contains("_00002.csv") && m.contains("disagree"),
+            "{m}"
+        );
     }
 
     fn ev(id: &str, vf: Vec<f64>, vl: Vec<f64>, gap: Vec<f64>) -> Event {
         let rel = vf.iter().zip(&vl).map(|(f, l)| l - f).collect();
-        Event { id: id.into(), dt: 0.1, gap_m: gap, follower_speed_mps: vf, relative_speed_mps: rel, leader_speed_mps: vl }
+        Event {
+            id: id.into(),
+            dt: 0.1,
+            gap_m: gap,
+            follower_speed_mps: vf,
+            relative_speed_mps: rel,
+            leader_speed_mps: vl,
+        }
     }
 
     #[test]
@@ -641,20 +766,35 @@ mod tests {
         let gap: Vec<f64> = series(n + 100, 1.3).iter().map(|x| 2.0 * x).collect();
         let cand = ev("c", vf.clone(), vl.clone(), gap.clone());
         let window = |x: &[f64], d: f64| -> Vec<f64> {
-            x[40..40 + n].iter().enumerate().map(|(i, v)| v + if i % 2 == 0 { d } else { -d }).collect()
+            x[40..40 + n]
+                .iter()
+                .enumerate()
+                .map(|(i, v)| v + if i % 2 == 0 { d } else { -d })
+                .collect()
         };
         // ±0.45 m/s on both speeds and ±1.9 m on the gap: RMSE 0.45, 0.45, 1.9 → a match at offset 40.
         let t = ev("t", window(&vf, 0.45), window(&vl, 0.45), window(&gap, 1.9));
         let (o, r) = match_event(&t, &cand, &MatchConfig::default()).unwrap();
         assert_eq!(o, 40);
-        assert!((r[0] - 0.45).abs() < 1e-9 && (r[1] - 0.45).abs() < 1e-9 && (r[2] - 1.9).abs() < 1e-9, "{r:?}");
+        assert!(
+            (r[0] - 0.45).abs() < 1e-9 && (r[1] - 0.45).abs() < 1e-9 && (r[2] - 1.9).abs() < 1e-9,
+            "{r:?}"
+        );
         // Any one series beyond its threshold: no match.
         for (a, b, c) in [(0.55, 0.0, 0.0), (0.0, 0.55, 0.0), (0.0, 0.0, 2.1)] {
             let t = ev("t", window(&vf, a), window(&vl, b), window(&gap, c));
-            assert!(match_event(&t, &cand, &MatchConfig::default()).is_none(), "{a} {b} {c}");
+            assert!(
+                match_event(&t, &cand, &MatchConfig::default()).is_none(),
+                "{a} {b} {c}"
+            );
         }
         // A test event longer than the candidate never matches.
-        let long = ev("t", series(n + 101, 0.0), series(n + 101, 0.7), vec![0.0; n + 101]);
+        let long = ev(
+            "t",
+            series(n + 101, 0.0),
+            series(n + 101, 0.7),
+            vec![0.0; n + 101],
+        );
         assert!(match_event(&long, &cand, &MatchConfig::default()).is_none());
     }
 
@@ -675,7 +815,12 @@ mod tests {
         let mut cands = Vec::new();
         for i in 0..12 {
             let n = rng.random_range(60..200);
-            cands.push(ev(&format!("c{i}"), walk(&mut rng, n, 10.0, 0.3), walk(&mut rng, n, 10.0, 0.3), walk(&mut rng, n, 20.0, 0.5)));
+            cands.push(ev(
+                &format!("c{i}"),
+                walk(&mut rng, n, 10.0, 0.3),
+                walk(&mut rng, n, 10.0, 0.3),
+                walk(&mut rng, n, 20.0, 0.5),
+            ));
         }
         let mut tests = Vec::new();
         for i in 0..30 {
@@ -683,7 +828,11 @@ mod tests {
             let n = rng.random_range(20..60);
             let o = rng.random_range(0..c.len() - n);
             let noise = rng.random_range(0.0..1.8);
-            let mut jit = |x: &[f64], k: f64| -> Vec<f64> { x.iter().map(|v| v + rng.random_range(-k..k) * noise).collect() };
+            let mut jit = |x: &[f64], k: f64| -> Vec<f64> {
+                x.iter()
+                    .map(|v| v + rng.random_range(-k..k) * noise)
+                    .collect()
+            };
             let vf = jit(&c.follower_speed_mps[o..o + n], 1.0);
             let vl = jit(&c.leader_speed_mps[o..o + n], 1.0);
             let g = jit(&c.gap_m[o..o + n], 3.0);
@@ -698,7 +847,9 @@ mod tests {
                 if c.len() < n {
                     continue;
                 }
-                let rmse = |a: &[f64], b: &[f64]| (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / n as f64).sqrt();
+                let rmse = |a: &[f64], b: &[f64]| {
+                    (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / n as f64).sqrt()
+                };
                 let any = (0..=c.len() - n).any(|o| {
                     rmse(&c.follower_speed_mps[o..o + n], &t.follower_speed_mps) <= 0.5
                         && rmse(&c.leader_speed_mps[o..o + n], &t.leader_speed_mps) <= 0.5
@@ -709,15 +860,23 @@ mod tests {
                 }
             }
         }
-        let got: Vec<(String, usize)> = fast.iter().map(|m| (m.test_id.clone(), m.candidate)).collect();
+        let got: Vec<(String, usize)> = fast
+            .iter()
+            .map(|m| (m.test_id.clone(), m.candidate))
+            .collect();
         assert_eq!(got, brute);
         let matched = brute.iter().map(|b| &b.0).collect::<BTreeSet<_>>().len();
-        assert!((5..30).contains(&matched), "the case mixes matches and misses: {matched} of 30");
+        assert!(
+            (5..30).contains(&matched),
+            "the case mixes matches and misses: {matched} of 30"
+        );
     }
 
     #[test]
     fn split_by_follower_is_seeded_and_disjoint() {
-        let keys: Vec<(String, u32)> = (0..200).map(|i| (if i % 3 == 0 { "a" } else { "b" }.to_string(), i / 2)).collect();
+        let keys: Vec<(String, u32)> = (0..200)
+            .map(|i| (if i % 3 == 0 { "a" } else { "b" }.to_string(), i / 2))
+            .collect();
         let (tr, va) = split_by_follower(&keys, 0.15, 9).unwrap();
         assert_eq!(tr.len() + va.len(), keys.len());
         let tk: BTreeSet<_> = tr.iter().map(|&i| &keys[i]).collect();
@@ -725,7 +884,10 @@ mod tests {
         assert!(tk.is_disjoint(&vk));
         let distinct = keys.iter().collect::<BTreeSet<_>>().len();
         assert_eq!(vk.len(), (0.15 * distinct as f64).round() as usize);
-        assert_eq!(split_by_follower(&keys, 0.15, 9).unwrap(), (tr.clone(), va.clone()));
+        assert_eq!(
+            split_by_follower(&keys, 0.15, 9).unwrap(),
+            (tr.clone(), va.clone())
+        );
         assert_ne!(split_by_follower(&keys, 0.15, 10).unwrap().1, va);
         assert!(split_by_follower(&keys, 1.0, 9).is_err());
         assert!(split_by_follower(&keys, -0.1, 9).is_err());

@@ -85,7 +85,8 @@ pub fn read_events(path: &Path) -> Result<Vec<Event>> {
 
 /// Read an events CSV with explicit tolerances.
 pub fn read_events_with(path: &Path, cfg: &EventsConfig) -> Result<Vec<Event>> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read events file {}", path.display()))?;
+    let bytes = std::fs::read(path)
+        .with_context(|| format!("cannot read events file {}", path.display()))?;
     parse_events(&bytes[..], &path.display().to_string(), cfg)
 }
 
@@ -100,18 +101,31 @@ pub(crate) struct Lines<'a> {
 
 impl<'a> Lines<'a> {
     pub(crate) fn new(bytes: &'a [u8]) -> Self {
-        Self { bytes, counted_to: 0, newlines: 0 }
+        Self {
+            bytes,
+            counted_to: 0,
+            newlines: 0,
+        }
     }
 
     /// Line of the record starting at `offset`.
     pub(crate) fn at(&mut self, offset: u64) -> u64 {
-        let mut end = usize::try_from(offset).unwrap_or(usize::MAX).min(self.bytes.len());
+        let mut end = usize::try_from(offset)
+            .unwrap_or(usize::MAX)
+            .min(self.bytes.len());
         // A record's offset can point at blank lines csv skipped before it.
-        while self.bytes.get(end).is_some_and(|&c| c == b'\n' || c == b'\r') {
+        while self
+            .bytes
+            .get(end)
+            .is_some_and(|&c| c == b'\n' || c == b'\r')
+        {
             end += 1;
         }
         if end > self.counted_to {
-            self.newlines += self.bytes[self.counted_to..end].iter().filter(|&&c| c == b'\n').count() as u64;
+            self.newlines += self.bytes[self.counted_to..end]
+                .iter()
+                .filter(|&&c| c == b'\n')
+                .count() as u64;
             self.counted_to = end;
         }
         self.newlines + 1
@@ -144,9 +158,15 @@ pub fn parse_events(bytes: &[u8], name: &str, cfg: &EventsConfig) -> Result<Vec<
         .byte_headers()
         .with_context(|| format!("{name}:1: cannot read the header"))?
         .clone();
-    let found: Vec<String> = header.iter().map(|h| String::from_utf8_lossy(h).trim().to_string()).collect();
+    let found: Vec<String> = header
+        .iter()
+        .map(|h| String::from_utf8_lossy(h).trim().to_string())
+        .collect();
     if found.is_empty() || (found.len() == 1 && found[0].is_empty()) {
-        bail!("{name}: the file is empty (expected the header {})", COLUMNS.join(","));
+        bail!(
+            "{name}: the file is empty (expected the header {})",
+            COLUMNS.join(",")
+        );
     }
     if found != COLUMNS {
         bail!(
@@ -168,7 +188,11 @@ pub fn parse_events(bytes: &[u8], name: &str, cfg: &EventsConfig) -> Result<Vec<
             break;
         }
         let line = lines.at(rec.position().map_or(0, |p| p.byte()));
-        if rec.len() == 1 && rec.get(0).is_some_and(|c| c.iter().all(u8::is_ascii_whitespace)) {
+        if rec.len() == 1
+            && rec
+                .get(0)
+                .is_some_and(|c| c.iter().all(u8::is_ascii_whitespace))
+        {
             bail!("{name}:{line}: empty line inside the data");
         }
         if rec.len() != COLUMNS.len() {
@@ -181,7 +205,11 @@ pub fn parse_events(bytes: &[u8], name: &str, cfg: &EventsConfig) -> Result<Vec<
                     missing.join(", ")
                 );
             }
-            bail!("{name}:{line}: row has {} fields, expected {}", rec.len(), COLUMNS.len());
+            bail!(
+                "{name}:{line}: row has {} fields, expected {}",
+                rec.len(),
+                COLUMNS.len()
+            );
         }
         let id = std::str::from_utf8(&rec[0])
             .map(str::trim)
@@ -191,7 +219,9 @@ pub fn parse_events(bytes: &[u8], name: &str, cfg: &EventsConfig) -> Result<Vec<
         }
         let step_s = cell_str(&rec, 1, name, line)?;
         let step: u64 = step_s.parse().map_err(|_| {
-            anyhow::anyhow!("{name}:{line}: column `step`: `{step_s}` is not a non-negative integer")
+            anyhow::anyhow!(
+                "{name}:{line}: column `step`: `{step_s}` is not a non-negative integer"
+            )
         })?;
         let t = num(&rec, 2, name, line)?;
         let gap = num(&rec, 3, name, line)?;
@@ -271,15 +301,23 @@ pub fn parse_events(bytes: &[u8], name: &str, cfg: &EventsConfig) -> Result<Vec<
         }
         let raw = r[1].t - r[0].t;
         let dt = (raw / cfg.dt_resolution_s).round() * cfg.dt_resolution_s;
-        if !(dt > 0.0) {
-            bail!("{name}:{}: event `{}`: t_s does not increase (inferred time step {raw} s)", r[1].line, first.id);
+        if dt.is_nan() || dt <= 0.0 {
+            bail!(
+                "{name}:{}: event `{}`: t_s does not increase (inferred time step {raw} s)",
+                r[1].line,
+                first.id
+            );
         }
         dt
     };
     let first_id = events[0].id.clone();
     for (e, r) in events.iter_mut().zip(&rows) {
         if r.len() < 2 {
-            bail!("{name}:{}: event `{}` has a single row; an event needs at least 2 steps", r[0].line, e.id);
+            bail!(
+                "{name}:{}: event `{}` has a single row; an event needs at least 2 steps",
+                r[0].line,
+                e.id
+            );
         }
         let (s0, t0) = (r[0].step, r[0].t);
         for row in r {
@@ -312,11 +350,17 @@ fn num(rec: &csv::ByteRecord, i: usize, name: &str, line: u64) -> Result<f64> {
     if s.is_empty() {
         bail!("{name}:{line}: column `{}` is empty", COLUMNS[i]);
     }
-    let v: f64 = s
-        .parse()
-        .map_err(|_| anyhow::anyhow!("{name}:{line}: column `{}`: `{s}` is not a number", COLUMNS[i]))?;
+    let v: f64 = s.parse().map_err(|_| {
+        anyhow::anyhow!(
+            "{name}:{line}: column `{}`: `{s}` is not a number",
+            COLUMNS[i]
+        )
+    })?;
     if !v.is_finite() {
-        bail!("{name}:{line}: column `{}`: `{s}` is not finite", COLUMNS[i]);
+        bail!(
+            "{name}:{line}: column `{}`: `{s}` is not finite",
+            COLUMNS[i]
+        );
     }
     Ok(v)
 }
@@ -339,7 +383,8 @@ fn num(rec: &csv::ByteRecord, i: usize, name: &str, line: u64) -> Result<f64> {
 /// assert_eq!(host::leaders::events::read_events(&p).unwrap(), vec![e]);
 /// ```
 pub fn write_events(path: &Path, events: &[Event]) -> Result<()> {
-    let bytes = events_to_csv(events).with_context(|| format!("cannot write events to {}", path.display()))?;
+    let bytes = events_to_csv(events)
+        .with_context(|| format!("cannot write events to {}", path.display()))?;
     crate::output::write_atomic(path, &bytes)?;
     Ok(())
 }
@@ -353,17 +398,27 @@ pub fn events_to_csv(events: &[Event]) -> Result<Vec<u8>> {
     let mut ids = HashSet::new();
     for e in events {
         if e.id.trim().is_empty() || e.id.trim() != e.id {
-            bail!("event id `{}` must be non-empty without surrounding spaces", e.id);
+            bail!(
+                "event id `{}` must be non-empty without surrounding spaces",
+                e.id
+            );
         }
         if !ids.insert(e.id.as_str()) {
             bail!("event id `{}` is used twice", e.id);
         }
-        if (e.dt - dt).abs() > cfg.dt_resolution_s || !(e.dt > 0.0) {
+        if (e.dt - dt).abs() > cfg.dt_resolution_s || e.dt.is_nan() || e.dt <= 0.0 {
             bail!("event `{}`: time step {} s differs from the file's {dt} s (one constant step per file)", e.id, e.dt);
         }
         let n = e.len();
-        if n < 2 || e.follower_speed_mps.len() != n || e.relative_speed_mps.len() != n || e.leader_speed_mps.len() != n {
-            bail!("event `{}`: series must be equally long with at least 2 steps", e.id);
+        if n < 2
+            || e.follower_speed_mps.len() != n
+            || e.relative_speed_mps.len() != n
+            || e.leader_speed_mps.len() != n
+        {
+            bail!(
+                "event `{}`: series must be equally long with at least 2 steps",
+                e.id
+            );
         }
         for i in 0..n {
             let t = ((i as f64 * dt) / cfg.dt_resolution_s).round() * cfg.dt_resolution_s;
@@ -378,17 +433,23 @@ pub fn events_to_csv(events: &[Event]) -> Result<Vec<u8>> {
             ])?;
         }
     }
-    w.into_inner().map_err(|e| anyhow::anyhow!("cannot finish the CSV: {e}"))
+    w.into_inner()
+        .map_err(|e| anyhow::anyhow!("cannot finish the CSV: {e}"))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    const HEAD: &str = "event,step,t_s,gap_m,follower_speed_mps,relative_speed_mps,leader_speed_mps\n";
+    const HEAD: &str =
+        "event,step,t_s,gap_m,follower_speed_mps,relative_speed_mps,leader_speed_mps\n";
 
     fn parse(body: &str) -> Result<Vec<Event>> {
-        parse_events(format!("{HEAD}{body}").as_bytes(), "t.csv", &EventsConfig::default())
+        parse_events(
+            format!("{HEAD}{body}").as_bytes(),
+            "t.csv",
+            &EventsConfig::default(),
+        )
     }
 
     fn err(body: &str) -> String {
@@ -447,7 +508,10 @@ mod tests {
         };
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("x.csv");
-        let m = format!("{:#}", write_events(&p, &[e.clone()]).unwrap_err());
+        let m = format!(
+            "{:#}",
+            write_events(&p, std::slice::from_ref(&e)).unwrap_err()
+        );
         assert!(m.contains("equally long") && m.contains("x.csv"), "{m}");
         assert!(!p.exists());
         let mut e2 = e.clone();
@@ -464,7 +528,10 @@ mod tests {
     #[test]
     fn truncated_row_names_file_and_line() {
         let m = err("1,0,0.0,10,5,1,6\n1,1,0.1,10.1,5\n");
-        assert!(m.contains("t.csv:3") && m.contains("truncated") && m.contains("relative_speed_mps"), "{m}");
+        assert!(
+            m.contains("t.csv:3") && m.contains("truncated") && m.contains("relative_speed_mps"),
+            "{m}"
+        );
     }
 
     #[test]
@@ -476,7 +543,10 @@ mod tests {
     #[test]
     fn non_numeric_cell() {
         let m = err("1,0,0.0,10,5,1,6\n1,1,0.1,abc,5,1,6\n");
-        assert!(m.contains("t.csv:3") && m.contains("gap_m") && m.contains("abc"), "{m}");
+        assert!(
+            m.contains("t.csv:3") && m.contains("gap_m") && m.contains("abc"),
+            "{m}"
+        );
         let m = err("1,0,0.0,10,5,1,6\n1,x,0.1,10,5,1,6\n");
         assert!(m.contains("t.csv:3") && m.contains("step"), "{m}");
         let m = err("1,0,0.0,NaN,5,1,6\n");
@@ -484,15 +554,24 @@ mod tests {
         let m = err("1,0,0.0,,5,1,6\n");
         assert!(m.contains("t.csv:2") && m.contains("empty"), "{m}");
         let m = err(",0,0.0,1,5,1,6\n");
-        assert!(m.contains("t.csv:2") && m.contains("`event` is empty"), "{m}");
+        assert!(
+            m.contains("t.csv:2") && m.contains("`event` is empty"),
+            "{m}"
+        );
     }
 
     #[test]
     fn negative_speed() {
         let m = err("1,0,0.0,10,5,1,6\n1,1,0.1,10,-0.5,6.5,6\n");
-        assert!(m.contains("t.csv:3") && m.contains("follower_speed_mps") && m.contains("negative"), "{m}");
+        assert!(
+            m.contains("t.csv:3") && m.contains("follower_speed_mps") && m.contains("negative"),
+            "{m}"
+        );
         // A tolerance lets small noise through.
-        let cfg = EventsConfig { negative_speed_tolerance_mps: 0.01, ..EventsConfig::default() };
+        let cfg = EventsConfig {
+            negative_speed_tolerance_mps: 0.01,
+            ..EventsConfig::default()
+        };
         let body = format!("{HEAD}1,0,0.0,10,5,1,6\n1,1,0.1,10,-0.005,6.005,6\n");
         assert!(parse_events(body.as_bytes(), "t.csv", &cfg).is_ok());
     }
@@ -507,7 +586,10 @@ mod tests {
     #[test]
     fn relative_speed_must_match() {
         let m = err("1,0,0.0,10,5,1,6\n1,1,0.1,10,5,1.5,6\n");
-        assert!(m.contains("t.csv:3") && m.contains("relative_speed_mps"), "{m}");
+        assert!(
+            m.contains("t.csv:3") && m.contains("relative_speed_mps"),
+            "{m}"
+        );
     }
 
     #[test]
@@ -531,24 +613,41 @@ mod tests {
 
     #[test]
     fn header_and_empty() {
-        let m = format!("{:#}", parse_events("".as_bytes(), "t.csv", &EventsConfig::default()).unwrap_err());
+        let m = format!(
+            "{:#}",
+            parse_events("".as_bytes(), "t.csv", &EventsConfig::default()).unwrap_err()
+        );
         assert!(m.contains("t.csv") && m.contains("empty"), "{m}");
-        let m = format!("{:#}", parse_events(HEAD.as_bytes(), "t.csv", &EventsConfig::default()).unwrap_err());
+        let m = format!(
+            "{:#}",
+            parse_events(HEAD.as_bytes(), "t.csv", &EventsConfig::default()).unwrap_err()
+        );
         assert!(m.contains("no data rows"), "{m}");
         let m = format!(
             "{:#}",
-            parse_events("event,step,t,gap\n1,0,0,1\n".as_bytes(), "t.csv", &EventsConfig::default()).unwrap_err()
+            parse_events(
+                "event,step,t,gap\n1,0,0,1\n".as_bytes(),
+                "t.csv",
+                &EventsConfig::default()
+            )
+            .unwrap_err()
         );
         assert!(m.contains("t.csv:1") && m.contains("header"), "{m}");
         // Blank lines are skipped, and the line numbers still count them.
-        assert_eq!(parse("1,0,0.0,10,5,1,6\n\n1,1,0.1,10,5,1,6\n").unwrap()[0].len(), 2);
+        assert_eq!(
+            parse("1,0,0.0,10,5,1,6\n\n1,1,0.1,10,5,1,6\n").unwrap()[0].len(),
+            2
+        );
         let m = err("1,0,0.0,10,5,1,6\n\n1,1,0.1,x,5,1,6\n");
         assert!(m.contains("t.csv:4"), "{m}");
     }
 
     #[test]
     fn missing_file_names_it() {
-        let m = format!("{:#}", read_events(Path::new("/nonexistent/ev.csv")).unwrap_err());
+        let m = format!(
+            "{:#}",
+            read_events(Path::new("/nonexistent/ev.csv")).unwrap_err()
+        );
         assert!(m.contains("/nonexistent/ev.csv"), "{m}");
     }
 }

@@ -167,7 +167,11 @@ impl OuLeader {
 /// ```
 pub fn ou_step(cfg: &OuConfig, v: f64, target: f64, xi: f64) -> (f64, f64) {
     let dt = cfg.dt_s;
-    let noise = if v == 0.0 && target == 0.0 { 0.0 } else { cfg.sigma * dt.sqrt() * xi };
+    let noise = if v == 0.0 && target == 0.0 {
+        0.0
+    } else {
+        cfg.sigma * dt.sqrt() * xi
+    };
     let dv = cfg.theta_per_s * (target - v) * dt + noise;
     let a = (dv / dt).clamp(cfg.accel_min_mps2, cfg.accel_max_mps2);
     let v_new = (v + a * dt).clamp(0.0, cfg.speed_max_mps);
@@ -181,7 +185,10 @@ pub fn ou_step(cfg: &OuConfig, v: f64, target: f64, xi: f64) -> (f64, f64) {
 /// assert_eq!(host::leaders::ou::count_stops(&[0.0, 1.0, 0.0, 0.0, 2.0, 0.0]), 2);
 /// ```
 pub fn count_stops(speed: &[f64]) -> usize {
-    speed.windows(2).filter(|w| w[0] > 0.0 && w[1] == 0.0).count()
+    speed
+        .windows(2)
+        .filter(|w| w[0] > 0.0 && w[1] == 0.0)
+        .count()
 }
 
 /// Draw a target sequence (see the module doc); `None` when the holds of the
@@ -209,7 +216,11 @@ pub fn draw_targets(cfg: &OuConfig, rng: &mut ChaCha8Rng) -> Option<Vec<TargetSe
     let mut t = 0.0;
     for level in order {
         let h = hold(rng);
-        segments.push(TargetSegment { level_kmh: level, start_s: t, hold_s: h });
+        segments.push(TargetSegment {
+            level_kmh: level,
+            start_s: t,
+            hold_s: h,
+        });
         t += h;
     }
     if t > cfg.total_s {
@@ -220,7 +231,11 @@ pub fn draw_targets(cfg: &OuConfig, rng: &mut ChaCha8Rng) -> Option<Vec<TargetSe
         let others: Vec<f64> = levels.iter().copied().filter(|&l| l != prev).collect();
         let level = others[rng.random_range(0..others.len())];
         let h = hold(rng).min(cfg.total_s - t);
-        segments.push(TargetSegment { level_kmh: level, start_s: t, hold_s: h });
+        segments.push(TargetSegment {
+            level_kmh: level,
+            start_s: t,
+            hold_s: h,
+        });
         t += h;
     }
     Some(segments)
@@ -240,7 +255,9 @@ pub fn generate(cfg: &OuConfig, seed: u64) -> anyhow::Result<OuLeader> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let n = cfg.samples();
     for attempt in 1..=cfg.max_attempts {
-        let Some(segments) = draw_targets(cfg, &mut rng) else { continue };
+        let Some(segments) = draw_targets(cfg, &mut rng) else {
+            continue;
+        };
         let mut target = Vec::with_capacity(n);
         let mut seg = 0;
         for i in 0..n {
@@ -262,7 +279,11 @@ pub fn generate(cfg: &OuConfig, seed: u64) -> anyhow::Result<OuLeader> {
         }
         if count_stops(&speed) >= cfg.min_stops {
             return Ok(OuLeader {
-                leader: Leader { dt: cfg.dt_s, speed_mps: speed, accel_mps2: accel },
+                leader: Leader {
+                    dt: cfg.dt_s,
+                    speed_mps: speed,
+                    accel_mps2: accel,
+                },
                 target_mps: target,
                 segments,
                 seed,
@@ -291,16 +312,33 @@ mod tests {
             assert_eq!(l.steps(), 9001);
             assert_eq!(o.target_mps.len(), 9001);
             for lvl in cfg.levels_kmh() {
-                assert!(o.segments.iter().any(|s| s.level_kmh == lvl), "seed {seed}: level {lvl} missing");
-                assert!(o.target_mps.iter().any(|&v| (v - lvl / 3.6).abs() < 1e-12), "seed {seed}: level {lvl} has no step");
+                assert!(
+                    o.segments.iter().any(|s| s.level_kmh == lvl),
+                    "seed {seed}: level {lvl} missing"
+                );
+                assert!(
+                    o.target_mps.iter().any(|&v| (v - lvl / 3.6).abs() < 1e-12),
+                    "seed {seed}: level {lvl} has no step"
+                );
             }
             assert!(o.stops() >= 2, "seed {seed}");
             // Stops after the start: a stop target after the first segment.
-            assert!(o.segments.iter().skip(1).filter(|s| s.level_kmh == 0.0).count() >= 2);
+            assert!(
+                o.segments
+                    .iter()
+                    .skip(1)
+                    .filter(|s| s.level_kmh == 0.0)
+                    .count()
+                    >= 2
+            );
             let total: f64 = o.segments.iter().map(|s| s.hold_s).sum();
             assert!((total - 900.0).abs() < 1e-9, "seed {seed}: total {total}");
             for s in &o.segments[..o.segments.len() - 1] {
-                assert!((20.0..=60.0).contains(&s.hold_s), "seed {seed}: hold {}", s.hold_s);
+                assert!(
+                    (20.0..=60.0).contains(&s.hold_s),
+                    "seed {seed}: hold {}",
+                    s.hold_s
+                );
             }
             assert!(o.segments.last().unwrap().hold_s <= 60.0);
             for w in o.segments.windows(2) {
@@ -353,10 +391,18 @@ mod tests {
 
     #[test]
     fn bad_config_is_an_error() {
-        let cfg = OuConfig { hold_max_s: 10.0, ..OuConfig::default() };
+        let cfg = OuConfig {
+            hold_max_s: 10.0,
+            ..OuConfig::default()
+        };
         assert!(generate(&cfg, 1).is_err());
         // 19 levels + 2 stops at >= 50 s each cannot fit into 900 s.
-        let cfg = OuConfig { hold_min_s: 50.0, hold_max_s: 60.0, max_attempts: 5, ..OuConfig::default() };
+        let cfg = OuConfig {
+            hold_min_s: 50.0,
+            hold_max_s: 60.0,
+            max_attempts: 5,
+            ..OuConfig::default()
+        };
         let e = generate(&cfg, 1).unwrap_err().to_string();
         assert!(e.contains("5 attempts"), "{e}");
     }

@@ -68,7 +68,12 @@ pub struct RawNgsimConfig {
 
 impl Default for RawNgsimConfig {
     fn default() -> Self {
-        Self { dt_s: 0.1, min_duration_s: 15.0, length_unit_m: 0.3048, negative_speed_tolerance_mps: 0.0 }
+        Self {
+            dt_s: 0.1,
+            min_duration_s: 15.0,
+            length_unit_m: 0.3048,
+            negative_speed_tolerance_mps: 0.0,
+        }
     }
 }
 
@@ -96,16 +101,21 @@ pub struct RawRow {
 /// Read a raw NGSIM file (either variant, detected from its first line).
 pub fn read_raw(path: &Path, cfg: &RawNgsimConfig) -> Result<Vec<RawRow>> {
     let name = path.display().to_string();
-    let file = std::fs::File::open(path).with_context(|| format!("cannot open raw NGSIM file {name}"))?;
+    let file =
+        std::fs::File::open(path).with_context(|| format!("cannot open raw NGSIM file {name}"))?;
     let mut reader = std::io::BufReader::new(file);
     let mut first = String::new();
-    reader.read_line(&mut first).with_context(|| format!("{name}:1: cannot read"))?;
+    reader
+        .read_line(&mut first)
+        .with_context(|| format!("{name}:1: cannot read"))?;
     if first.trim().is_empty() {
         bail!("{name}: the file is empty or starts with an empty line");
     }
     let comma = first.contains(',');
     let first_fields: Vec<String> = split(&first, comma).map(str::to_string).collect();
-    let has_header = first_fields.first().is_some_and(|f| f.parse::<f64>().is_err());
+    let has_header = first_fields
+        .first()
+        .is_some_and(|f| f.parse::<f64>().is_err());
     let index: [usize; 7] = if has_header {
         let mut idx = [0usize; 7];
         for (k, &c) in NEEDED.iter().enumerate() {
@@ -118,30 +128,49 @@ pub fn read_raw(path: &Path, cfg: &RawNgsimConfig) -> Result<Vec<RawRow>> {
     } else {
         NEEDED
     };
-    let width = if has_header { first_fields.len() } else { COLUMNS.len() };
+    let width = if has_header {
+        first_fields.len()
+    } else {
+        COLUMNS.len()
+    };
 
     let mut rows = Vec::new();
     let mut handle = |fields: &[&str], line: u64| -> Result<()> {
         if fields.len() < width {
-            bail!("{name}:{line}: truncated row: {} of {width} fields", fields.len());
+            bail!(
+                "{name}:{line}: truncated row: {} of {width} fields",
+                fields.len()
+            );
         }
         if fields.len() > width {
-            bail!("{name}:{line}: row has {} fields, expected {width}", fields.len());
+            bail!(
+                "{name}:{line}: row has {} fields, expected {width}",
+                fields.len()
+            );
         }
         let get = |k: usize| -> Result<f64> {
             let s = fields[index[k]].trim();
             let v: f64 = s.parse().map_err(|_| {
-                anyhow::anyhow!("{name}:{line}: column `{}`: `{s}` is not a number", COLUMNS[NEEDED[k]])
+                anyhow::anyhow!(
+                    "{name}:{line}: column `{}`: `{s}` is not a number",
+                    COLUMNS[NEEDED[k]]
+                )
             })?;
             if !v.is_finite() {
-                bail!("{name}:{line}: column `{}`: `{s}` is not finite", COLUMNS[NEEDED[k]]);
+                bail!(
+                    "{name}:{line}: column `{}`: `{s}` is not finite",
+                    COLUMNS[NEEDED[k]]
+                );
             }
             Ok(v)
         };
         let int = |k: usize| -> Result<f64> {
             let v = get(k)?;
             if v.fract() != 0.0 || v < 0.0 || v > u32::MAX as f64 {
-                bail!("{name}:{line}: column `{}`: {v} is not a non-negative integer", COLUMNS[NEEDED[k]]);
+                bail!(
+                    "{name}:{line}: column `{}`: {v} is not a non-negative integer",
+                    COLUMNS[NEEDED[k]]
+                );
             }
             Ok(v)
         };
@@ -195,7 +224,11 @@ pub fn read_raw(path: &Path, cfg: &RawNgsimConfig) -> Result<Vec<RawRow>> {
 /// Split a line on commas or on runs of whitespace.
 fn split(line: &str, comma: bool) -> Box<dyn Iterator<Item = &str> + '_> {
     if comma {
-        Box::new(line.trim_end_matches(['\r', '\n']).split(',').map(str::trim))
+        Box::new(
+            line.trim_end_matches(['\r', '\n'])
+                .split(',')
+                .map(str::trim),
+        )
     } else {
         Box::new(line.split_whitespace())
     }
@@ -265,11 +298,18 @@ pub fn extract_events(rows: &[RawRow], cfg: &RawNgsimConfig, name: &str) -> Resu
     let mut prev: Option<&RawRow> = None;
     for &i in &order {
         let r = &rows[i];
-        let leader_row = if r.preceding != 0 { at.get(&(r.preceding, r.frame)).copied() } else { None };
+        let leader_row = if r.preceding != 0 {
+            at.get(&(r.preceding, r.frame)).copied()
+        } else {
+            None
+        };
         let qualifies = leader_row.filter(|&j| rows[j].lane == r.lane);
         let continues = match (&run, prev, qualifies) {
             (Some((leader, lane, _, _)), Some(p), Some(_)) => {
-                p.vehicle == r.vehicle && r.frame == p.frame + 1 && *leader == r.preceding && *lane == r.lane
+                p.vehicle == r.vehicle
+                    && r.frame == p.frame + 1
+                    && *leader == r.preceding
+                    && *lane == r.lane
             }
             _ => false,
         };
@@ -364,8 +404,24 @@ mod tests {
         let mut rows = Vec::new();
         for f in frames {
             let t = f as f64 * 0.1;
-            rows.push(R { veh: 1, frame: f, y: 100.0 + 32.0 * t, len: 15.0, v: 32.0, lane: 2, prec: 0 });
-            rows.push(R { veh: 2, frame: f, y: 50.0 + 30.0 * t, len: 14.0, v: 30.0, lane: 2, prec: 1 });
+            rows.push(R {
+                veh: 1,
+                frame: f,
+                y: 100.0 + 32.0 * t,
+                len: 15.0,
+                v: 32.0,
+                lane: 2,
+                prec: 0,
+            });
+            rows.push(R {
+                veh: 2,
+                frame: f,
+                y: 50.0 + 30.0 * t,
+                len: 14.0,
+                v: 30.0,
+                lane: 2,
+                prec: 1,
+            });
         }
         rows
     }
@@ -403,8 +459,17 @@ mod tests {
     #[test]
     fn too_short() {
         // 150 frames = 14.9 s: none; 151 frames = 15.0 s: one.
-        assert!(events(&whitespace(&pair(0..150)), &RawNgsimConfig::default()).unwrap().is_empty());
-        assert_eq!(events(&whitespace(&pair(0..151)), &RawNgsimConfig::default()).unwrap().len(), 1);
+        assert!(
+            events(&whitespace(&pair(0..150)), &RawNgsimConfig::default())
+                .unwrap()
+                .is_empty()
+        );
+        assert_eq!(
+            events(&whitespace(&pair(0..151)), &RawNgsimConfig::default())
+                .unwrap()
+                .len(),
+            1
+        );
     }
 
     #[test]
@@ -413,8 +478,13 @@ mod tests {
         for r in rows.iter_mut().filter(|r| r.veh == 2 && r.frame >= 120) {
             r.lane = 3; // the follower moves over; its Preceding still says 1
         }
-        assert!(events(&whitespace(&rows), &RawNgsimConfig::default()).unwrap().is_empty());
-        let short = RawNgsimConfig { min_duration_s: 5.0, ..RawNgsimConfig::default() };
+        assert!(events(&whitespace(&rows), &RawNgsimConfig::default())
+            .unwrap()
+            .is_empty());
+        let short = RawNgsimConfig {
+            min_duration_s: 5.0,
+            ..RawNgsimConfig::default()
+        };
         let ev = events(&whitespace(&rows), &short).unwrap();
         assert_eq!(ev.len(), 1, "only frames 0..120 follow in the same lane");
         assert_eq!(ev[0].len(), 120);
@@ -425,24 +495,43 @@ mod tests {
             r.lane = 3;
         }
         let ev = events(&whitespace(&rows), &short).unwrap();
-        assert_eq!(ev.iter().map(Event::len).collect::<Vec<_>>(), vec![120, 180]);
+        assert_eq!(
+            ev.iter().map(Event::len).collect::<Vec<_>>(),
+            vec![120, 180]
+        );
         assert_eq!(ev[1].id, "raw_f2_l1_fr120");
     }
 
     #[test]
     fn frame_gap_splits() {
-        let rows: Vec<R> = pair(0..400).into_iter().filter(|r| !(r.veh == 2 && (100..106).contains(&r.frame))).collect();
+        let rows: Vec<R> = pair(0..400)
+            .into_iter()
+            .filter(|r| !(r.veh == 2 && (100..106).contains(&r.frame)))
+            .collect();
         let ev = events(&whitespace(&rows), &RawNgsimConfig::default()).unwrap();
         assert_eq!(ev.len(), 1);
         assert_eq!(ev[0].id, "raw_f2_l1_fr106");
         assert_eq!(ev[0].len(), 294);
         // The leader missing from a frame also breaks the run.
-        let rows: Vec<R> = pair(0..400).into_iter().filter(|r| !(r.veh == 1 && r.frame == 150)).collect();
+        let rows: Vec<R> = pair(0..400)
+            .into_iter()
+            .filter(|r| !(r.veh == 1 && r.frame == 150))
+            .collect();
         let ev = events(&whitespace(&rows), &RawNgsimConfig::default()).unwrap();
-        assert_eq!(ev.iter().map(Event::len).collect::<Vec<_>>(), vec![249], "0..150 is 14.9 s, too short");
-        let short = RawNgsimConfig { min_duration_s: 5.0, ..RawNgsimConfig::default() };
+        assert_eq!(
+            ev.iter().map(Event::len).collect::<Vec<_>>(),
+            vec![249],
+            "0..150 is 14.9 s, too short"
+        );
+        let short = RawNgsimConfig {
+            min_duration_s: 5.0,
+            ..RawNgsimConfig::default()
+        };
         let ev = events(&whitespace(&rows), &short).unwrap();
-        assert_eq!(ev.iter().map(Event::len).collect::<Vec<_>>(), vec![150, 249]);
+        assert_eq!(
+            ev.iter().map(Event::len).collect::<Vec<_>>(),
+            vec![150, 249]
+        );
     }
 
     #[test]
@@ -450,14 +539,25 @@ mod tests {
         let mut rows = pair(0..400);
         for f in 0..400 {
             let t = f as f64 * 0.1;
-            rows.push(R { veh: 3, frame: f, y: 80.0 + 30.0 * t, len: 15.0, v: 30.0, lane: 2, prec: 1 });
+            rows.push(R {
+                veh: 3,
+                frame: f,
+                y: 80.0 + 30.0 * t,
+                len: 15.0,
+                v: 30.0,
+                lane: 2,
+                prec: 1,
+            });
         }
         for r in rows.iter_mut().filter(|r| r.veh == 2 && r.frame >= 200) {
             r.prec = 3; // a cut-in
         }
         let ev = events(&whitespace(&rows), &RawNgsimConfig::default()).unwrap();
         let ids: Vec<&str> = ev.iter().map(|e| e.id.as_str()).collect();
-        assert_eq!(ids, vec!["raw_f2_l1_fr0", "raw_f2_l3_fr200", "raw_f3_l1_fr0"]);
+        assert_eq!(
+            ids,
+            vec!["raw_f2_l1_fr0", "raw_f2_l3_fr200", "raw_f3_l1_fr0"]
+        );
         // Gap to the new leader: 80 - 50 - 15 = 15 ft at t = 0, constant.
         assert!((ev[1].gap_m[0] - 15.0 * 0.3048).abs() < 1e-9);
     }
@@ -466,16 +566,28 @@ mod tests {
     fn bad_input() {
         let cfg = RawNgsimConfig::default();
         let good = whitespace(&pair(0..3));
-        let mut lines: Vec<String> = good.lines().map(str::to_string).collect();
-        let msg = |lines: &[String]| format!("{:#}", events(&(lines.join("\n") + "\n"), &cfg).unwrap_err());
+        let lines: Vec<String> = good.lines().map(str::to_string).collect();
+        let msg = |lines: &[String]| {
+            format!(
+                "{:#}",
+                events(&(lines.join("\n") + "\n"), &cfg).unwrap_err()
+            )
+        };
         let mut t = lines.clone();
         let mut f: Vec<String> = t[2].split_whitespace().map(str::to_string).collect();
         f[5] = "1O3.2".into();
         t[2] = f.join(" ");
         let m = msg(&t);
-        assert!(m.contains("trajectories-0400-0415.txt:3") && m.contains("Local_Y"), "{m}");
+        assert!(
+            m.contains("trajectories-0400-0415.txt:3") && m.contains("Local_Y"),
+            "{m}"
+        );
         let mut t = lines.clone();
-        t[3] = t[3].split_whitespace().take(10).collect::<Vec<_>>().join(" ");
+        t[3] = t[3]
+            .split_whitespace()
+            .take(10)
+            .collect::<Vec<_>>()
+            .join(" ");
         let m = msg(&t);
         assert!(m.contains(":4:") && m.contains("truncated"), "{m}");
         let mut t = lines.clone();
@@ -483,20 +595,32 @@ mod tests {
         f[11] = "-3.0".into();
         t[1] = f.join(" ");
         let m = msg(&t);
-        assert!(m.contains(":2:") && m.contains("v_Vel") && m.contains("negative"), "{m}");
+        assert!(
+            m.contains(":2:") && m.contains("v_Vel") && m.contains("negative"),
+            "{m}"
+        );
         let mut t = lines.clone();
         t.push(lines[0].clone());
         let m = msg(&t);
-        assert!(m.contains(":7:") && m.contains("twice") && m.contains("line 1"), "{m}");
+        assert!(
+            m.contains(":7:") && m.contains("twice") && m.contains("line 1"),
+            "{m}"
+        );
         let m = format!("{:#}", events("", &cfg).unwrap_err());
         assert!(m.contains("empty"), "{m}");
-        let m = format!("{:#}", events("Vehicle_ID,Frame_ID\n1,2\n", &cfg).unwrap_err());
+        let m = format!(
+            "{:#}",
+            events("Vehicle_ID,Frame_ID\n1,2\n", &cfg).unwrap_err()
+        );
         assert!(m.contains(":1:") && m.contains("Local_Y"), "{m}");
         let mut t = lines.clone();
         let mut f: Vec<String> = t[0].split_whitespace().map(str::to_string).collect();
         f[1] = "2.5".into();
         t[0] = f.join(" ");
         let m = msg(&t);
-        assert!(m.contains(":1:") && m.contains("Frame_ID") && m.contains("integer"), "{m}");
+        assert!(
+            m.contains(":1:") && m.contains("Frame_ID") && m.contains("integer"),
+            "{m}"
+        );
     }
 }

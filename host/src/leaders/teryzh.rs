@@ -169,22 +169,32 @@ impl PairName {
         let id = |s: &str, prefix: char, what: &str| -> Result<u32> {
             s.strip_prefix(prefix)
                 .and_then(|d| d.parse::<u32>().ok())
-                .with_context(|| format!("file name `{file_name}`: `{s}` is not a {what} id ({expect})"))
+                .with_context(|| {
+                    format!("file name `{file_name}`: `{s}` is not a {what} id ({expect})")
+                })
         };
         let follower_id = id(f, 'f', "follower")?;
         let leader_id = id(l, 'l', "leader")?;
-        let run: u32 = run
-            .parse()
-            .map_err(|_| anyhow::anyhow!("file name `{file_name}`: `{run}` is not a run index ({expect})"))?;
+        let run: u32 = run.parse().map_err(|_| {
+            anyhow::anyhow!("file name `{file_name}`: `{run}` is not a run index ({expect})")
+        })?;
         let periods = find_periods(rest);
         let period = match periods.first() {
             Some(p) => p.clone(),
             None => bail!("file name `{file_name}`: no period such as `0400pm-0415pm` ({expect})"),
         };
         if periods.iter().any(|p| *p != period) {
-            bail!("file name `{file_name}`: names two different periods {}", periods.join(" and "));
+            bail!(
+                "file name `{file_name}`: names two different periods {}",
+                periods.join(" and ")
+            );
         }
-        Ok(Self { period, follower_id, leader_id, run })
+        Ok(Self {
+            period,
+            follower_id,
+            leader_id,
+            run,
+        })
     }
 }
 
@@ -192,7 +202,10 @@ impl PairName {
 fn find_periods(s: &str) -> Vec<String> {
     let b = s.as_bytes();
     let is_clock = |w: &[u8]| {
-        w.len() == 6 && w[..4].iter().all(u8::is_ascii_digit) && (w[4] == b'a' || w[4] == b'p') && w[5] == b'm'
+        w.len() == 6
+            && w[..4].iter().all(u8::is_ascii_digit)
+            && (w[4] == b'a' || w[4] == b'p')
+            && w[5] == b'm'
     };
     let mut out = Vec::new();
     let mut i = 0;
@@ -279,11 +292,17 @@ fn num(rec: &csv::ByteRecord, i: usize, name: &str, line: u64) -> Result<f64> {
     if s.is_empty() {
         bail!("{name}:{line}: column `{}` is empty", COLUMNS[i]);
     }
-    let v: f64 = s
-        .parse()
-        .map_err(|_| anyhow::anyhow!("{name}:{line}: column `{}`: `{s}` is not a number", COLUMNS[i]))?;
+    let v: f64 = s.parse().map_err(|_| {
+        anyhow::anyhow!(
+            "{name}:{line}: column `{}`: `{s}` is not a number",
+            COLUMNS[i]
+        )
+    })?;
     if !v.is_finite() {
-        bail!("{name}:{line}: column `{}`: `{s}` is not finite", COLUMNS[i]);
+        bail!(
+            "{name}:{line}: column `{}`: `{s}` is not finite",
+            COLUMNS[i]
+        );
     }
     Ok(v)
 }
@@ -306,10 +325,14 @@ pub fn read_pair(path: &Path, cfg: &TeryzhConfig) -> Result<TeryzhPair> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .with_context(|| format!("{name}: not a file name"))?;
-    let pair_name = PairName::parse(&file_name).with_context(|| format!("{name}: bad pair file name"))?;
+    let pair_name =
+        PairName::parse(&file_name).with_context(|| format!("{name}: bad pair file name"))?;
     let bytes = std::fs::read(path).with_context(|| format!("cannot read pair file {name}"))?;
     let mut lines = super::events::Lines::new(&bytes);
-    let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(true).from_reader(&bytes[..]);
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .flexible(true)
+        .from_reader(&bytes[..]);
     let header: Vec<String> = rdr
         .byte_headers()
         .with_context(|| format!("{name}:1: cannot read the header"))?
@@ -317,7 +340,11 @@ pub fn read_pair(path: &Path, cfg: &TeryzhConfig) -> Result<TeryzhPair> {
         .map(|h| String::from_utf8_lossy(h).trim().to_string())
         .collect();
     if header != COLUMNS {
-        bail!("{name}:1: header must be `{}`, found `{}`", COLUMNS.join(","), header.join(","));
+        bail!(
+            "{name}:1: header must be `{}`, found `{}`",
+            COLUMNS.join(","),
+            header.join(",")
+        );
     }
 
     let k = cfg.units.to_metres();
@@ -358,7 +385,11 @@ pub fn read_pair(path: &Path, cfg: &TeryzhConfig) -> Result<TeryzhPair> {
                     missing.join(", ")
                 );
             }
-            bail!("{name}:{line}: row has {} fields, expected {}", rec.len(), COLUMNS.len());
+            bail!(
+                "{name}:{line}: row has {} fields, expected {}",
+                rec.len(),
+                COLUMNS.len()
+            );
         }
         let mut c = [0.0; 10];
         for (i, v) in c.iter_mut().enumerate() {
@@ -373,7 +404,10 @@ pub fn read_pair(path: &Path, cfg: &TeryzhConfig) -> Result<TeryzhPair> {
             );
         }
         if (dv - (vf - vl)).abs() > cfg.consistency_tolerance {
-            bail!("{name}:{line}: column `dv`: {dv} differs from v_follower - v_leader = {}", vf - vl);
+            bail!(
+                "{name}:{line}: column `dv`: {dv} differs from v_follower - v_leader = {}",
+                vf - vl
+            );
         }
         if p.t_s.is_empty() {
             first_len_raw = len;
@@ -455,18 +489,29 @@ pub fn pair_files(dir: &Path) -> Result<Vec<PathBuf>> {
             continue;
         }
         found_sub = true;
-        for entry in std::fs::read_dir(&d).with_context(|| format!("cannot list {}", d.display()))? {
-            let path = entry.with_context(|| format!("cannot list {}", d.display()))?.path();
+        for entry in
+            std::fs::read_dir(&d).with_context(|| format!("cannot list {}", d.display()))?
+        {
+            let path = entry
+                .with_context(|| format!("cannot list {}", d.display()))?
+                .path();
             if path.extension().is_some_and(|e| e == "csv") && path.is_file() {
                 files.push(path);
             }
         }
     }
     if !found_sub {
-        bail!("TeRyZh pair folder {} has neither a train/ nor a test/ subfolder", dir.display());
+        bail!(
+            "TeRyZh pair folder {} has neither a train/ nor a test/ subfolder",
+            dir.display()
+        );
     }
     if files.is_empty() {
-        bail!("no pair files (*.csv) in {}/train or {}/test", dir.display(), dir.display());
+        bail!(
+            "no pair files (*.csv) in {}/train or {}/test",
+            dir.display(),
+            dir.display()
+        );
     }
     files.sort();
     Ok(files)
@@ -496,7 +541,8 @@ pub fn read_folder(dir: &Path, cfg: &TeryzhConfig) -> Result<Vec<TeryzhPair>> {
 mod tests {
     use super::*;
 
-    const HEAD: &str = "t,x_follower,v_follower,a_follower,x_leader,v_leader,a_leader,leader_length,spacing,dv\n";
+    const HEAD: &str =
+        "t,x_follower,v_follower,a_follower,x_leader,v_leader,a_leader,leader_length,spacing,dv\n";
     const NAME: &str = "ngsim_final_I80_trajectories-0500pm-0515pm_runfinal_I80_trajectories-0500pm-0515pm_f12_l9_00003.csv";
 
     /// A consistent feet file: follower at `vf` ft/s, leader at `vl`, `n` rows from t = 100 s.
@@ -506,7 +552,11 @@ mod tests {
             let t = 100.0 + i as f64 * 0.1;
             let xf = x0 + vf * i as f64 * 0.1;
             let xl = x0 + 60.0 + vl * i as f64 * 0.1;
-            s += &format!("{t:.1},{xf},{vf},0.5,{xl},{vl},-0.5,{len},{},{}\n", xl - xf - len, vf - vl);
+            s += &format!(
+                "{t:.1},{xf},{vf},0.5,{xl},{vl},-0.5,{len},{},{}\n",
+                xl - xf - len,
+                vf - vl
+            );
         }
         s
     }
@@ -528,7 +578,15 @@ mod tests {
         let d = tempfile::tempdir().unwrap();
         let p = write(d.path(), NAME, &feet_rows(3, 100.0, 30.0, 40.0, 15.0));
         let pair = read_pair(&p, &TeryzhConfig::default()).unwrap();
-        assert_eq!(pair.name, PairName { period: "0500pm-0515pm".into(), follower_id: 12, leader_id: 9, run: 3 });
+        assert_eq!(
+            pair.name,
+            PairName {
+                period: "0500pm-0515pm".into(),
+                follower_id: 12,
+                leader_id: 9,
+                run: 3
+            }
+        );
         assert_eq!(pair.len(), 3);
         assert_eq!(pair.first_frame(), 1000);
         // 30 ft/s = 9.144 m/s; 40 ft/s = 12.192 m/s; dv = -10 ft/s → leader - follower = +3.048 m/s.
@@ -545,22 +603,40 @@ mod tests {
         assert_eq!(e.dt, 0.1);
         assert_eq!(e.gap_m, pair.gap_m);
         for i in 0..e.len() {
-            assert!((e.relative_speed_mps[i] - (e.leader_speed_mps[i] - e.follower_speed_mps[i])).abs() < 1e-12);
+            assert!(
+                (e.relative_speed_mps[i] - (e.leader_speed_mps[i] - e.follower_speed_mps[i])).abs()
+                    < 1e-12
+            );
         }
     }
 
     #[test]
     fn names() {
         assert!(PairName::parse("x_0400pm-0415pm_f1_l2.csv").is_err());
-        let e = format!("{:#}", PairName::parse("x_0400pm-0415pm_g1_l2_3.csv").unwrap_err());
+        let e = format!(
+            "{:#}",
+            PairName::parse("x_0400pm-0415pm_g1_l2_3.csv").unwrap_err()
+        );
         assert!(e.contains("follower"), "{e}");
         let e = format!("{:#}", PairName::parse("x_f1_l2_3.csv").unwrap_err());
         assert!(e.contains("period"), "{e}");
-        let e = format!("{:#}", PairName::parse("a_0400pm-0415pm_0500pm-0515pm_f1_l2_3.csv").unwrap_err());
+        let e = format!(
+            "{:#}",
+            PairName::parse("a_0400pm-0415pm_0500pm-0515pm_f1_l2_3.csv").unwrap_err()
+        );
         assert!(e.contains("two different periods"), "{e}");
-        assert_eq!(PairName::parse("x_0515pm-0530pm_f1_l2_3.csv").unwrap().period, "0515pm-0530pm");
+        assert_eq!(
+            PairName::parse("x_0515pm-0530pm_f1_l2_3.csv")
+                .unwrap()
+                .period,
+            "0515pm-0530pm"
+        );
         let d = tempfile::tempdir().unwrap();
-        let p = write(d.path(), "nonsense.csv", &feet_rows(3, 100.0, 30.0, 40.0, 15.0));
+        let p = write(
+            d.path(),
+            "nonsense.csv",
+            &feet_rows(3, 100.0, 30.0, 40.0, 15.0),
+        );
         let e = format!("{:#}", read_pair(&p, &TeryzhConfig::default()).unwrap_err());
         assert!(e.contains("nonsense.csv"), "{e}");
     }
@@ -568,19 +644,34 @@ mod tests {
     #[test]
     fn metres_file_read_as_feet() {
         // A car of 4.5 (m) read as feet is 1.37 m long.
-        let m = err_of(&feet_rows(5, 50.0, 9.0, 12.0, 4.5), &TeryzhConfig::default());
-        assert!(m.contains(NAME) && m.contains(":2:") && m.contains("already in metres"), "{m}");
+        let m = err_of(
+            &feet_rows(5, 50.0, 9.0, 12.0, 4.5),
+            &TeryzhConfig::default(),
+        );
+        assert!(
+            m.contains(NAME) && m.contains(":2:") && m.contains("already in metres"),
+            "{m}"
+        );
     }
 
     #[test]
     fn feet_file_read_as_metres() {
-        let cfg = TeryzhConfig { units: LengthUnit::Metres, ..TeryzhConfig::default() };
+        let cfg = TeryzhConfig {
+            units: LengthUnit::Metres,
+            ..TeryzhConfig::default()
+        };
         // Positions beyond the 503 m study area.
         let m = err_of(&feet_rows(5, 900.0, 30.0, 40.0, 15.0), &cfg);
-        assert!(m.contains(NAME) && m.contains("study area") && m.contains("feet, read as metres"), "{m}");
+        assert!(
+            m.contains(NAME) && m.contains("study area") && m.contains("feet, read as metres"),
+            "{m}"
+        );
         // Free-flow speeds in ft/s.
         let m = err_of(&feet_rows(5, 100.0, 55.0, 60.0, 15.0), &cfg);
-        assert!(m.contains(NAME) && m.contains("v_follower") && m.contains("feet, read as metres"), "{m}");
+        assert!(
+            m.contains(NAME) && m.contains("v_follower") && m.contains("feet, read as metres"),
+            "{m}"
+        );
         // Read as feet, the same file is fine.
         let d = tempfile::tempdir().unwrap();
         let p = write(d.path(), NAME, &feet_rows(5, 900.0, 30.0, 40.0, 15.0));
@@ -596,55 +687,98 @@ mod tests {
         let mut t = lines.clone();
         t[2] = t[2].split(',').take(6).collect::<Vec<_>>().join(",");
         let m = err_of(&(t.join("\n") + "\n"), &cfg);
-        assert!(m.contains(&format!("{NAME}:3")) && m.contains("truncated") && m.contains("leader_length"), "{m}");
+        assert!(
+            m.contains(&format!("{NAME}:3"))
+                && m.contains("truncated")
+                && m.contains("leader_length"),
+            "{m}"
+        );
         // Non-numeric cell at line 4.
         let mut t = lines.clone();
         t[3] = t[3].replacen("30", "thirty", 1);
         let m = err_of(&(t.join("\n") + "\n"), &cfg);
-        assert!(m.contains(&format!("{NAME}:4")) && m.contains("v_follower") && m.contains("thirty"), "{m}");
+        assert!(
+            m.contains(&format!("{NAME}:4")) && m.contains("v_follower") && m.contains("thirty"),
+            "{m}"
+        );
         // Negative speed (consistent otherwise).
         let m = err_of(&feet_rows(3, 100.0, -1.0, 10.0, 15.0), &cfg);
-        assert!(m.contains(&format!("{NAME}:2")) && m.contains("negative speed"), "{m}");
+        assert!(
+            m.contains(&format!("{NAME}:2")) && m.contains("negative speed"),
+            "{m}"
+        );
         // Frame gap: drop line 3.
         let mut t = lines.clone();
         t.remove(2);
         let m = err_of(&(t.join("\n") + "\n"), &cfg);
-        assert!(m.contains(&format!("{NAME}:3")) && m.contains("frame gap"), "{m}");
+        assert!(
+            m.contains(&format!("{NAME}:3")) && m.contains("frame gap"),
+            "{m}"
+        );
         // Spacing that does not match the positions.
         let mut c: Vec<String> = lines[1].split(',').map(str::to_string).collect();
         c[8] = "1.0".into();
         lines[1] = c.join(",");
         let m = err_of(&(lines.join("\n") + "\n"), &cfg);
-        assert!(m.contains(&format!("{NAME}:2")) && m.contains("spacing"), "{m}");
+        assert!(
+            m.contains(&format!("{NAME}:2")) && m.contains("spacing"),
+            "{m}"
+        );
         // Header only.
         let m = err_of(HEAD, &cfg);
         assert!(m.contains("at least 2"), "{m}");
         // Wrong header.
         let m = err_of("t,x\n1,2\n", &cfg);
-        assert!(m.contains(&format!("{NAME}:1")) && m.contains("header"), "{m}");
+        assert!(
+            m.contains(&format!("{NAME}:1")) && m.contains("header"),
+            "{m}"
+        );
     }
 
     #[test]
     fn folders() {
         let cfg = TeryzhConfig::default();
         let d = tempfile::tempdir().unwrap();
-        let m = format!("{:#}", read_folder(&d.path().join("nope"), &cfg).unwrap_err());
+        let m = format!(
+            "{:#}",
+            read_folder(&d.path().join("nope"), &cfg).unwrap_err()
+        );
         assert!(m.contains("nope") && m.contains("does not exist"), "{m}");
         let m = format!("{:#}", read_folder(d.path(), &cfg).unwrap_err());
         assert!(m.contains("neither a train/ nor a test/"), "{m}");
         std::fs::create_dir(d.path().join("train")).unwrap();
         std::fs::create_dir(d.path().join("test")).unwrap();
         let m = format!("{:#}", read_folder(d.path(), &cfg).unwrap_err());
-        assert!(m.contains("no pair files") && m.contains(&d.path().display().to_string()), "{m}");
-        write(&d.path().join("train"), "a_0400pm-0415pm_f2_l1_1.csv", &feet_rows(5, 100.0, 30.0, 35.0, 15.0));
-        write(&d.path().join("test"), "a_0400pm-0415pm_f3_l2_2.csv", &feet_rows(5, 100.0, 20.0, 25.0, 14.0));
+        assert!(
+            m.contains("no pair files") && m.contains(&d.path().display().to_string()),
+            "{m}"
+        );
+        write(
+            &d.path().join("train"),
+            "a_0400pm-0415pm_f2_l1_1.csv",
+            &feet_rows(5, 100.0, 30.0, 35.0, 15.0),
+        );
+        write(
+            &d.path().join("test"),
+            "a_0400pm-0415pm_f3_l2_2.csv",
+            &feet_rows(5, 100.0, 20.0, 25.0, 14.0),
+        );
         let pairs = read_folder(d.path(), &cfg).unwrap();
         assert_eq!(pairs.len(), 2);
-        assert_eq!(pairs[0].name.follower_id, 3, "sorted by path: test/ before train/");
+        assert_eq!(
+            pairs[0].name.follower_id, 3,
+            "sorted by path: test/ before train/"
+        );
         // The same small-valued feet files read as metres pass each file's
         // check but not the folder's median car length (15 m).
-        let metres = TeryzhConfig { units: LengthUnit::Metres, ..cfg.clone() };
+        let metres = TeryzhConfig {
+            units: LengthUnit::Metres,
+            ..cfg.clone()
+        };
         let m = format!("{:#}", read_folder(d.path(), &metres).unwrap_err());
-        assert!(m.contains("median leader length") && m.contains("Metres"), "{m}");
+        assert!(
+            m.contains("median leader length") && m.contains("Metres"),
+            "{m}"
+        );
     }
 }

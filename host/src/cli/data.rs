@@ -74,6 +74,7 @@ pub fn run(args: &Args) -> Result<()> {
 
 /// Run `headway data build`.
 pub fn run_build(args: &BuildArgs) -> Result<()> {
+    let started = std::time::Instant::now();
     let data = args.data.resolve()?;
     let cfg = DatasetConfig {
         validation_fraction: args.validation_fraction,
@@ -122,6 +123,10 @@ pub fn run_build(args: &BuildArgs) -> Result<()> {
         "validation:         {} events, {} followers, {:.0} s",
         s.validation_events, s.validation_followers, s.validation_duration_s
     );
-    println!("wrote {}", out.path().display());
+    println!(
+        "wrote {} in {:.1} s",
+        out.path().display(),
+        started.elapsed().as_secs_f64()
+    );
     Ok(())
 }

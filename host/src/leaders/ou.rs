@@ -306,8 +306,10 @@ mod tests {
     #[test]
     fn every_level_stops_bounds() {
         let cfg = OuConfig::default();
+        let mut attempts = Vec::new();
         for seed in 0..20 {
             let o = generate(&cfg, seed).unwrap();
+            attempts.push(o.attempts);
             let l = &o.leader;
             assert_eq!(l.steps(), 9001);
             assert_eq!(o.target_mps.len(), 9001);
@@ -357,6 +359,10 @@ mod tests {
                 }
             }
         }
+        // Rejections are the exception, not the rule.
+        let mean = attempts.iter().sum::<usize>() as f64 / attempts.len() as f64;
+        eprintln!("OU draws per leader: {attempts:?}");
+        assert!(mean < 3.0, "{attempts:?}");
     }
 
     #[test]

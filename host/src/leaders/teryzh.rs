@@ -263,9 +263,9 @@ impl TeryzhPair {
         self.t_s.is_empty()
     }
 
-    /// Frame index of the first sample within the period (`round(t_0 / dt)`).
+    /// Frame index of the first sample within the period (`round(t_0 / dt)`; 0 when empty).
     pub fn first_frame(&self) -> i64 {
-        (self.t_s[0] / self.dt).round() as i64
+        self.t_s.first().map_or(0, |t| (t / self.dt).round() as i64)
     }
 
     /// The pair as an [`Event`] (id `<period>_f<follower>_l<leader>_<run>`).

@@ -9,7 +9,7 @@
 //!    speed each within 0.5 m/s RMSE and the gap within 2 m RMSE
 //!    (shared/data/README.md). The search is run at the file level (362
 //!    files) and at the distinct-event level; every distinct event that
-//!    matches, or holds a file that matches, is removed whole [choice: no
+//!    matches, or holds a file that matches, is removed whole \[choice: no
 //!    trimming around the duplicated part].
 //! 4. Split the rest into train and validation by follower (seeded,
 //!    [`split_by_follower`]), so no vehicle drives in both.
@@ -60,7 +60,7 @@ impl Default for MatchConfig {
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DatasetConfig {
-    /// Share of followers (vehicles) put into validation [choice].
+    /// Share of followers (vehicles) put into validation \[choice].
     pub validation_fraction: f64,
     /// Duplicate test thresholds.
     pub matching: MatchConfig,
@@ -69,7 +69,7 @@ pub struct DatasetConfig {
     /// Settings of the TeRyZh reader.
     pub teryzh: TeryzhConfig,
     /// Largest difference of a value two overlapping files give for the same
-    /// frame, SI units (the real files agree exactly) [choice].
+    /// frame, SI units (the real files agree exactly) \[choice].
     pub merge_tolerance: f64,
 }
 

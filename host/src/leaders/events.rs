@@ -41,17 +41,17 @@ pub const COLUMNS: [&str; 7] = [
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EventsConfig {
     /// How far below zero a speed may be (measurement noise), m/s. The real
-    /// test file has no negative speed (follower 5.0 to 25.5 m/s), so 0 [choice].
+    /// test file has no negative speed (follower 5.0 to 25.5 m/s), so 0 \[choice].
     pub negative_speed_tolerance_mps: f64,
     /// Largest plausible speed, m/s (162 km/h); a file in ft/s read as m/s
-    /// usually exceeds it [choice].
+    /// usually exceeds it \[choice].
     pub max_speed_mps: f64,
     /// Largest allowed `|relative - (leader - follower)|`, m/s. The real file
-    /// holds it to 1e-6 (six-decimal rounding) [choice].
+    /// holds it to 1e-6 (six-decimal rounding) \[choice].
     pub relative_speed_tolerance_mps: f64,
-    /// Largest allowed deviation of `t_s` from `t_first + (step - step_first) dt`, s [choice].
+    /// Largest allowed deviation of `t_s` from `t_first + (step - step_first) dt`, s \[choice].
     pub time_tolerance_s: f64,
-    /// Resolution the inferred time step is rounded to, s (1 ns) [choice].
+    /// Resolution the inferred time step is rounded to, s (1 ns) \[choice].
     pub dt_resolution_s: f64,
 }
 

@@ -6,7 +6,7 @@
 //! `v ← v + θ(v* - v)ΔT + σ √ΔT ξ` ([`ou_step`]) with the acceleration clipped
 //! to [-3, 1.5] m/s², v clipped to [0, 25] m/s and no noise at standstill.
 //!
-//! [choice] How the target sequence meets its constraints
+//! \[choice] How the target sequence meets its constraints
 //! ([`draw_targets`]): the 19 levels in a random order (so each is visited
 //! once), then `min_stops` extra 0 km/h targets inserted at random positions
 //! after the first and never next to another 0, so that at least `min_stops`
@@ -63,7 +63,7 @@ pub struct OuConfig {
     pub accel_max_mps2: f64,
     /// Speed ceiling, m/s (the floor is 0).
     pub speed_max_mps: f64,
-    /// Draws tried before giving up (see the module doc) [choice].
+    /// Draws tried before giving up (see the module doc) \[choice].
     pub max_attempts: usize,
 }
 

@@ -62,7 +62,7 @@ pub struct RawNgsimConfig {
     pub min_duration_s: f64,
     /// Metres per file length unit (NGSIM: feet).
     pub length_unit_m: f64,
-    /// How far below zero a speed may be, m/s [choice].
+    /// How far below zero a speed may be, m/s \[choice].
     pub negative_speed_tolerance_mps: f64,
 }
 

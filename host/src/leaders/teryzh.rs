@@ -68,21 +68,21 @@ impl LengthUnit {
 /// Physical ranges a pair must respect once in SI (the unit sanity check).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Plausibility {
-    /// Shortest plausible vehicle, m (the real leaders are 3.1 to 22.6 m) [choice].
+    /// Shortest plausible vehicle, m (the real leaders are 3.1 to 22.6 m) \[choice].
     pub min_length_m: f64,
-    /// Longest plausible vehicle, m [choice].
+    /// Longest plausible vehicle, m \[choice].
     pub max_length_m: f64,
-    /// Largest plausible speed, m/s (the real data reach 21 m/s) [choice].
+    /// Largest plausible speed, m/s (the real data reach 21 m/s) \[choice].
     pub max_speed_mps: f64,
-    /// Largest plausible |acceleration|, m/s² (the real data reach 4.8) [choice].
+    /// Largest plausible |acceleration|, m/s² (the real data reach 4.8) \[choice].
     pub max_abs_accel_mps2: f64,
     /// Largest plausible position, m: the I-80 study area is about 503 m
-    /// long (the real data reach 518 m) [choice].
+    /// long (the real data reach 518 m) \[choice].
     pub max_position_m: f64,
     /// Range of the median leader length over a folder, m (the real median is
-    /// 4.5 m: cars); a whole folder in the wrong unit falls outside [choice].
+    /// 4.5 m: cars); a whole folder in the wrong unit falls outside \[choice].
     pub median_length_range_m: (f64, f64),
-    /// How far below zero a speed may be, m/s (the real data have none) [choice].
+    /// How far below zero a speed may be, m/s (the real data have none) \[choice].
     pub negative_speed_tolerance_mps: f64,
 }
 
@@ -113,10 +113,10 @@ pub struct TeryzhConfig {
     pub units: LengthUnit,
     /// Time step, s (NGSIM is 10 Hz).
     pub dt_s: f64,
-    /// Largest deviation of `t` from `t_0 + i dt`, s; more is a frame gap [choice].
+    /// Largest deviation of `t` from `t_0 + i dt`, s; more is a frame gap \[choice].
     pub time_tolerance_s: f64,
     /// Largest mismatch of `spacing` against the positions and length and of
-    /// `dv` against the speeds, in the file's unit (the real files: 1e-9) [choice].
+    /// `dv` against the speeds, in the file's unit (the real files: 1e-9) \[choice].
     pub consistency_tolerance: f64,
     /// Physical ranges (unit sanity check).
     pub plausibility: Plausibility,

@@ -50,11 +50,17 @@
 //! # No overflow for any accepted blob
 //!
 //! Activations are saturated to `[-ACT_MAX, ACT_MAX]` (ReLU outputs to
-//! `[0, ACT_MAX]`). The loader checks, for every row, that
-//! `Σ_i |w_i| · ACT_MAX ≤ i32::MAX`. Every partial sum of the dot product is
-//! bounded by that total, so the 32-bit accumulation of either kernel (which is
-//! defined as wrapping, like SMLAD) never wraps and never sets the Q flag for an
-//! accepted blob; bias addition and requantisation are done in `i64`.
+//! `[0, ACT_MAX]`). The loader checks, for every row `j` of every layer, that
+//!
+//! ```text
+//! Σ_i |w_ji| · ACT_MAX + |b_j| + 2^(r-1) ≤ i32::MAX      (r = requantisation shift)
+//! ```
+//!
+//! Every partial sum of the dot product is bounded by `Σ|w|·ACT_MAX`, so the
+//! 32-bit accumulation of either kernel (defined as wrapping, like SMLAD)
+//! never wraps and never sets the Q flag for an accepted blob, and adding the
+//! bias and the rounding constant in `i32` cannot overflow either. The
+//! arithmetic is wrapping all the same, so no input can make it panic.
 
 use crc::{Crc, CRC_32_ISO_HDLC};
 use heapless::Vec;
@@ -430,8 +436,8 @@ pub enum BlobError {
         /// Row index.
         row: usize,
     },
-    /// `Σ|w| · ACT_MAX` of a row exceeds `i32::MAX`: the 32-bit accumulator
-    /// could wrap.
+    /// `Σ|w| · ACT_MAX + |bias| + 2^(r-1)` of a row exceeds `i32::MAX`: the
+    /// 32-bit accumulator could wrap.
     AccumulatorBound {
         /// Layer index.
         layer: usize,
@@ -611,7 +617,7 @@ impl<'a> Policy<'a> {
             return Err(BlobError::NonZeroPadding);
         }
         let params = body.get(params_start..).ok_or(BlobError::Misaligned)?;
-        if (params.as_ptr() as usize) % PARAMS_ALIGN != 0 {
+        if (params.as_ptr() as usize) & (PARAMS_ALIGN - 1) != 0 {
             return Err(BlobError::Misaligned);
         }
         let layers = split_layers(&header, params)?;
@@ -765,9 +771,15 @@ fn split_layers<'a>(
         let (weights, rest) = params.split_at_checked(wl).ok_or(short)?;
         let (biases, rest) = rest.split_at_checked(bl).ok_or(short)?;
         params = rest;
+        let s_in = h.layer_in_shift(layer).unwrap_or(0);
+        let requant_shift = spec
+            .weight_shift
+            .saturating_add(s_in)
+            .saturating_sub(spec.out_shift);
         let row_bytes = stride(n_in).saturating_mul(2);
         for (row, r) in weights.chunks_exact(row_bytes.max(2)).enumerate() {
-            check_row(r, n_in).map_err(|pad| {
+            let bias = read_i32_at(biases, row);
+            check_row(r, n_in, bias, requant_shift).map_err(|pad| {
                 if pad {
                     BlobError::NonZeroWeightPadding { layer, row }
                 } else {
@@ -775,11 +787,6 @@ fn split_layers<'a>(
                 }
             })?;
         }
-        let s_in = h.layer_in_shift(layer).unwrap_or(0);
-        let requant_shift = spec
-            .weight_shift
-            .saturating_add(s_in)
-            .saturating_sub(spec.out_shift);
         out.push(LayerView {
             n_in,
             spec: *spec,
@@ -794,9 +801,9 @@ fn split_layers<'a>(
     Ok(out)
 }
 
-/// Checks one weight row: padding zero (`Err(true)`) and
-/// `Σ|w|·ACT_MAX ≤ i32::MAX` (`Err(false)`).
-fn check_row(row: &[u8], n_in: usize) -> Result<(), bool> {
+/// Checks one weight row: padding zero (`Err(true)`) and the accumulator
+/// bound (`Err(false)`, see [`row_bound`]).
+fn check_row(row: &[u8], n_in: usize, bias: i32, requant_shift: u8) -> Result<(), bool> {
     let mut abs_sum: i64 = 0;
     for (i, pair) in row.chunks_exact(2).enumerate() {
         let w = i16::from_le_bytes([
@@ -811,10 +818,26 @@ fn check_row(row: &[u8], n_in: usize) -> Result<(), bool> {
             abs_sum = abs_sum.saturating_add(i64::from(w.unsigned_abs()));
         }
     }
-    if abs_sum.saturating_mul(i64::from(ACT_MAX)) > i64::from(i32::MAX) {
+    if row_bound(abs_sum, bias, requant_shift) > i64::from(i32::MAX) {
         return Err(false);
     }
     Ok(())
+}
+
+/// The largest magnitude the 32-bit accumulator of a row can reach:
+/// `Σ|w|·ACT_MAX + |bias| + 2^(r-1)` (must not exceed `i32::MAX`).
+///
+/// ```
+/// use firmware::policy::blob::row_bound;
+/// assert_eq!(row_bound(2, -5, 3), 2 * 32767 + 5 + 4);
+/// assert_eq!(row_bound(0, 0, 0), 0);
+/// ```
+pub fn row_bound(abs_weight_sum: i64, bias: i32, requant_shift: u8) -> i64 {
+    let half = (1i64 << requant_shift.min(62)) >> 1;
+    abs_weight_sum
+        .saturating_mul(i64::from(ACT_MAX))
+        .saturating_add(i64::from(bias.unsigned_abs()))
+        .saturating_add(half)
 }
 
 /// Reads the `j`-th little-endian `i32` of `bytes` (0 when out of range,

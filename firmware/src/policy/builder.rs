@@ -3,9 +3,9 @@
 //! `policy_export`.
 
 use super::blob::{
-    stride, validate_header, BlobError, BlobHeader, InputNorm, LayerSpec, OutputRange, ACT_MAX,
-    BLOB_CRC, FORMAT_VERSION, MAGIC, MAX_INPUTS, MAX_SHIFT, PARAMS_ALIGN, PREAMBLE_LEN,
-    WIRE_MAX_LAYERS, Z_SHIFT,
+    row_bound, stride, validate_header, BlobError, BlobHeader, InputNorm, LayerSpec, OutputRange,
+    ACT_MAX, BLOB_CRC, FORMAT_VERSION, MAGIC, MAX_INPUTS, MAX_SHIFT, MAX_WIDTH, PARAMS_ALIGN,
+    PREAMBLE_LEN, WIRE_MAX_LAYERS, Z_SHIFT,
 };
 use heapless::Vec;
 use serde::{Deserialize, Serialize};
@@ -139,6 +139,72 @@ impl BlobSpec {
         }
     }
 
+    /// Sets every layer's `weight_shift` to the finest (largest) value at
+    /// which `layers` build: weights fit i16, biases fit i32, the
+    /// requantisation shift is in range and every row meets the accumulator
+    /// bound ([`super::blob::row_bound`]). Layers are fitted input side first
+    /// (a layer's bias scale depends on the previous layer's `out_shift`, not
+    /// on its `weight_shift`, so the order does not matter).
+    ///
+    /// ```
+    /// use firmware::policy::{BlobSpec, LayerParams};
+    /// let mut s = BlobSpec::spec_default(&[2]).unwrap();
+    /// let (w1, b1) = ([0.5f32; 8], [0.1f32; 2]);
+    /// let (w2, b2) = ([3.0f32; 2], [0.0f32; 1]);
+    /// let l = [LayerParams { weights: &w1, biases: &b1 }, LayerParams { weights: &w2, biases: &b2 }];
+    /// s.fit_shifts(&l).unwrap();
+    /// assert_eq!(s.layers[0].weight_shift, 15); // 2 · 16384 · 32767 + bias fits
+    /// assert_eq!(s.layers[1].weight_shift, 13); // 2 · 24576 · 32767 fits, 2^14 not
+    /// ```
+    pub fn fit_shifts(&mut self, layers: &[LayerParams<'_>]) -> Result<(), BuildError> {
+        let header = self.header();
+        if layers.len() != header.layers.len() {
+            return Err(BuildError::LayerCount {
+                expected: header.layers.len(),
+                got: layers.len(),
+            });
+        }
+        for (l, (spec, p)) in self.layers.iter_mut().zip(layers).enumerate() {
+            let n_in = header.layer_inputs(l).unwrap_or(0);
+            let s_in = header.layer_in_shift(l).unwrap_or(0);
+            if p.weights.len() != n_in.saturating_mul(usize::from(spec.n_out))
+                || p.biases.len() != usize::from(spec.n_out)
+            {
+                return Err(BuildError::ParamCount { layer: l });
+            }
+            let fits = |ws: u8| -> bool {
+                let bias_shift = ws.saturating_add(s_in);
+                let Some(r) = bias_shift.checked_sub(spec.out_shift) else {
+                    return false;
+                };
+                if r > super::blob::MAX_REQUANT_SHIFT {
+                    return false;
+                }
+                p.weights
+                    .chunks(n_in.max(1))
+                    .zip(p.biases)
+                    .all(|(row, &b)| {
+                        let Some(bq) = quantise(b, bias_shift, i64::from(i32::MAX)) else {
+                            return false;
+                        };
+                        let mut sum = 0i64;
+                        for &w in row {
+                            match quantise(w, ws, i64::from(ACT_MAX)) {
+                                Some(q) => sum = sum.saturating_add(q.abs()),
+                                None => return false,
+                            }
+                        }
+                        row_bound(sum, bq as i32, r) <= i64::from(i32::MAX)
+                    })
+            };
+            spec.weight_shift = (0..=MAX_SHIFT)
+                .rev()
+                .find(|&ws| fits(ws))
+                .ok_or(BuildError::WeightRange { layer: l })?;
+        }
+        Ok(())
+    }
+
     /// Number of inputs of layer `l`.
     ///
     /// ```
@@ -206,8 +272,9 @@ pub enum BuildError {
         /// Layer index.
         layer: usize,
     },
-    /// A row breaks the accumulator bound `Σ|w|·ACT_MAX ≤ i32::MAX`
-    /// (lower the layer's `weight_shift`).
+    /// A row breaks the accumulator bound
+    /// `Σ|w|·ACT_MAX + |bias| + 2^(r-1) ≤ i32::MAX` ([`super::blob::row_bound`];
+    /// lower the layer's `weight_shift`).
     AccumulatorBound {
         /// Layer index.
         layer: usize,
@@ -256,8 +323,9 @@ fn quantise(x: f32, shift: u8, limit: i64) -> Option<i64> {
 }
 
 /// The largest `weight_shift ≤ MAX_SHIFT` at which `weights` (rows of `n_in`)
-/// quantise into i16 and meet the accumulator bound; `None` if none does or a
-/// weight is not finite.
+/// quantise into i16 and meet `Σ|w|·ACT_MAX ≤ i32::MAX`, biases and rounding
+/// ignored (see [`BlobSpec::fit_shifts`] for the full fit); `None` if none
+/// does or a weight is not finite.
 ///
 /// ```
 /// use firmware::policy::builder::fit_weight_shift;
@@ -381,7 +449,7 @@ impl<'s> BlobBuilder<'s> {
             .map_err(|_| BuildError::BufferTooSmall)?
             .len();
         w.pos = w.pos.saturating_add(used);
-        while w.pos % PARAMS_ALIGN != 0 {
+        while w.pos & (PARAMS_ALIGN - 1) != 0 {
             w.put(&[0])?;
         }
         for (l, (spec, params)) in header.layers.iter().zip(layers).enumerate() {
@@ -390,7 +458,19 @@ impl<'s> BlobBuilder<'s> {
             if params.weights.len() != n_in.saturating_mul(n_out) || params.biases.len() != n_out {
                 return Err(BuildError::ParamCount { layer: l });
             }
-            for (row, ws) in params.weights.chunks(n_in.max(1)).enumerate() {
+            let bias_shift = spec
+                .weight_shift
+                .saturating_add(header.layer_in_shift(l).unwrap_or(0));
+            let requant_shift = bias_shift.saturating_sub(spec.out_shift);
+            let mut bias_q = [0i32; MAX_WIDTH];
+            for (slot, &b) in bias_q.iter_mut().zip(params.biases) {
+                if !b.is_finite() {
+                    return Err(BuildError::NonFinite { layer: l });
+                }
+                *slot = quantise(b, bias_shift, i64::from(i32::MAX))
+                    .ok_or(BuildError::BiasRange { layer: l })? as i32;
+            }
+            for (row, (ws, &bq)) in params.weights.chunks(n_in.max(1)).zip(&bias_q).enumerate() {
                 let mut abs_sum = 0i64;
                 for &x in ws {
                     if !x.is_finite() {
@@ -401,23 +481,15 @@ impl<'s> BlobBuilder<'s> {
                     abs_sum = abs_sum.saturating_add(q.abs());
                     w.put(&(q as i16).to_le_bytes())?;
                 }
-                if abs_sum.saturating_mul(i64::from(ACT_MAX)) > i64::from(i32::MAX) {
+                if row_bound(abs_sum, bq, requant_shift) > i64::from(i32::MAX) {
                     return Err(BuildError::AccumulatorBound { layer: l, row });
                 }
                 for _ in n_in..stride(n_in) {
                     w.put(&[0, 0])?;
                 }
             }
-            let bias_shift = spec
-                .weight_shift
-                .saturating_add(header.layer_in_shift(l).unwrap_or(0));
-            for &b in params.biases {
-                if !b.is_finite() {
-                    return Err(BuildError::NonFinite { layer: l });
-                }
-                let q = quantise(b, bias_shift, i64::from(i32::MAX))
-                    .ok_or(BuildError::BiasRange { layer: l })?;
-                w.put(&(q as i32).to_le_bytes())?;
+            for q in bias_q.iter().take(n_out) {
+                w.put(&q.to_le_bytes())?;
             }
         }
         let crc = BLOB_CRC.checksum(w.out.get(..w.pos).unwrap_or(&[]));

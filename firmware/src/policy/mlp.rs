@@ -4,16 +4,16 @@
 //! 1. normalise each physical input, `x_n = (x - offset) · scale` (f32,
 //!    IEEE, so the same bits everywhere), and quantise it,
 //!    `x_q = round(x_n · 2^input_shift)` saturated to `±ACT_MAX`;
-//! 2. per layer and output `j`: `acc = dot(w_j, a)` (i32, cannot wrap for an
-//!    accepted blob), `+ bias_j` in i64, rounding right shift by
+//! 2. per layer and output `j`: `acc = dot(w_j, a) + bias_j` (i32; cannot
+//!    wrap for an accepted blob), rounding right shift by
 //!    `weight_shift + in_shift - out_shift` (round half up), saturate to
-//!    `±ACT_MAX`; ReLU on hidden layers;
+//!    `±ACT_MAX`; ReLU on hidden layers ([`requantise`]);
 //! 3. the last layer gives `z` in Q3.12; [`tanh_q15`] gives `tanh(z)` in Q15
 //!    from a 513-point table with linear interpolation;
 //! 4. `a = centre + half_range · tanh(z)` in milli-m/s², rounded half up and
 //!    clamped to `[a_min, a_max]` ([`head_milli`]).
 
-use super::blob::{read_i32_at, stride, Policy, ACT_MAX, MAX_WIDTH};
+use super::blob::{stride, Policy, ACT_MAX, MAX_WIDTH};
 use super::kernel::Kernel;
 
 /// Why a forward pass was refused.
@@ -197,21 +197,24 @@ pub fn quantise_input(x_n: f32, shift: u8) -> i16 {
     (r as i32).clamp(-i32::from(ACT_MAX), i32::from(ACT_MAX)) as i16
 }
 
-/// Rounding right shift (round half up) of `v` by `r` bits, saturated to
-/// `±ACT_MAX`.
+/// Requantises an accumulator: adds the rounding constant `2^(r-1)`, shifts
+/// right by `r` (round half up) and saturates to `[floor, ACT_MAX]` (`floor`
+/// is `-ACT_MAX`, or 0 for ReLU). All in `i32`, wrapping: for an accepted blob
+/// the sum cannot wrap (see [`super::blob`], "No overflow").
 ///
 /// ```
 /// use firmware::policy::mlp::requantise;
-/// assert_eq!(requantise(5, 1), 3);
-/// assert_eq!(requantise(-5, 1), -2);
-/// assert_eq!(requantise(1 << 40, 3), i16::MAX);
+/// assert_eq!(requantise(5, 1, -32767), 3);
+/// assert_eq!(requantise(-5, 1, -32767), -2);
+/// assert_eq!(requantise(-5, 1, 0), 0);
+/// assert_eq!(requantise(1 << 30, 3, -32767), i16::MAX);
 /// ```
-pub fn requantise(v: i64, r: u8) -> i16 {
-    let shifted = match r {
-        0 => v,
-        r => v.saturating_add(1i64 << (r.min(62) - 1)) >> r.min(62),
-    };
-    shifted.clamp(-i64::from(ACT_MAX), i64::from(ACT_MAX)) as i16
+#[inline]
+pub fn requantise(acc: i32, r: u8, floor: i16) -> i16 {
+    let r = u32::from(r.min(30));
+    let half = (1i32 << r) >> 1;
+    let v = acc.wrapping_add(half) >> r;
+    v.clamp(i32::from(floor), i32::from(ACT_MAX)) as i16
 }
 
 /// A 4-byte aligned activation buffer (the DSP kernel's `LDM` needs it).
@@ -295,23 +298,28 @@ impl<'a> Policy<'a> {
             *dst = src.clamp(-ACT_MAX, ACT_MAX);
         }
         let (mut cur, mut next) = (&mut a, &mut b);
+        let mut accs = [0i32; MAX_WIDTH];
         let layers = self.layers();
         let last = layers.len().saturating_sub(1);
         let mut z: i16 = 0;
         for (l, layer) in layers.iter().enumerate() {
             let st = stride(layer.n_in);
-            let row_bytes = st.saturating_mul(2);
             let xs = cur.0.get(..st).unwrap_or(&[]);
             let n_out = usize::from(layer.spec.n_out);
-            for (j, (row, slot)) in layer
-                .weights
-                .chunks_exact(row_bytes.max(2))
+            let floor = if l == last { -ACT_MAX } else { 0 };
+            let r = layer.requant_shift;
+            let accs = accs.get_mut(..n_out).unwrap_or(&mut []);
+            kernel.dot_rows(layer.weights, xs, accs);
+            for ((&acc, b), slot) in accs
+                .iter()
+                .zip(layer.biases.chunks_exact(4))
                 .zip(next.0.iter_mut())
-                .enumerate()
             {
-                let acc = i64::from(kernel.dot(row, xs)) + i64::from(read_i32_at(layer.biases, j));
-                let v = requantise(acc, layer.requant_shift);
-                *slot = if l == last { v } else { v.max(0) };
+                let bias = match *b {
+                    [b0, b1, b2, b3] => i32::from_le_bytes([b0, b1, b2, b3]),
+                    _ => 0,
+                };
+                *slot = requantise(acc.wrapping_add(bias), r, floor);
             }
             if l == last {
                 z = next.0.first().copied().unwrap_or(0);

@@ -6,7 +6,7 @@
 extern crate std;
 
 use super::blob::{InputNorm, OutputRange};
-use super::builder::{fit_weight_shift, spec_norm, BlobBuilder, BlobSpec, BuildError, LayerParams};
+use super::builder::{spec_norm, BlobBuilder, BlobSpec, BuildError, LayerParams};
 use std::vec::Vec;
 
 /// xorshift64* (Vigna 2016): a tiny seeded generator for test weights and
@@ -132,7 +132,7 @@ pub fn head_f64(z: f64, r: OutputRange) -> f64 {
 ///
 /// Hidden layers get He-uniform weights `U(±√(6/n_in))`, the output layer
 /// `U(±1/√n_in)`, biases `U(±0.1)`; every layer's `weight_shift` is the
-/// finest that fits ([`fit_weight_shift`]).
+/// finest that fits ([`BlobSpec::fit_shifts`]).
 ///
 /// ```
 /// use firmware::policy::reference::TestNet;
@@ -167,7 +167,7 @@ impl TestNet {
         } else {
             std::vec![InputNorm { offset: 0.0, scale: 1.0 }; n_inputs]
         };
-        let mut spec =
+        let spec =
             BlobSpec::new(&norm, hidden, OutputRange::default()).expect("shapes within limits");
         let mut rng = TestRng::new(seed);
         let mut weights = Vec::new();
@@ -185,15 +185,18 @@ impl TestNet {
                 .map(|_| rng.uniform(-lim, lim) as f32)
                 .collect();
             let b: Vec<f32> = (0..n_out).map(|_| rng.uniform(-0.1, 0.1) as f32).collect();
-            spec.layers[l].weight_shift = fit_weight_shift(&w, n_in).expect("weights fit");
             weights.push(w);
             biases.push(b);
         }
-        Self {
+        let mut net = Self {
             spec,
             weights,
             biases,
-        }
+        };
+        let mut spec = net.spec.clone();
+        spec.fit_shifts(&net.params()).expect("weights fit");
+        net.spec = spec;
+        net
     }
 
     /// The layers as [`LayerParams`] borrowing this net.

@@ -65,7 +65,7 @@ fn raw_blob(version: u16, header: &BlobHeader, params: &[u8], pad: u8) -> TestBl
     v.extend_from_slice(&version.to_le_bytes());
     let mut tmp = [0u8; 1024];
     v.extend_from_slice(postcard::to_slice(header, &mut tmp).expect("header encodes"));
-    while v.len() % 4 != 0 {
+    while v.len() & 3 != 0 {
         v.push(pad);
     }
     v.extend_from_slice(params);
@@ -469,9 +469,20 @@ fn accumulator_bound_in_builder_and_loader() {
         ),
         Err(BuildError::AccumulatorBound { layer: 0, row: 0 })
     );
-    // The loader refuses a blob edited past the bound, whoever wrote it.
+    // The loader refuses a blob edited past the bound, whoever wrote it:
+    // rebuild the accepted blob, then raise one weight (22500 + 2·21627 = 65754).
+    let ok_params = [LayerParams {
+        weights: &ok,
+        biases: &[0.0],
+    }];
+    assert_eq!(
+        BlobBuilder::new(&spec).build(&ok_params, &mut buf.buf.0),
+        Ok(n)
+    );
+    assert!(buf.load().is_ok());
     let p0 = n - CRC_LEN - spec.header().params_len().unwrap();
-    buf.bytes_mut()[p0..p0 + 2].copy_from_slice(&22_000i16.to_le_bytes());
+    assert_eq!(&buf.bytes()[p0..p0 + 2], &21_627i16.to_le_bytes());
+    buf.bytes_mut()[p0..p0 + 2].copy_from_slice(&22_500i16.to_le_bytes());
     buf.fix_crc();
     assert_eq!(
         buf.load().unwrap_err(),
@@ -697,6 +708,40 @@ proptest! {
         prop_assert_eq!(portable::dot(wb, xs), expect as i32);
         prop_assert_eq!(model::dot(wb, xs), portable::dot(wb, xs));
         prop_assert_eq!(Kernel::Dsp.dot(wb, xs), Kernel::Portable.dot(wb, xs));
+    }
+
+    /// The matrix-vector products of all kernels equal per-row `dot`, for any
+    /// row length (multiples of 8 or not), row count (odd included) and
+    /// weight alignment.
+    #[test]
+    fn dot_rows_equal_per_row_dot(
+        n in 1usize..40,
+        rows in 0usize..9,
+        seed in any::<u64>(),
+        offset in 0usize..4,
+        short in 0usize..3,
+    ) {
+        let mut rng = TestRng::new(seed);
+        let x: Vec<i16> = (0..n).map(|_| rng.next_u64() as i16).collect();
+        let mut bytes = std::vec![0u8; offset];
+        for _ in 0..rows * n {
+            bytes.extend_from_slice(&(rng.next_u64() as i16).to_le_bytes());
+        }
+        let wb = &bytes[offset..bytes.len() - short.min(bytes.len() - offset)];
+        let expect: Vec<i32> = (0..rows)
+            .map(|j| {
+                let row = wb.get(j * 2 * n..).unwrap_or(&[]);
+                portable::dot(&row[..(2 * n).min(row.len())], &x)
+            })
+            .collect();
+        for k in [Kernel::Portable, Kernel::Dsp] {
+            let mut out = std::vec![0i32; rows];
+            k.dot_rows(wb, &x, &mut out);
+            prop_assert_eq!(&out, &expect);
+        }
+        let mut out = std::vec![0i32; rows];
+        model::dot_rows(wb, &x, &mut out);
+        prop_assert_eq!(&out, &expect);
     }
 
     /// Any seeded network and any finite input: both kernels give the same

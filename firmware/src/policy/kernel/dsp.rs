@@ -6,14 +6,24 @@
 //! [`super::model::dot`].
 //!
 //! Fast path (both slices 4-byte aligned, as the blob's weight rows and the
-//! forward pass's scratch buffers are): an unrolled loop over 16 terms per
-//! iteration, `LDM` of four packed weight pairs, `LDM` of four packed
-//! activation pairs and four `SMLAD`, twice, then `SUBS`/`BNE`: 14
-//! instructions per 16 MACs (0.875 per MAC). An 8-term block and SMLAD on
-//! single pairs handle the rest; unaligned slices take the single-pair path
-//! (ARMv7-M `LDR` tolerates unaligned addresses, `LDM` does not).
+//! forward pass's scratch buffers are): one `asm!` block over all whole
+//! 8-term blocks. Its loop handles 16 terms per iteration: `LDM` of four
+//! packed weight pairs, `LDM` of four packed activation pairs and four `SMLAD`,
+//! twice, then `SUBS`/`BNE`: 14 instructions per 16 MACs (0.875 per MAC); an
+//! odd 8-term block is done once before the loop. SMLAD on single pairs
+//! handles the last `n mod 8` terms, and unaligned slices entirely (ARMv7-M
+//! `LDR` tolerates unaligned addresses, `LDM` does not).
+//!
+//! [`dot_rows`] (the forward pass's matrix-vector product) goes further: two
+//! rows per pass share every activation load, 0.75 instructions per MAC.
 
 use core::arch::asm;
+
+/// `true` when `p` is 4-byte aligned (`LDM`'s requirement).
+#[inline(always)]
+fn aligned4<T>(p: *const T) -> bool {
+    (p as usize) & 3 == 0
+}
 
 /// One SMLAD: `acc + lo(a)·lo(b) + hi(a)·hi(b)`, bits `31:0`.
 #[inline(always)]
@@ -34,26 +44,39 @@ fn smlad(a: u32, b: u32, acc: i32) -> i32 {
     out
 }
 
-/// Sixteen terms per iteration over `blocks` blocks; `w` and `x` must be
-/// 4-byte aligned and hold at least `32 · blocks` bytes each.
+/// `acc` plus the first `8 · blocks` terms with `LDM`/`SMLAD`. Returns `acc`
+/// unchanged (and reads nothing) unless both slices are 4-byte aligned and
+/// hold at least `16 · blocks` bytes each.
 #[inline(always)]
-fn blocks16(w: &[u8], x: &[i16], blocks: usize, acc: i32) -> i32 {
-    let need = blocks.saturating_mul(32);
+fn blocks8(w: &[u8], x: &[i16], blocks: usize, acc: i32) -> i32 {
+    let need = blocks.saturating_mul(16);
     if blocks == 0
         || w.len() < need
         || x.len().saturating_mul(2) < need
-        || (w.as_ptr() as usize) % 4 != 0
-        || (x.as_ptr() as usize) % 4 != 0
+        || !aligned4(w.as_ptr())
+        || !aligned4(x.as_ptr())
     {
         return acc;
     }
     let mut acc = acc;
     // SAFETY: checked just above: both pointers are 4-byte aligned (LDM's
-    // requirement) and both slices hold at least 32·blocks bytes, exactly what
-    // the loop reads (two LDM of 16 bytes per iteration from each); the block
-    // only reads memory, writes the named scratch registers and the flags.
+    // requirement) and both slices hold at least 16·blocks bytes, exactly what
+    // the block reads (one LDM of 16 bytes from each per 8-term block); it only
+    // reads memory and writes the named scratch registers and the flags.
     unsafe {
         asm!(
+            // n = blocks / 2 (16-term iterations); C = the odd 8-term block.
+            "lsrs {n}, {n}, #1",
+            "bcc 1f",
+            "ldm {pw}!, {{r2, r3, r4, r5}}",
+            "ldm {px}!, {{r8, r9, r10, r11}}",
+            "smlad {acc}, r2, r8, {acc}",
+            "smlad {acc}, r3, r9, {acc}",
+            "smlad {acc}, r4, r10, {acc}",
+            "smlad {acc}, r5, r11, {acc}",
+            "1:",
+            "cmp {n}, #0",
+            "beq 3f",
             "2:",
             "ldm {pw}!, {{r2, r3, r4, r5}}",
             "ldm {px}!, {{r8, r9, r10, r11}}",
@@ -69,6 +92,7 @@ fn blocks16(w: &[u8], x: &[i16], blocks: usize, acc: i32) -> i32 {
             "smlad {acc}, r5, r11, {acc}",
             "subs {n}, {n}, #1",
             "bne 2b",
+            "3:",
             pw = inout(reg) w.as_ptr() => _,
             px = inout(reg) x.as_ptr() => _,
             n = inout(reg) blocks => _,
@@ -81,37 +105,155 @@ fn blocks16(w: &[u8], x: &[i16], blocks: usize, acc: i32) -> i32 {
     acc
 }
 
-/// Eight terms; `w` and `x` must be 4-byte aligned and hold 16 bytes each.
+/// Pairs of rows with shared activation loads: rows `2k` and `2k+1` of `w`
+/// (each `x.len()` i16 long) against `x`, results into `out[2k]`,
+/// `out[2k+1]`, for `k < pairs`. Requires (checked by the caller,
+/// [`dot_rows`]): `w`, `x` 4-byte aligned, `x.len()` a positive multiple of 8,
+/// `w` at least `2 · pairs · 2 · x.len()` bytes, `out` at least `2 · pairs`.
+///
+/// Inner loop per 16 terms of two rows: `LDM` of x, `LDM` of row A, 4 SMLAD,
+/// `LDM` of row B, 4 SMLAD, twice, then `SUBS`/`BNE`: 24 instructions per 32
+/// MACs (0.75 per MAC).
 #[inline(always)]
-fn block8(w: &[u8], x: &[i16], acc: i32) -> i32 {
-    if w.len() < 16
-        || x.len() < 8
-        || (w.as_ptr() as usize) % 4 != 0
-        || (x.as_ptr() as usize) % 4 != 0
+fn row_pairs(w: &[u8], x: &[i16], pairs: usize, out: &mut [i32]) {
+    let n = x.len();
+    let row_bytes = n.saturating_mul(2);
+    let need_w = pairs.saturating_mul(2).saturating_mul(row_bytes);
+    if pairs == 0
+        || n == 0
+        || n & 7 != 0
+        || w.len() < need_w
+        || out.len() < pairs.saturating_mul(2)
+        || !aligned4(w.as_ptr())
+        || !aligned4(x.as_ptr())
     {
-        return acc;
+        return;
     }
-    let mut acc = acc;
-    // SAFETY: checked just above: both pointers are 4-byte aligned and both
-    // slices hold at least the 16 bytes the two LDM read; only the named
-    // scratch registers and the flags are written.
+    let pw_b = w.get(row_bytes..).unwrap_or(&[]).as_ptr();
+    // SAFETY: checked just above: `w` and `x` are 4-byte aligned (LDM), every
+    // row is a whole number of 16-byte blocks (n multiple of 8, so the next row
+    // stays aligned), `w` holds the 2·pairs rows the loop reads, `x` the n
+    // values read per row and `out` the 2·pairs words written (STRD, 4-byte
+    // aligned as an i32 slice). r6/r7 (not allocatable in Rust asm) are saved
+    // and restored on the stack; the 20-byte context pushed below is popped
+    // before the block ends; all other registers used are declared clobbered.
     unsafe {
         asm!(
-            "ldm {pw}, {{r2, r3, r4, r5}}",
-            "ldm {px}, {{r8, r9, r10, r11}}",
-            "smlad {acc}, r2, r8, {acc}",
-            "smlad {acc}, r3, r9, {acc}",
-            "smlad {acc}, r4, r10, {acc}",
-            "smlad {acc}, r5, r11, {acc}",
-            pw = in(reg) w.as_ptr(),
-            px = in(reg) x.as_ptr(),
-            acc = inout(reg) acc,
-            out("r2") _, out("r3") _, out("r4") _, out("r5") _,
-            out("r8") _, out("r9") _, out("r10") _, out("r11") _,
-            options(readonly, nostack),
+            "push {{r6, r7}}",
+            // Context: [sp] x base, [sp+4] 8-term blocks per row, [sp+8] out
+            // pointer, [sp+12] pairs left, [sp+16] row bytes.
+            "push {{r2, r3, r4, r5, r10}}",
+            "1:",
+            "ldr r12, [sp]",
+            "ldr lr, [sp, #4]",
+            "movs r10, #0",
+            "movs r11, #0",
+            "lsrs lr, lr, #1",
+            "bcc 2f",
+            "ldm r12!, {{r6, r7, r8, r9}}",
+            "ldm r0!, {{r2, r3, r4, r5}}",
+            "smlad r10, r2, r6, r10",
+            "smlad r10, r3, r7, r10",
+            "smlad r10, r4, r8, r10",
+            "smlad r10, r5, r9, r10",
+            "ldm r1!, {{r2, r3, r4, r5}}",
+            "smlad r11, r2, r6, r11",
+            "smlad r11, r3, r7, r11",
+            "smlad r11, r4, r8, r11",
+            "smlad r11, r5, r9, r11",
+            "2:",
+            "cmp lr, #0",
+            "beq 4f",
+            "3:",
+            "ldm r12!, {{r6, r7, r8, r9}}",
+            "ldm r0!, {{r2, r3, r4, r5}}",
+            "smlad r10, r2, r6, r10",
+            "smlad r10, r3, r7, r10",
+            "smlad r10, r4, r8, r10",
+            "smlad r10, r5, r9, r10",
+            "ldm r1!, {{r2, r3, r4, r5}}",
+            "smlad r11, r2, r6, r11",
+            "smlad r11, r3, r7, r11",
+            "smlad r11, r4, r8, r11",
+            "smlad r11, r5, r9, r11",
+            "ldm r12!, {{r6, r7, r8, r9}}",
+            "ldm r0!, {{r2, r3, r4, r5}}",
+            "smlad r10, r2, r6, r10",
+            "smlad r10, r3, r7, r10",
+            "smlad r10, r4, r8, r10",
+            "smlad r10, r5, r9, r10",
+            "ldm r1!, {{r2, r3, r4, r5}}",
+            "smlad r11, r2, r6, r11",
+            "smlad r11, r3, r7, r11",
+            "smlad r11, r4, r8, r11",
+            "smlad r11, r5, r9, r11",
+            "subs lr, lr, #1",
+            "bne 3b",
+            "4:",
+            "ldr r2, [sp, #8]",
+            "strd r10, r11, [r2], #8",
+            "str r2, [sp, #8]",
+            // Row A's pointer now starts row B; row B's starts the next pair.
+            "ldr r3, [sp, #16]",
+            "mov r0, r1",
+            "add r1, r1, r3",
+            "ldr r3, [sp, #12]",
+            "subs r3, r3, #1",
+            "str r3, [sp, #12]",
+            "bne 1b",
+            "add sp, sp, #20",
+            "pop {{r6, r7}}",
+            inout("r0") w.as_ptr() => _,
+            inout("r1") pw_b => _,
+            inout("r2") x.as_ptr() => _,
+            inout("r3") n / 8 => _,
+            inout("r4") out.as_mut_ptr() => _,
+            inout("r5") pairs => _,
+            inout("r10") row_bytes => _,
+            out("r8") _, out("r9") _, out("r11") _, out("r12") _, out("lr") _,
         );
     }
-    acc
+}
+
+/// Matrix-vector product: `out[j] = dot(row j, x)` where row `j` is bytes
+/// `2·x.len()·j ..` of `w` (rows of `x.len()` i16 LE, as the blob stores
+/// them), for every `j < out.len()`; exactly [`dot`] on each row (a row cut
+/// short by the end of `w` gets fewer terms), so bit-identical to
+/// [`super::portable::dot_rows`].
+///
+/// Fast path (aligned `w` and `x`, `x.len()` a multiple of 8, `w` long
+/// enough, as in the forward pass): two rows at a time sharing each
+/// activation load, 0.75 instructions per MAC in the inner loop.
+///
+/// ```ignore
+/// // thumbv7em only (run by the ECU's QEMU test):
+/// use firmware::policy::kernel::{dsp, portable};
+/// let w = [1u8, 0, 2, 0, 3, 0, 4, 0];
+/// let (mut a, mut b) = ([0i32; 2], [0i32; 2]);
+/// dsp::dot_rows(&w, &[5, 6], &mut a);
+/// portable::dot_rows(&w, &[5, 6], &mut b);
+/// assert_eq!(a, b);
+/// ```
+#[inline]
+pub fn dot_rows(w: &[u8], x: &[i16], out: &mut [i32]) {
+    let n = x.len();
+    let row_bytes = n.saturating_mul(2);
+    let rows = out.len();
+    let fast = n != 0
+        && n & 7 == 0
+        && aligned4(w.as_ptr())
+        && aligned4(x.as_ptr())
+        && w.len() >= rows.saturating_mul(row_bytes);
+    let mut done = 0usize;
+    if fast {
+        let pairs = rows / 2;
+        row_pairs(w, x, pairs, out);
+        done = pairs.saturating_mul(2);
+    }
+    for (j, o) in out.iter_mut().enumerate().skip(done) {
+        let row = w.get(j.saturating_mul(row_bytes)..).unwrap_or(&[]);
+        *o = dot(row.get(..row_bytes.min(row.len())).unwrap_or(&[]), x);
+    }
 }
 
 /// `Σ w[i]·x[i]` wrapping at 32 bits with SMLAD, `w` as i16 little-endian
@@ -129,20 +271,17 @@ pub fn dot(w: &[u8], x: &[i16]) -> i32 {
     let n = core::cmp::min(w.len() / 2, x.len());
     let mut acc = 0i32;
     let mut done = 0usize;
-    if (w.as_ptr() as usize) % 4 == 0 && (x.as_ptr() as usize) % 4 == 0 {
-        let b16 = n / 16;
-        acc = blocks16(w, x, b16, acc);
-        done = b16 * 16;
-        if n - done >= 8 {
-            acc = block8(
-                w.get(done * 2..).unwrap_or(&[]),
-                x.get(done..).unwrap_or(&[]),
-                acc,
-            );
-            done += 8;
+    if aligned4(w.as_ptr()) && aligned4(x.as_ptr()) {
+        let blocks = n / 8;
+        acc = blocks8(w, x, blocks, acc);
+        done = blocks.saturating_mul(8);
+        if done == n {
+            return acc;
         }
     }
-    let wt = w.get(done * 2..n * 2).unwrap_or(&[]);
+    let wt = w
+        .get(done.saturating_mul(2)..n.saturating_mul(2))
+        .unwrap_or(&[]);
     let xt = x.get(done..n).unwrap_or(&[]);
     let wp = wt.chunks_exact(4);
     let xp = xt.chunks_exact(2);

@@ -92,6 +92,28 @@ impl Kernel {
         cfg!(headway_dsp)
     }
 
+    /// Matrix-vector product with this kernel: `out[j] = dot(row j, x)`,
+    /// rows of `x.len()` i16 LE back to back in `w` (the blob's layout).
+    ///
+    /// ```
+    /// # use firmware::policy::Kernel;
+    /// let w = [1u8, 0, 2, 0, 3, 0, 4, 0];
+    /// let (mut a, mut b) = ([0i32; 2], [0i32; 2]);
+    /// Kernel::Portable.dot_rows(&w, &[5, 6], &mut a);
+    /// Kernel::Dsp.dot_rows(&w, &[5, 6], &mut b);
+    /// assert_eq!((a, b), ([17, 39], [17, 39]));
+    /// ```
+    #[inline]
+    pub fn dot_rows(self, w: &[u8], x: &[i16], out: &mut [i32]) {
+        match self {
+            Self::Portable => portable::dot_rows(w, x, out),
+            #[cfg(headway_dsp)]
+            Self::Dsp => dsp::dot_rows(w, x, out),
+            #[cfg(not(headway_dsp))]
+            Self::Dsp => model::dot_rows(w, x, out),
+        }
+    }
+
     /// The wrapping dot product of `w` (i16 LE bytes) and `x` with this kernel.
     ///
     /// ```

@@ -83,3 +83,19 @@ pub fn dot_q(w: &[u8], x: &[i16]) -> (i32, bool) {
 pub fn dot(w: &[u8], x: &[i16]) -> i32 {
     dot_q(w, x).0
 }
+
+/// The model of `dsp::dot_rows`: [`dot`] on each row of `x.len()` i16.
+///
+/// ```
+/// use firmware::policy::kernel::model::dot_rows;
+/// let mut out = [0i32; 2];
+/// dot_rows(&[1, 0, 2, 0, 3, 0, 4, 0], &[5, 6], &mut out);
+/// assert_eq!(out, [17, 39]);
+/// ```
+pub fn dot_rows(w: &[u8], x: &[i16], out: &mut [i32]) {
+    let row_bytes = x.len().saturating_mul(2);
+    for (j, o) in out.iter_mut().enumerate() {
+        let row = w.get(j.saturating_mul(row_bytes)..).unwrap_or(&[]);
+        *o = dot(row.get(..row_bytes.min(row.len())).unwrap_or(&[]), x);
+    }
+}

@@ -492,6 +492,107 @@ fn accumulator_bound_in_builder_and_loader() {
 }
 
 #[test]
+fn bias_counts_in_the_accumulator_bound() {
+    // One input, weight 0.999 at shift 15 (32735); Σ|w|·ACT_MAX = 1 072 627 745.
+    // A bias near 2^31 - that pushes the row past i32::MAX.
+    let norm = [InputNorm {
+        offset: 0.0,
+        scale: 1.0,
+    }];
+    let mut spec = BlobSpec::new(&norm, &[], OutputRange::default()).unwrap();
+    spec.input_shift = 0;
+    spec.layers[0].weight_shift = 15;
+    spec.layers[0].out_shift = 12;
+    let w = [0.999f32];
+    let mut buf = TestBlob::empty();
+    let ok_bias = [1000.0f32]; // 1000 · 2^15 = 32 768 000
+    buf.len = BlobBuilder::new(&spec)
+        .build(
+            &[LayerParams {
+                weights: &w,
+                biases: &ok_bias,
+            }],
+            &mut buf.buf.0,
+        )
+        .unwrap();
+    assert!(buf.load().is_ok());
+    let big_bias = [33_000.0f32]; // 33 000 · 2^15 = 1 081 344 000: sum > i32::MAX
+    assert_eq!(
+        BlobBuilder::new(&spec).build(
+            &[LayerParams {
+                weights: &w,
+                biases: &big_bias
+            }],
+            &mut buf.buf.0
+        ),
+        Err(BuildError::AccumulatorBound { layer: 0, row: 0 })
+    );
+    // The same edit made by hand in the blob's bias word is refused on load.
+    assert_eq!(
+        BlobBuilder::new(&spec).build(
+            &[LayerParams {
+                weights: &w,
+                biases: &ok_bias
+            }],
+            &mut buf.buf.0
+        ),
+        Ok(buf.len)
+    );
+    let bias_at = buf.len - CRC_LEN - 4;
+    buf.bytes_mut()[bias_at..bias_at + 4].copy_from_slice(&1_081_344_000i32.to_le_bytes());
+    buf.fix_crc();
+    assert_eq!(
+        buf.load().unwrap_err(),
+        BlobError::AccumulatorBound { layer: 0, row: 0 }
+    );
+    // fit_shifts backs off the weight shift until the row fits.
+    spec.fit_shifts(&[LayerParams {
+        weights: &w,
+        biases: &big_bias,
+    }])
+    .unwrap();
+    assert_eq!(spec.layers[0].weight_shift, 14);
+    assert!(BlobBuilder::new(&spec)
+        .build(
+            &[LayerParams {
+                weights: &w,
+                biases: &big_bias
+            }],
+            &mut buf.buf.0
+        )
+        .is_ok());
+}
+
+#[test]
+fn fit_shifts_picks_the_finest_shift_that_builds() {
+    let net = TestNet::generate(4, &[64, 64], 21);
+    let params = net.params();
+    for (l, layer) in net.spec.layers.iter().enumerate() {
+        assert!(layer.weight_shift <= 15);
+        // One finer shift than the fitted one does not build (unless at the cap).
+        if layer.weight_shift < 15 {
+            let mut finer = net.spec.clone();
+            finer.layers[l].weight_shift += 1;
+            let mut out = TestBlob::empty();
+            assert!(
+                BlobBuilder::new(&finer)
+                    .build(&params, &mut out.buf.0)
+                    .is_err(),
+                "layer {l}"
+            );
+        }
+    }
+    let mut spec = net.spec.clone();
+    assert_eq!(
+        spec.fit_shifts(&params[..1]),
+        Err(BuildError::LayerCount {
+            expected: 3,
+            got: 1
+        })
+    );
+}
+
+#[test]
 fn builder_errors() {
     let net = TestNet::generate(4, &[4], 9);
     let b = BlobBuilder::new(&net.spec);

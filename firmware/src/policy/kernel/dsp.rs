@@ -15,7 +15,12 @@
 //! `LDR` tolerates unaligned addresses, `LDM` does not).
 //!
 //! [`dot_rows`] (the forward pass's matrix-vector product) goes further: two
-//! rows per pass share every activation load, 0.75 instructions per MAC.
+//! rows per pass share every activation load, 0.75 instructions per MAC in
+//! the inner loop. Measured under QEMU (mps2-an386, one instruction per
+//! translation block, whole `Policy::forward_with` including normalisation
+//! and the tanh head): 65 487 instructions for 4-256-256-1 (0.98 per MAC) and
+//! 8 679 for 4-64-64-1 (1.97 per MAC, where per-row overhead weighs more);
+//! the portable kernel takes 400 712 and 35 551.
 
 use core::arch::asm;
 

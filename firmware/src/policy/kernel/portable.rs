@@ -11,13 +11,33 @@
 /// ```
 #[inline]
 pub fn dot(w: &[u8], x: &[i16]) -> i32 {
-    w.chunks_exact(2).zip(x).fold(0i32, |acc, (pair, &xi)| {
-        let wi = match *pair {
-            [lo, hi] => i16::from_le_bytes([lo, hi]),
+    // Two terms per step from one 32-bit little-endian word of weights.
+    let wp = w.chunks_exact(4);
+    let xp = x.chunks_exact(2);
+    let mut acc = 0i32;
+    for (wc, xc) in wp.zip(xp) {
+        if let ([a, b, c, d], [x0, x1]) = (wc, xc) {
+            let word = u32::from_le_bytes([*a, *b, *c, *d]);
+            let w0 = i32::from(word as u16 as i16);
+            let w1 = i32::from((word >> 16) as u16 as i16);
+            acc = acc
+                .wrapping_add(w0.wrapping_mul(i32::from(*x0)))
+                .wrapping_add(w1.wrapping_mul(i32::from(*x1)));
+        }
+    }
+    // At most one term left: an odd length of `w / 2` or `x`, or both.
+    let n = core::cmp::min(w.len() / 2, x.len());
+    if n & 1 == 1 {
+        let i = n.saturating_sub(1);
+        let at = i.saturating_mul(2);
+        let wi = match (w.get(at), w.get(at.saturating_add(1))) {
+            (Some(&lo), Some(&hi)) => i16::from_le_bytes([lo, hi]),
             _ => 0,
         };
-        acc.wrapping_add(i32::from(wi).wrapping_mul(i32::from(xi)))
-    })
+        acc =
+            acc.wrapping_add(i32::from(wi).wrapping_mul(i32::from(x.get(i).copied().unwrap_or(0))));
+    }
+    acc
 }
 
 /// Matrix-vector product: `out[j] = dot(row j, x)` where row `j` is bytes

@@ -153,8 +153,10 @@ impl BlobSpec {
     /// let (w2, b2) = ([3.0f32; 2], [0.0f32; 1]);
     /// let l = [LayerParams { weights: &w1, biases: &b1 }, LayerParams { weights: &w2, biases: &b2 }];
     /// s.fit_shifts(&l).unwrap();
-    /// assert_eq!(s.layers[0].weight_shift, 15); // 2 · 16384 · 32767 + bias fits
-    /// assert_eq!(s.layers[1].weight_shift, 13); // 2 · 24576 · 32767 fits, 2^14 not
+    /// // Shift 15: 4 · 16384 · 32767 plus the bias 0.1 · 2^27 exceeds i32::MAX.
+    /// assert_eq!(s.layers[0].weight_shift, 14);
+    /// // Shift 14: 3.0 · 2^14 does not fit i16.
+    /// assert_eq!(s.layers[1].weight_shift, 13);
     /// ```
     pub fn fit_shifts(&mut self, layers: &[LayerParams<'_>]) -> Result<(), BuildError> {
         let header = self.header();

@@ -35,6 +35,11 @@
 //! assert_eq!(Kernel::Portable.dot(&w, &x), 80);
 //! ```
 //!
+//! Each kernel module also has `dot_rows(w, x, out)`, the matrix-vector
+//! product the forward pass uses (`out[j] = dot(row j, x)` over rows of
+//! `x.len()` i16 stored back to back); `dsp::dot_rows` handles two rows per
+//! pass and must equally match `portable::dot_rows` on the target.
+//!
 //! The DSP kernel is fastest when both slices start at 4-byte aligned
 //! addresses (the blob's weight rows and the forward pass's scratch buffers
 //! do); it stays correct, only slower, otherwise.

@@ -40,7 +40,7 @@ pub struct Args {
     /// Seeds per scenario (seeds 1..=N; each its own OU leader and platoon draw).
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=1000))]
     pub seeds: u64,
-    /// Quick protocol for tests: 2 seeds, 25 followers (the OU leader keeps its 900 s: every speed level must be visited).
+    /// Quick protocol for tests: 2 seeds, 50 followers (the OU leader keeps its 900 s: every speed level must be visited).
     #[arg(long)]
     pub quick: bool,
     /// Data folder (for the fuel comparison on the NGSIM test events).
@@ -67,7 +67,7 @@ impl Protocol {
     /// The protocol named by the flags.
     pub fn from_args(args: &Args) -> Self {
         let (seeds, followers, duration_s) =
-            if args.quick { (2, 25, 900.0) } else { (args.seeds, 100, 900.0) };
+            if args.quick { (2, 50, 900.0) } else { (args.seeds, 100, 900.0) };
         Self {
             seeds: (1..=seeds).collect(),
             followers,

@@ -65,7 +65,7 @@ fn raw_blob(version: u16, header: &BlobHeader, params: &[u8], pad: u8) -> TestBl
     v.extend_from_slice(&version.to_le_bytes());
     let mut tmp = [0u8; 1024];
     v.extend_from_slice(postcard::to_slice(header, &mut tmp).expect("header encodes"));
-    while v.len() % 4 != 0 {
+    while v.len() & 3 != 0 {
         v.push(pad);
     }
     v.extend_from_slice(params);
@@ -469,15 +469,127 @@ fn accumulator_bound_in_builder_and_loader() {
         ),
         Err(BuildError::AccumulatorBound { layer: 0, row: 0 })
     );
-    // The loader refuses a blob edited past the bound, whoever wrote it.
+    // The loader refuses a blob edited past the bound, whoever wrote it:
+    // rebuild the accepted blob, then raise one weight (22500 + 2·21627 = 65754).
+    let ok_params = [LayerParams {
+        weights: &ok,
+        biases: &[0.0],
+    }];
+    assert_eq!(
+        BlobBuilder::new(&spec).build(&ok_params, &mut buf.buf.0),
+        Ok(n)
+    );
+    assert!(buf.load().is_ok());
     let p0 = n - CRC_LEN - spec.header().params_len().unwrap();
-    buf.bytes_mut()[p0..p0 + 2].copy_from_slice(&22_000i16.to_le_bytes());
+    assert_eq!(&buf.bytes()[p0..p0 + 2], &21_627i16.to_le_bytes());
+    buf.bytes_mut()[p0..p0 + 2].copy_from_slice(&22_500i16.to_le_bytes());
     buf.fix_crc();
     assert_eq!(
         buf.load().unwrap_err(),
         BlobError::AccumulatorBound { layer: 0, row: 0 }
     );
     assert_eq!(fit_weight_shift(&over, 3), Some(14));
+}
+
+#[test]
+fn bias_counts_in_the_accumulator_bound() {
+    // One input, weight 0.999 at shift 15 (32735); Σ|w|·ACT_MAX = 1 072 627 745.
+    // A bias near 2^31 - that pushes the row past i32::MAX.
+    let norm = [InputNorm {
+        offset: 0.0,
+        scale: 1.0,
+    }];
+    let mut spec = BlobSpec::new(&norm, &[], OutputRange::default()).unwrap();
+    spec.input_shift = 0;
+    spec.layers[0].weight_shift = 15;
+    spec.layers[0].out_shift = 12;
+    let w = [0.999f32];
+    let mut buf = TestBlob::empty();
+    let ok_bias = [1000.0f32]; // 1000 · 2^15 = 32 768 000
+    buf.len = BlobBuilder::new(&spec)
+        .build(
+            &[LayerParams {
+                weights: &w,
+                biases: &ok_bias,
+            }],
+            &mut buf.buf.0,
+        )
+        .unwrap();
+    assert!(buf.load().is_ok());
+    let big_bias = [33_000.0f32]; // 33 000 · 2^15 = 1 081 344 000: sum > i32::MAX
+    assert_eq!(
+        BlobBuilder::new(&spec).build(
+            &[LayerParams {
+                weights: &w,
+                biases: &big_bias
+            }],
+            &mut buf.buf.0
+        ),
+        Err(BuildError::AccumulatorBound { layer: 0, row: 0 })
+    );
+    // The same edit made by hand in the blob's bias word is refused on load.
+    assert_eq!(
+        BlobBuilder::new(&spec).build(
+            &[LayerParams {
+                weights: &w,
+                biases: &ok_bias
+            }],
+            &mut buf.buf.0
+        ),
+        Ok(buf.len)
+    );
+    let bias_at = buf.len - CRC_LEN - 4;
+    buf.bytes_mut()[bias_at..bias_at + 4].copy_from_slice(&1_081_344_000i32.to_le_bytes());
+    buf.fix_crc();
+    assert_eq!(
+        buf.load().unwrap_err(),
+        BlobError::AccumulatorBound { layer: 0, row: 0 }
+    );
+    // fit_shifts backs off the weight shift until the row fits.
+    spec.fit_shifts(&[LayerParams {
+        weights: &w,
+        biases: &big_bias,
+    }])
+    .unwrap();
+    assert_eq!(spec.layers[0].weight_shift, 14);
+    assert!(BlobBuilder::new(&spec)
+        .build(
+            &[LayerParams {
+                weights: &w,
+                biases: &big_bias
+            }],
+            &mut buf.buf.0
+        )
+        .is_ok());
+}
+
+#[test]
+fn fit_shifts_picks_the_finest_shift_that_builds() {
+    let net = TestNet::generate(4, &[64, 64], 21);
+    let params = net.params();
+    for (l, layer) in net.spec.layers.iter().enumerate() {
+        assert!(layer.weight_shift <= 15);
+        // One finer shift than the fitted one does not build (unless at the cap).
+        if layer.weight_shift < 15 {
+            let mut finer = net.spec.clone();
+            finer.layers[l].weight_shift += 1;
+            let mut out = TestBlob::empty();
+            assert!(
+                BlobBuilder::new(&finer)
+                    .build(&params, &mut out.buf.0)
+                    .is_err(),
+                "layer {l}"
+            );
+        }
+    }
+    let mut spec = net.spec.clone();
+    assert_eq!(
+        spec.fit_shifts(&params[..1]),
+        Err(BuildError::LayerCount {
+            expected: 3,
+            got: 1
+        })
+    );
 }
 
 #[test]
@@ -697,6 +809,40 @@ proptest! {
         prop_assert_eq!(portable::dot(wb, xs), expect as i32);
         prop_assert_eq!(model::dot(wb, xs), portable::dot(wb, xs));
         prop_assert_eq!(Kernel::Dsp.dot(wb, xs), Kernel::Portable.dot(wb, xs));
+    }
+
+    /// The matrix-vector products of all kernels equal per-row `dot`, for any
+    /// row length (multiples of 8 or not), row count (odd included) and
+    /// weight alignment.
+    #[test]
+    fn dot_rows_equal_per_row_dot(
+        n in 1usize..40,
+        rows in 0usize..9,
+        seed in any::<u64>(),
+        offset in 0usize..4,
+        short in 0usize..3,
+    ) {
+        let mut rng = TestRng::new(seed);
+        let x: Vec<i16> = (0..n).map(|_| rng.next_u64() as i16).collect();
+        let mut bytes = std::vec![0u8; offset];
+        for _ in 0..rows * n {
+            bytes.extend_from_slice(&(rng.next_u64() as i16).to_le_bytes());
+        }
+        let wb = &bytes[offset..bytes.len() - short.min(bytes.len() - offset)];
+        let expect: Vec<i32> = (0..rows)
+            .map(|j| {
+                let row = wb.get(j * 2 * n..).unwrap_or(&[]);
+                portable::dot(&row[..(2 * n).min(row.len())], &x)
+            })
+            .collect();
+        for k in [Kernel::Portable, Kernel::Dsp] {
+            let mut out = std::vec![0i32; rows];
+            k.dot_rows(wb, &x, &mut out);
+            prop_assert_eq!(&out, &expect);
+        }
+        let mut out = std::vec![0i32; rows];
+        model::dot_rows(wb, &x, &mut out);
+        prop_assert_eq!(&out, &expect);
     }
 
     /// Any seeded network and any finite input: both kernels give the same

@@ -35,6 +35,11 @@
 //! assert_eq!(Kernel::Portable.dot(&w, &x), 80);
 //! ```
 //!
+//! Each kernel module also has `dot_rows(w, x, out)`, the matrix-vector
+//! product the forward pass uses (`out[j] = dot(row j, x)` over rows of
+//! `x.len()` i16 stored back to back); `dsp::dot_rows` handles two rows per
+//! pass and must equally match `portable::dot_rows` on the target.
+//!
 //! The DSP kernel is fastest when both slices start at 4-byte aligned
 //! addresses (the blob's weight rows and the forward pass's scratch buffers
 //! do); it stays correct, only slower, otherwise.
@@ -90,6 +95,28 @@ impl Kernel {
     /// ```
     pub const fn dsp_native() -> bool {
         cfg!(headway_dsp)
+    }
+
+    /// Matrix-vector product with this kernel: `out[j] = dot(row j, x)`,
+    /// rows of `x.len()` i16 LE back to back in `w` (the blob's layout).
+    ///
+    /// ```
+    /// # use firmware::policy::Kernel;
+    /// let w = [1u8, 0, 2, 0, 3, 0, 4, 0];
+    /// let (mut a, mut b) = ([0i32; 2], [0i32; 2]);
+    /// Kernel::Portable.dot_rows(&w, &[5, 6], &mut a);
+    /// Kernel::Dsp.dot_rows(&w, &[5, 6], &mut b);
+    /// assert_eq!((a, b), ([17, 39], [17, 39]));
+    /// ```
+    #[inline]
+    pub fn dot_rows(self, w: &[u8], x: &[i16], out: &mut [i32]) {
+        match self {
+            Self::Portable => portable::dot_rows(w, x, out),
+            #[cfg(headway_dsp)]
+            Self::Dsp => dsp::dot_rows(w, x, out),
+            #[cfg(not(headway_dsp))]
+            Self::Dsp => model::dot_rows(w, x, out),
+        }
     }
 
     /// The wrapping dot product of `w` (i16 LE bytes) and `x` with this kernel.

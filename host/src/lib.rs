@@ -20,4 +20,5 @@ pub mod output;
 pub mod plot;
 pub mod report;
 pub mod reward;
+pub mod rl;
 pub mod sim;

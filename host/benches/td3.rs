@@ -1,0 +1,2 @@
+//! TD3 benchmarks (filled in below).
+fn main() {}

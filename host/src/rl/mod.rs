@@ -1,0 +1,8 @@
+//! Reinforcement learning: the car-following environment of spec §1-§2 and
+//! the TD3 trainer of spec §2b, on hand-written `f32` MLPs.
+//!
+//! - [`nn`]: dense layers, ReLU, tanh head, MSE, forward and backward on `matrixmultiply`;
+//! - [`adam`]: the Adam optimiser.
+
+pub mod adam;
+pub mod nn;

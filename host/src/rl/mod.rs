@@ -2,7 +2,9 @@
 //! the TD3 trainer of spec §2b, on hand-written `f32` MLPs.
 //!
 //! - [`nn`]: dense layers, ReLU, tanh head, MSE, forward and backward on `matrixmultiply`;
-//! - [`adam`]: the Adam optimiser.
+//! - [`adam`]: the Adam optimiser;
+//! - [`env`]: the car-following environment (state, update, reward, episodes).
 
 pub mod adam;
+pub mod env;
 pub mod nn;

@@ -3,8 +3,10 @@
 //!
 //! - [`nn`]: dense layers, ReLU, tanh head, MSE, forward and backward on `matrixmultiply`;
 //! - [`adam`]: the Adam optimiser;
-//! - [`env`]: the car-following environment (state, update, reward, episodes).
+//! - [`env`]: the car-following environment (state, update, reward, episodes);
+//! - [`td3`]: the policy (normalisation, MLP, output map), TD3 learner, checkpoints, evaluation.
 
 pub mod adam;
 pub mod env;
 pub mod nn;
+pub mod td3;

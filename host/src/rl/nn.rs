@@ -388,6 +388,7 @@ mod tests {
     /// ≈ 1e-7/h = 1e-4); the tolerance 2e-3 still catches a wrong factor,
     /// transpose or mask. Quotients across a ReLU kink are skipped (at most
     /// a few per cent of them).
+    #[allow(clippy::needless_range_loop)]
     fn check(sizes: &[usize], head: Head, seed: u64) {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let net = Mlp::new(sizes, head, &mut rng).unwrap();

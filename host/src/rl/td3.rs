@@ -1,0 +1,1097 @@
+//! TD3 (Fujimoto, van Hoof & Meger 2018), written to be read side by side
+//! with CleanRL's `td3_continuous_action.py` (spec §2b).
+//!
+//! One training step ([`Td3::update`]):
+//! 1. sample a batch `(s, a, r, s', done)` from the replay buffer;
+//! 2. target policy smoothing: `a' = clip(π'(s') + clip(ε, -c, c), -1, 1)`,
+//!    `ε ~ N(0, σ)`;
+//! 3. clipped double-Q target: `y = r + γ (1 - done) min(Q1'(s', a'), Q2'(s', a'))`
+//!    (`done` is a collision only: the end of an event bootstraps);
+//! 4. both critics regress on `y` (MSE, Adam);
+//! 5. every `policy_delay` updates: the actor ascends `Q1(s, π(s))`
+//!    (Adam), then every target moves by `θ' ← τθ + (1-τ)θ'`.
+//!
+//! The actor and critics see actions in the normalised range `[-1, 1]`
+//! (`a = centre + half · ã`); noise levels in [`Td3Config`] are in m/s²
+//! and divided by the half-range. The observation normalisation and the
+//! output map are part of [`Policy`], which is what gets exported.
+
+use std::path::Path;
+
+use anyhow::{bail, ensure, Context, Result};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use super::adam::{Adam, AdamConfig};
+use super::env::{CarFollowingEnv, EnvConfig, EpisodeStats, Obs};
+use super::nn::{mse, Head, Mlp, MlpWork};
+use crate::leaders::Event;
+
+/// Width of the state `(v, Δv, S, T)`.
+pub const OBS_DIM: usize = 4;
+
+/// Every TD3 hyperparameter (spec §2b). `Default` is the spec's set;
+/// `configs/td3.toml` writes it out with comments.
+///
+/// ```
+/// let c = host::rl::td3::Td3Config::default();
+/// assert_eq!((c.batch_size, c.learning_starts, c.buffer_size), (256, 25_000, 1_000_000));
+/// assert_eq!((c.actor_hidden.clone(), c.critic_hidden.clone()), (vec![64, 64], vec![256, 256]));
+/// assert_eq!((c.policy_noise_mps2, c.noise_clip_mps2, c.exploration_noise_mps2), (0.6, 1.5, 0.3));
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Td3Config {
+    /// Seed of every random draw (initial weights, noise, replay sampling, events, T).
+    pub seed: u64,
+    /// Training episodes (2000, the paper's recipe).
+    pub episodes: u64,
+    /// Stop after this many environment steps as well (0: no step limit).
+    pub max_steps: u64,
+    /// Random warm-up: uniform actions, no updates, for this many steps (25,000).
+    pub learning_starts: u64,
+    /// Replay buffer capacity, transitions (1e6).
+    pub buffer_size: usize,
+    /// Minibatch size (256).
+    pub batch_size: usize,
+    /// Discount γ (0.99).
+    pub gamma: f32,
+    /// Soft target update rate τ (0.005).
+    pub tau: f32,
+    /// Actor and target updates every this many critic updates (2).
+    pub policy_delay: u64,
+    /// Target policy smoothing noise σ, m/s² (0.6 = 0.2 × the half-range 3).
+    pub policy_noise_mps2: f32,
+    /// Clip of the smoothing noise, m/s² (1.5 = 0.5 × 3).
+    pub noise_clip_mps2: f32,
+    /// Exploration noise σ, m/s² (0.3).
+    pub exploration_noise_mps2: f32,
+    /// Critic updates per environment step after the warm-up (1).
+    pub updates_per_step: u64,
+    /// Hidden layer widths of the actor ([64, 64]: what the ECU runs).
+    pub actor_hidden: Vec<usize>,
+    /// Hidden layer widths of each critic ([256, 256], the TD3 paper's).
+    pub critic_hidden: Vec<usize>,
+    /// Adam of the actor (lr 3e-4).
+    pub actor_adam: AdamConfig,
+    /// Adam of the critics (lr 3e-4).
+    pub critic_adam: AdamConfig,
+    /// Observation offset: the network sees `(s - offset) / scale` ([0, 0, 0, 0]).
+    pub obs_offset: [f32; OBS_DIM],
+    /// Observation scale for `(v, Δv, S, T)` ([25, 10, 100, 2], spec §2b).
+    pub obs_scale: [f32; OBS_DIM],
+    /// Evaluate on the validation events every this many episodes (0: never).
+    pub eval_every_episodes: u64,
+    /// Write a checkpoint every this many episodes (0: only at the end).
+    pub checkpoint_every_episodes: u64,
+    /// The environment and reward (spec §1-§2).
+    pub env: EnvConfig,
+}
+
+impl Default for Td3Config {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            episodes: 2000,
+            max_steps: 0,
+            learning_starts: 25_000,
+            buffer_size: 1_000_000,
+            batch_size: 256,
+            gamma: 0.99,
+            tau: 0.005,
+            policy_delay: 2,
+            policy_noise_mps2: 0.6,
+            noise_clip_mps2: 1.5,
+            exploration_noise_mps2: 0.3,
+            updates_per_step: 1,
+            actor_hidden: vec![64, 64],
+            critic_hidden: vec![256, 256],
+            actor_adam: AdamConfig::default(),
+            critic_adam: AdamConfig::default(),
+            obs_offset: [0.0; OBS_DIM],
+            obs_scale: [25.0, 10.0, 100.0, 2.0],
+            eval_every_episodes: 50,
+            checkpoint_every_episodes: 100,
+            env: EnvConfig::default(),
+        }
+    }
+}
+
+impl Td3Config {
+    /// Parse a TOML config; errors name the field and the line.
+    ///
+    /// ```
+    /// let c = host::rl::td3::Td3Config::from_toml_str("batch_size = 64\n", "x.toml").unwrap();
+    /// assert_eq!(c.batch_size, 64);
+    /// let e = host::rl::td3::Td3Config::from_toml_str("gamma = 2.0\n", "x.toml").unwrap_err();
+    /// assert!(format!("{e:#}").contains("gamma"));
+    /// let e = host::rl::td3::Td3Config::from_toml_str("batch = 64\n", "x.toml").unwrap_err();
+    /// assert!(format!("{e:#}").contains("line 1"));
+    /// ```
+    pub fn from_toml_str(text: &str, name: &str) -> Result<Self> {
+        let cfg: Self = match toml::from_str(text) {
+            Ok(c) => c,
+            Err(e) => {
+                let line = e
+                    .span()
+                    .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+                match line {
+                    Some(l) => bail!("{name}, line {l}: {}", e.message()),
+                    None => bail!("{name}: {}", e.message()),
+                }
+            }
+        };
+        cfg.validate()
+            .with_context(|| format!("{name}: invalid config"))?;
+        Ok(cfg)
+    }
+
+    /// Read and check a TOML config file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read config {}", path.display()))?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Check every value; the error names the field.
+    pub fn validate(&self) -> Result<()> {
+        ensure!(self.batch_size > 0, "batch_size must be positive");
+        ensure!(
+            self.buffer_size >= self.batch_size,
+            "buffer_size must be at least batch_size"
+        );
+        ensure!(
+            (0.0..=1.0).contains(&self.gamma),
+            "gamma must be in [0, 1], got {}",
+            self.gamma
+        );
+        ensure!(
+            self.tau > 0.0 && self.tau <= 1.0,
+            "tau must be in (0, 1], got {}",
+            self.tau
+        );
+        ensure!(self.policy_delay > 0, "policy_delay must be positive");
+        for (n, v) in [
+            ("policy_noise_mps2", self.policy_noise_mps2),
+            ("noise_clip_mps2", self.noise_clip_mps2),
+            ("exploration_noise_mps2", self.exploration_noise_mps2),
+        ] {
+            ensure!(
+                v.is_finite() && v >= 0.0,
+                "{n} must be a non-negative number, got {v}"
+            );
+        }
+        ensure!(
+            !self.actor_hidden.is_empty() && self.actor_hidden.iter().all(|&h| h > 0),
+            "actor_hidden must list positive widths"
+        );
+        ensure!(
+            !self.critic_hidden.is_empty() && self.critic_hidden.iter().all(|&h| h > 0),
+            "critic_hidden must list positive widths"
+        );
+        for (n, a) in [
+            ("actor_adam", &self.actor_adam),
+            ("critic_adam", &self.critic_adam),
+        ] {
+            ensure!(a.lr > 0.0 && a.lr.is_finite(), "{n}.lr must be positive");
+            ensure!(
+                (0.0..1.0).contains(&a.beta1) && (0.0..1.0).contains(&a.beta2),
+                "{n}.beta1/beta2 must be in [0, 1)"
+            );
+            ensure!(a.eps > 0.0, "{n}.eps must be positive");
+        }
+        ensure!(
+            self.obs_scale.iter().all(|s| s.is_finite() && *s > 0.0),
+            "obs_scale must be positive"
+        );
+        ensure!(
+            self.obs_offset.iter().all(|s| s.is_finite()),
+            "obs_offset must be finite"
+        );
+        self.env.validate()?;
+        Ok(())
+    }
+}
+
+/// The exported policy: observation normalisation, the actor MLP (tanh
+/// head) and the output map `a = centre + half_range · tanh(z)`
+/// (`-1 + 3 tanh z` on [-4, 2], spec §2b). This whole struct travels into
+/// `actor.json` (and later ONNX and the blob).
+///
+/// ```
+/// use host::rl::td3::{Policy, Td3Config};
+/// use rand::SeedableRng;
+/// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+/// let p = Policy::new(&Td3Config::default(), &mut rng).unwrap();
+/// assert_eq!(p.normalise(&[25.0, 10.0, 100.0, 2.0]), [1.0; 4]);
+/// let a = p.act(&[10.0, 0.0, 20.0, 1.5]);
+/// assert!((-4.0..=2.0).contains(&a));
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Policy {
+    /// Subtracted from `(v, Δv, S, T)` before scaling.
+    pub obs_offset: [f32; OBS_DIM],
+    /// Divides `(v, Δv, S, T)` after the offset.
+    pub obs_scale: [f32; OBS_DIM],
+    /// Centre of the action range, m/s² (-1).
+    pub action_centre: f32,
+    /// Half of the action range, m/s² (3).
+    pub action_half_range: f32,
+    /// The MLP from normalised state to `tanh z ∈ [-1, 1]`.
+    pub net: Mlp,
+}
+
+impl Policy {
+    /// A freshly initialised policy for `cfg`.
+    pub fn new(cfg: &Td3Config, rng: &mut impl Rng) -> Result<Self> {
+        let mut sizes = vec![OBS_DIM];
+        sizes.extend(&cfg.actor_hidden);
+        sizes.push(1);
+        let r = &cfg.env.reward;
+        Ok(Self {
+            obs_offset: cfg.obs_offset,
+            obs_scale: cfg.obs_scale,
+            action_centre: (0.5 * (r.accel_max_mps2 + r.accel_min_mps2)) as f32,
+            action_half_range: (0.5 * (r.accel_max_mps2 - r.accel_min_mps2)) as f32,
+            net: Mlp::new(&sizes, Head::Tanh, rng)?,
+        })
+    }
+
+    /// Observation normalisation `(s - offset) / scale` (spec §2b).
+    pub fn normalise(&self, obs: &[f64; OBS_DIM]) -> [f32; OBS_DIM] {
+        let mut o = [0.0; OBS_DIM];
+        for i in 0..OBS_DIM {
+            o[i] = (obs[i] as f32 - self.obs_offset[i]) / self.obs_scale[i];
+        }
+        o
+    }
+
+    /// Output map `a = centre + half_range · ã` from `ã ∈ [-1, 1]` (spec §2b).
+    pub fn to_accel(&self, a_norm: f32) -> f64 {
+        f64::from(self.action_centre + self.action_half_range * a_norm)
+    }
+
+    /// Inverse of [`Self::to_accel`].
+    pub fn to_norm(&self, accel_mps2: f64) -> f32 {
+        (accel_mps2 as f32 - self.action_centre) / self.action_half_range
+    }
+
+    /// The deterministic action for one state, m/s².
+    pub fn act(&self, obs: &[f64; OBS_DIM]) -> f64 {
+        let mut w = MlpWork::default();
+        self.act_with(obs, &mut w)
+    }
+
+    /// [`Self::act`] reusing `work`.
+    pub fn act_with(&self, obs: &[f64; OBS_DIM], work: &mut MlpWork) -> f64 {
+        let x = self.normalise(obs);
+        let y = self.net.forward(&x, 1, work)[0];
+        self.to_accel(y)
+    }
+
+    /// Check a loaded policy.
+    pub fn validate(&self) -> Result<()> {
+        self.net.validate()?;
+        ensure!(
+            self.net.n_in() == OBS_DIM && self.net.n_out() == 1,
+            "policy must map 4 inputs to 1 output, has sizes {:?}",
+            self.net.sizes
+        );
+        ensure!(self.net.head == Head::Tanh, "policy head must be tanh");
+        ensure!(
+            self.obs_scale.iter().all(|s| *s > 0.0 && s.is_finite()),
+            "obs_scale must be positive"
+        );
+        ensure!(
+            self.action_half_range > 0.0,
+            "action_half_range must be positive"
+        );
+        Ok(())
+    }
+}
+
+/// The replay buffer: a ring of transitions in `f32` (states in SI units,
+/// actions normalised to [-1, 1]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayBuffer {
+    capacity: usize,
+    len: usize,
+    pos: usize,
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    action: Vec<f32>,
+    reward: Vec<f32>,
+    done: Vec<f32>,
+}
+
+impl ReplayBuffer {
+    /// An empty buffer of `capacity` transitions (memory grows as it fills).
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            capacity,
+            len: 0,
+            pos: 0,
+            obs: Vec::new(),
+            next_obs: Vec::new(),
+            action: Vec::new(),
+            reward: Vec::new(),
+            done: Vec::new(),
+        }
+    }
+
+    /// Transitions held.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Store one transition (overwrites the oldest once full).
+    pub fn push(&mut self, obs: &Obs, action_norm: f32, reward: f64, next: &Obs, terminated: bool) {
+        let o = obs.to_array().map(|x| x as f32);
+        let n = next.to_array().map(|x| x as f32);
+        let d = if terminated { 1.0 } else { 0.0 };
+        if self.len < self.capacity && self.pos == self.len {
+            self.obs.extend_from_slice(&o);
+            self.next_obs.extend_from_slice(&n);
+            self.action.push(action_norm);
+            self.reward.push(reward as f32);
+            self.done.push(d);
+        } else {
+            let p = self.pos;
+            self.obs[p * OBS_DIM..(p + 1) * OBS_DIM].copy_from_slice(&o);
+            self.next_obs[p * OBS_DIM..(p + 1) * OBS_DIM].copy_from_slice(&n);
+            self.action[p] = action_norm;
+            self.reward[p] = reward as f32;
+            self.done[p] = d;
+        }
+        self.pos = (self.pos + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+
+    /// Raw little-endian dump (magic, capacity, len, pos, then the columns).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut b = Vec::with_capacity(32 + self.len * 4 * (2 * OBS_DIM + 3));
+        b.extend_from_slice(b"HWRB0001");
+        for v in [self.capacity, self.len, self.pos] {
+            b.extend_from_slice(&(v as u64).to_le_bytes());
+        }
+        for col in [
+            &self.obs,
+            &self.next_obs,
+            &self.action,
+            &self.reward,
+            &self.done,
+        ] {
+            for x in col.iter() {
+                b.extend_from_slice(&x.to_le_bytes());
+            }
+        }
+        b
+    }
+
+    /// Parse [`Self::to_bytes`]; `name` is used in errors.
+    pub fn from_bytes(b: &[u8], name: &str) -> Result<Self> {
+        ensure!(
+            b.len() >= 32 && &b[..8] == b"HWRB0001",
+            "{name}: not a replay buffer file"
+        );
+        let word = |i: usize| -> usize {
+            let mut a = [0u8; 8];
+            a.copy_from_slice(&b[8 + 8 * i..16 + 8 * i]);
+            u64::from_le_bytes(a) as usize
+        };
+        let (capacity, len, pos) = (word(0), word(1), word(2));
+        ensure!(
+            len <= capacity && (pos < capacity.max(1)),
+            "{name}: inconsistent header"
+        );
+        let need = 32 + len * 4 * (2 * OBS_DIM + 3);
+        ensure!(
+            b.len() == need,
+            "{name}: {} bytes, expected {need}",
+            b.len()
+        );
+        let mut f = b[32..]
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]));
+        let mut take = |n: usize| -> Vec<f32> { f.by_ref().take(n).collect() };
+        let obs = take(len * OBS_DIM);
+        let next_obs = take(len * OBS_DIM);
+        let action = take(len);
+        let reward = take(len);
+        let done = take(len);
+        Ok(Self {
+            capacity,
+            len,
+            pos,
+            obs,
+            next_obs,
+            action,
+            reward,
+            done,
+        })
+    }
+}
+
+/// A ChaCha8 generator's position, to restore it exactly on resume.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RngState {
+    /// The 32-byte seed.
+    pub seed: [u8; 32],
+    /// Stream number.
+    pub stream: u64,
+    /// Word position (u128, as a decimal string).
+    pub word_pos: String,
+}
+
+impl RngState {
+    /// Capture `rng`.
+    pub fn of(rng: &ChaCha8Rng) -> Self {
+        Self {
+            seed: rng.get_seed(),
+            stream: rng.get_stream(),
+            word_pos: rng.get_word_pos().to_string(),
+        }
+    }
+
+    /// Rebuild the generator.
+    pub fn restore(&self) -> Result<ChaCha8Rng> {
+        let mut r = ChaCha8Rng::from_seed(self.seed);
+        r.set_stream(self.stream);
+        r.set_word_pos(
+            self.word_pos
+                .parse()
+                .context("rng word_pos is not a number")?,
+        );
+        Ok(r)
+    }
+}
+
+/// Losses of one [`Td3::update`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Losses {
+    /// MSE of Q1.
+    pub q1: f32,
+    /// MSE of Q2.
+    pub q2: f32,
+    /// `-mean Q1(s, π(s))` when the actor was updated.
+    pub actor: Option<f32>,
+}
+
+/// Scratch buffers of an update (never serialised).
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    obs: Vec<f32>,
+    next: Vec<f32>,
+    act: Vec<f32>,
+    rew: Vec<f32>,
+    not_done: Vec<f32>,
+    x: Vec<f32>,
+    x_next: Vec<f32>,
+    target: Vec<f32>,
+    d_out: Vec<f32>,
+    grad_q: Vec<f32>,
+    grad_a: Vec<f32>,
+    w_actor: MlpWork,
+    w_actor_t: MlpWork,
+    w_q1: MlpWork,
+    w_q2: MlpWork,
+    w_q1_t: MlpWork,
+    w_q2_t: MlpWork,
+    w_act: MlpWork,
+}
+
+/// The TD3 learner: actor, twin critics, their targets and optimisers, the
+/// replay buffer and the random streams.
+#[derive(Debug, Clone)]
+pub struct Td3 {
+    /// Hyperparameters.
+    pub cfg: Td3Config,
+    /// The policy π.
+    pub actor: Policy,
+    /// Target policy π'.
+    pub actor_target: Mlp,
+    /// Critic Q1 (input: normalised state and normalised action).
+    pub q1: Mlp,
+    /// Critic Q2.
+    pub q2: Mlp,
+    /// Target Q1'.
+    pub q1_target: Mlp,
+    /// Target Q2'.
+    pub q2_target: Mlp,
+    /// Adam of π.
+    pub actor_opt: Adam,
+    /// Adam of Q1.
+    pub q1_opt: Adam,
+    /// Adam of Q2.
+    pub q2_opt: Adam,
+    /// Replay buffer.
+    pub buffer: ReplayBuffer,
+    /// Critic updates done.
+    pub updates: u64,
+    /// Environment steps taken.
+    pub env_steps: u64,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Agent stream: weights, noise, replay sampling, warm-up actions.
+    rng: ChaCha8Rng,
+    /// Environment stream: which event and which T.
+    env_rng: ChaCha8Rng,
+    scratch: Scratch,
+}
+
+/// What [`Td3::run_episode`] reports.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeLog {
+    /// Episode number (1-based).
+    pub episode: u64,
+    /// Environment steps after the episode.
+    pub env_steps: u64,
+    /// Event index drawn.
+    pub event: usize,
+    /// T drawn, s.
+    pub time_gap_s: f64,
+    /// Per-term sums.
+    pub stats: EpisodeStats,
+    /// Mean of (Q1 + Q2)/2 MSE over the episode's updates (NaN when none).
+    pub critic_loss: f64,
+    /// Mean actor loss over the episode's actor updates (NaN when none).
+    pub actor_loss: f64,
+}
+
+/// The serialisable state of a [`Td3`] (`checkpoint.json`; the replay
+/// buffer goes beside it as `replay.bin`). Resume restores weights, targets,
+/// Adam moments, counters and both random streams, so a resumed run
+/// continues exactly as the uninterrupted one.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// Hyperparameters.
+    pub cfg: Td3Config,
+    /// π.
+    pub actor: Policy,
+    /// π'.
+    pub actor_target: Mlp,
+    /// Q1, Q2, Q1', Q2'.
+    pub critics: [Mlp; 4],
+    /// Adam of π, Q1, Q2.
+    pub opts: [Adam; 3],
+    /// Critic updates done.
+    pub updates: u64,
+    /// Environment steps taken.
+    pub env_steps: u64,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Agent stream.
+    pub rng: RngState,
+    /// Environment stream.
+    pub env_rng: RngState,
+}
+
+impl Td3 {
+    /// A fresh learner; weights drawn from `cfg.seed` (stream 0), the
+    /// environment's draws from stream 1.
+    ///
+    /// ```
+    /// let cfg = host::rl::td3::Td3Config { actor_hidden: vec![8], critic_hidden: vec![8], ..Default::default() };
+    /// let t = host::rl::td3::Td3::new(cfg).unwrap();
+    /// assert_eq!(t.q1.sizes, vec![5, 8, 1]);
+    /// ```
+    pub fn new(cfg: Td3Config) -> Result<Self> {
+        cfg.validate()?;
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        let mut env_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        env_rng.set_stream(1);
+        let actor = Policy::new(&cfg, &mut rng)?;
+        let mut qs = vec![OBS_DIM + 1];
+        qs.extend(&cfg.critic_hidden);
+        qs.push(1);
+        let q1 = Mlp::new(&qs, Head::Linear, &mut rng)?;
+        let q2 = Mlp::new(&qs, Head::Linear, &mut rng)?;
+        Ok(Self {
+            actor_target: actor.net.clone(),
+            q1_target: q1.clone(),
+            q2_target: q2.clone(),
+            actor_opt: Adam::new(actor.net.params.len()),
+            q1_opt: Adam::new(q1.params.len()),
+            q2_opt: Adam::new(q2.params.len()),
+            buffer: ReplayBuffer::new(cfg.buffer_size),
+            actor,
+            q1,
+            q2,
+            updates: 0,
+            env_steps: 0,
+            episodes: 0,
+            rng,
+            env_rng,
+            scratch: Scratch::default(),
+            cfg,
+        })
+    }
+
+    /// The action to take in `obs` while training: uniform over the range
+    /// during the warm-up, else `π(s) + N(0, σ_explore)` clipped to the
+    /// range. Returns `(accel m/s², normalised action stored in the buffer)`.
+    pub fn explore(&mut self, obs: &Obs) -> (f64, f32) {
+        if self.env_steps < self.cfg.learning_starts {
+            let a: f32 = self.rng.random_range(-1.0..=1.0);
+            return (self.actor.to_accel(a), a);
+        }
+        let x = self.actor.normalise(&obs.to_array());
+        let y = self.actor.net.forward(&x, 1, &mut self.scratch.w_act)[0];
+        let eps: f32 = self.rng.sample(StandardNormal);
+        let a = (y + eps * self.cfg.exploration_noise_mps2 / self.actor.action_half_range)
+            .clamp(-1.0, 1.0);
+        (self.actor.to_accel(a), a)
+    }
+
+    /// One TD3 update on a batch from the buffer (see the module docs).
+    // Index loops mirror the batch layout (row k of several buffers at once).
+    #[allow(clippy::needless_range_loop)]
+    pub fn update(&mut self) -> Losses {
+        let b = self.cfg.batch_size;
+        let n = self.buffer.len();
+        assert!(n > 0, "update on an empty replay buffer");
+        let s = &mut self.scratch;
+        let p = &self.actor;
+        s.obs.resize(b * OBS_DIM, 0.0);
+        s.next.resize(b * OBS_DIM, 0.0);
+        s.act.resize(b, 0.0);
+        s.rew.resize(b, 0.0);
+        s.not_done.resize(b, 0.0);
+        for k in 0..b {
+            let j = self.rng.random_range(0..n);
+            for i in 0..OBS_DIM {
+                s.obs[k * OBS_DIM + i] =
+                    (self.buffer.obs[j * OBS_DIM + i] - p.obs_offset[i]) / p.obs_scale[i];
+                s.next[k * OBS_DIM + i] =
+                    (self.buffer.next_obs[j * OBS_DIM + i] - p.obs_offset[i]) / p.obs_scale[i];
+            }
+            s.act[k] = self.buffer.action[j];
+            s.rew[k] = self.buffer.reward[j];
+            s.not_done[k] = 1.0 - self.buffer.done[j];
+        }
+        // Target policy smoothing: a' = clip(π'(s') + clip(ε, -c, c), -1, 1).
+        let sigma = self.cfg.policy_noise_mps2 / p.action_half_range;
+        let clip = self.cfg.noise_clip_mps2 / p.action_half_range;
+        let a_next = self.actor_target.forward(&s.next, b, &mut s.w_actor_t);
+        s.x_next.resize(b * (OBS_DIM + 1), 0.0);
+        for k in 0..b {
+            let eps: f32 = self.rng.sample(StandardNormal);
+            let a = (a_next[k] + (eps * sigma).clamp(-clip, clip)).clamp(-1.0, 1.0);
+            s.x_next[k * (OBS_DIM + 1)..k * (OBS_DIM + 1) + OBS_DIM]
+                .copy_from_slice(&s.next[k * OBS_DIM..(k + 1) * OBS_DIM]);
+            s.x_next[k * (OBS_DIM + 1) + OBS_DIM] = a;
+        }
+        // Clipped double-Q target.
+        let q1n = self.q1_target.forward(&s.x_next, b, &mut s.w_q1_t);
+        let q2n = self.q2_target.forward(&s.x_next, b, &mut s.w_q2_t);
+        s.target.resize(b, 0.0);
+        for k in 0..b {
+            s.target[k] = s.rew[k] + self.cfg.gamma * s.not_done[k] * q1n[k].min(q2n[k]);
+        }
+        // Critic regression.
+        s.x.resize(b * (OBS_DIM + 1), 0.0);
+        for k in 0..b {
+            s.x[k * (OBS_DIM + 1)..k * (OBS_DIM + 1) + OBS_DIM]
+                .copy_from_slice(&s.obs[k * OBS_DIM..(k + 1) * OBS_DIM]);
+            s.x[k * (OBS_DIM + 1) + OBS_DIM] = s.act[k];
+        }
+        s.d_out.resize(b, 0.0);
+        let mut losses = Losses::default();
+        for (q, opt, work, loss) in [
+            (&mut self.q1, &mut self.q1_opt, &mut s.w_q1, &mut losses.q1),
+            (&mut self.q2, &mut self.q2_opt, &mut s.w_q2, &mut losses.q2),
+        ] {
+            let y = q.forward(&s.x, b, work);
+            *loss = mse(y, &s.target, &mut s.d_out);
+            s.grad_q.clear();
+            s.grad_q.resize(q.params.len(), 0.0);
+            q.backward(&s.d_out, b, work, Some(&mut s.grad_q), false);
+            opt.step(&self.cfg.critic_adam, &mut q.params, &s.grad_q);
+        }
+        self.updates += 1;
+        // Delayed actor and target updates.
+        // `%` rather than `is_multiple_of`: the workspace's rust-version is 1.85.
+        #[allow(clippy::manual_is_multiple_of)]
+        let actor_turn = self.updates % self.cfg.policy_delay == 0;
+        if actor_turn {
+            let a = self.actor.net.forward(&s.obs, b, &mut s.w_actor);
+            for k in 0..b {
+                s.x[k * (OBS_DIM + 1) + OBS_DIM] = a[k];
+            }
+            let q = self.q1.forward(&s.x, b, &mut s.w_q1);
+            losses.actor = Some(-q.iter().sum::<f32>() / b as f32);
+            s.d_out.fill(-1.0 / b as f32);
+            self.q1.backward(&s.d_out, b, &mut s.w_q1, None, true);
+            for k in 0..b {
+                s.d_out[k] = s.w_q1.input_grad[k * (OBS_DIM + 1) + OBS_DIM];
+            }
+            s.grad_a.clear();
+            s.grad_a.resize(self.actor.net.params.len(), 0.0);
+            self.actor
+                .net
+                .backward(&s.d_out, b, &mut s.w_actor, Some(&mut s.grad_a), false);
+            self.actor_opt
+                .step(&self.cfg.actor_adam, &mut self.actor.net.params, &s.grad_a);
+            let tau = self.cfg.tau;
+            self.actor_target.soft_update_from(&self.actor.net, tau);
+            self.q1_target.soft_update_from(&self.q1, tau);
+            self.q2_target.soft_update_from(&self.q2, tau);
+        }
+        losses
+    }
+
+    /// Run one training episode on `env`: draw an event and T, act, store
+    /// transitions, update after the warm-up.
+    pub fn run_episode(&mut self, env: &mut CarFollowingEnv) -> EpisodeLog {
+        let mut obs = env.reset(&mut self.env_rng);
+        let t_gap = obs.time_gap_s;
+        let mut stats = EpisodeStats::new();
+        let (mut closs, mut nc, mut aloss, mut na) = (0.0f64, 0u64, 0.0f64, 0u64);
+        loop {
+            let (accel, a_norm) = self.explore(&obs);
+            let step = env.step(accel);
+            stats.add(&step);
+            self.buffer
+                .push(&obs, a_norm, step.reward.total, &step.obs, step.terminated);
+            self.env_steps += 1;
+            if self.env_steps >= self.cfg.learning_starts {
+                for _ in 0..self.cfg.updates_per_step {
+                    let l = self.update();
+                    closs += 0.5 * f64::from(l.q1 + l.q2);
+                    nc += 1;
+                    if let Some(a) = l.actor {
+                        aloss += f64::from(a);
+                        na += 1;
+                    }
+                }
+            }
+            obs = step.obs;
+            if step.terminated || step.truncated {
+                break;
+            }
+        }
+        self.episodes += 1;
+        EpisodeLog {
+            episode: self.episodes,
+            env_steps: self.env_steps,
+            event: env.event_index(),
+            time_gap_s: t_gap,
+            stats,
+            critic_loss: if nc > 0 { closs / nc as f64 } else { f64::NAN },
+            actor_loss: if na > 0 { aloss / na as f64 } else { f64::NAN },
+        }
+    }
+
+    /// The serialisable state (without the replay buffer).
+    pub fn checkpoint(&self) -> Checkpoint {
+        Checkpoint {
+            cfg: self.cfg.clone(),
+            actor: self.actor.clone(),
+            actor_target: self.actor_target.clone(),
+            critics: [
+                self.q1.clone(),
+                self.q2.clone(),
+                self.q1_target.clone(),
+                self.q2_target.clone(),
+            ],
+            opts: [
+                self.actor_opt.clone(),
+                self.q1_opt.clone(),
+                self.q2_opt.clone(),
+            ],
+            updates: self.updates,
+            env_steps: self.env_steps,
+            episodes: self.episodes,
+            rng: RngState::of(&self.rng),
+            env_rng: RngState::of(&self.env_rng),
+        }
+    }
+
+    /// Rebuild a learner from a checkpoint and its replay buffer.
+    pub fn from_checkpoint(c: Checkpoint, buffer: ReplayBuffer) -> Result<Self> {
+        c.cfg.validate()?;
+        c.actor.validate()?;
+        let [q1, q2, q1_target, q2_target] = c.critics;
+        let [actor_opt, q1_opt, q2_opt] = c.opts;
+        for (net, opt, name) in [
+            (&c.actor.net, &actor_opt, "actor"),
+            (&q1, &q1_opt, "q1"),
+            (&q2, &q2_opt, "q2"),
+        ] {
+            net.validate()
+                .with_context(|| format!("checkpoint {name}"))?;
+            ensure!(
+                opt.m.len() == net.params.len() && opt.v.len() == net.params.len(),
+                "checkpoint: Adam state of {name} does not match its network"
+            );
+        }
+        ensure!(
+            q1_target.params.len() == q1.params.len()
+                && q2_target.params.len() == q2.params.len()
+                && c.actor_target.params.len() == c.actor.net.params.len(),
+            "checkpoint: target shapes differ"
+        );
+        ensure!(
+            buffer.capacity == c.cfg.buffer_size,
+            "checkpoint: replay capacity {} differs from buffer_size {}",
+            buffer.capacity,
+            c.cfg.buffer_size
+        );
+        Ok(Self {
+            actor: c.actor,
+            actor_target: c.actor_target,
+            q1,
+            q2,
+            q1_target,
+            q2_target,
+            actor_opt,
+            q1_opt,
+            q2_opt,
+            buffer,
+            updates: c.updates,
+            env_steps: c.env_steps,
+            episodes: c.episodes,
+            rng: c.rng.restore()?,
+            env_rng: c.env_rng.restore()?,
+            scratch: Scratch::default(),
+            cfg: c.cfg,
+        })
+    }
+}
+
+/// Evaluation over a set of events (every event at every T, no noise).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EvalSummary {
+    /// Episodes run (events × time gaps).
+    pub episodes: usize,
+    /// Mean episode reward.
+    pub mean_reward: f64,
+    /// Episodes that collided.
+    pub collisions: usize,
+    /// Smallest TTC over every step, s (`+∞`: never closing in).
+    pub min_ttc_s: f64,
+    /// Smallest gap, m.
+    pub min_gap_m: f64,
+    /// Mean |jerk| over every step, m/s³.
+    pub mean_abs_jerk: f64,
+}
+
+/// Follow every event at every time gap in `time_gaps_s` with `policy`
+/// (deterministic) and summarise.
+pub fn evaluate(
+    policy: &Policy,
+    events: &[Event],
+    env_cfg: &EnvConfig,
+    time_gaps_s: &[f64],
+) -> Result<EvalSummary> {
+    let mut env = CarFollowingEnv::new(events.to_vec(), env_cfg.clone())?;
+    let mut work = MlpWork::default();
+    let (mut total, mut coll, mut n) = (0.0, 0, 0);
+    let (mut min_ttc, mut min_gap, mut jerk, mut steps) =
+        (f64::INFINITY, f64::INFINITY, 0.0, 0usize);
+    for e in 0..events.len() {
+        for &t in time_gaps_s {
+            let mut obs = env.reset_to(e, t);
+            let mut st = EpisodeStats::new();
+            loop {
+                let s = env.step(policy.act_with(&obs.to_array(), &mut work));
+                st.add(&s);
+                obs = s.obs;
+                if s.terminated || s.truncated {
+                    break;
+                }
+            }
+            n += 1;
+            total += st.reward;
+            coll += usize::from(st.collided);
+            min_ttc = min_ttc.min(st.min_ttc_s);
+            min_gap = min_gap.min(st.min_gap_m);
+            jerk += st.sum_abs_jerk;
+            steps += st.length;
+        }
+    }
+    Ok(EvalSummary {
+        episodes: n,
+        mean_reward: total / n.max(1) as f64,
+        collisions: coll,
+        min_ttc_s: min_ttc,
+        min_gap_m: min_gap,
+        mean_abs_jerk: jerk / steps.max(1) as f64,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 30 s sinusoidal leader around 15 m/s, the follower 30 m behind at 15 m/s.
+    fn sine_event() -> Event {
+        let n = 301;
+        let vl: Vec<f64> = (0..n)
+            .map(|i| 15.0 + 3.0 * (i as f64 * 0.1 * 0.4).sin())
+            .collect();
+        Event {
+            id: "sine".into(),
+            dt: 0.1,
+            gap_m: vec![30.0; n],
+            follower_speed_mps: vec![15.0; n],
+            relative_speed_mps: vl.iter().map(|v| v - 15.0).collect(),
+            leader_speed_mps: vl,
+        }
+    }
+
+    fn tiny_cfg(seed: u64) -> Td3Config {
+        Td3Config {
+            seed,
+            learning_starts: 600,
+            batch_size: 32,
+            buffer_size: 100_000,
+            actor_hidden: vec![16, 16],
+            critic_hidden: vec![32, 32],
+            actor_adam: AdamConfig {
+                lr: 1e-3,
+                ..AdamConfig::default()
+            },
+            critic_adam: AdamConfig {
+                lr: 1e-3,
+                ..AdamConfig::default()
+            },
+            env: EnvConfig {
+                time_gaps_s: vec![1.5],
+                ..EnvConfig::default()
+            },
+            ..Td3Config::default()
+        }
+    }
+
+    /// Return of a uniformly random policy on the scenario (mean of 5 seeds).
+    fn random_return(env: &mut CarFollowingEnv) -> f64 {
+        let mut rng = ChaCha8Rng::seed_from_u64(77);
+        let r = &env.config().reward.clone();
+        let mut total = 0.0;
+        for _ in 0..5 {
+            env.reset_to(0, 1.5);
+            let mut st = EpisodeStats::new();
+            loop {
+                let s = env.step(rng.random_range(r.accel_min_mps2..=r.accel_max_mps2));
+                st.add(&s);
+                if s.terminated || s.truncated {
+                    break;
+                }
+            }
+            total += st.reward;
+        }
+        total / 5.0
+    }
+
+    #[test]
+    fn smoke_training_beats_random_and_critic_loss_falls() {
+        let cfg = tiny_cfg(5);
+        let mut env = CarFollowingEnv::new(vec![sine_event()], cfg.env.clone()).unwrap();
+        let mut td3 = Td3::new(cfg.clone()).unwrap();
+        let mut logs = Vec::new();
+        while td3.env_steps < 3_000 {
+            logs.push(td3.run_episode(&mut env));
+        }
+        let losses: Vec<f64> = logs
+            .iter()
+            .map(|l| l.critic_loss)
+            .filter(|l| l.is_finite())
+            .collect();
+        assert!(losses.len() >= 4, "{} episodes with updates", losses.len());
+        let first = losses[0];
+        let last = *losses.last().unwrap();
+        assert!(last < first, "critic loss did not fall: {losses:?}");
+        let trained = evaluate(&td3.actor, env.events(), &cfg.env, &[1.5]).unwrap();
+        let random = random_return(&mut env);
+        eprintln!(
+            "critic loss {first} -> {last}; return trained {} random {random}",
+            trained.mean_reward
+        );
+        assert!(
+            trained.mean_reward > random,
+            "trained {} vs random {random}",
+            trained.mean_reward
+        );
+    }
+
+    #[test]
+    fn same_seed_same_weights_and_resume_is_exact() {
+        let mut cfg = tiny_cfg(3);
+        cfg.learning_starts = 200;
+        cfg.batch_size = 16;
+        cfg.actor_hidden = vec![8];
+        cfg.critic_hidden = vec![16];
+        let ev = vec![sine_event()];
+        let run = |episodes: u64, from: Option<Td3>| {
+            let mut env = CarFollowingEnv::new(ev.clone(), cfg.env.clone()).unwrap();
+            let mut t = from.unwrap_or_else(|| Td3::new(cfg.clone()).unwrap());
+            while t.episodes < episodes {
+                t.run_episode(&mut env);
+            }
+            t
+        };
+        let a = run(2, None);
+        let b = run(2, None);
+        assert_eq!(a.actor, b.actor);
+        assert_eq!(a.q1.params, b.q1.params);
+        let c = Td3::new(Td3Config {
+            seed: 4,
+            ..cfg.clone()
+        })
+        .unwrap();
+        assert_ne!(a.actor.net.params, c.actor.net.params);
+        // Checkpoint after 1 episode (through JSON and bytes), resume to 2.
+        let one = run(1, None);
+        let json = serde_json::to_string(&one.checkpoint()).unwrap();
+        let buf = ReplayBuffer::from_bytes(&one.buffer.to_bytes(), "replay.bin").unwrap();
+        assert_eq!(buf, one.buffer);
+        let resumed = Td3::from_checkpoint(serde_json::from_str(&json).unwrap(), buf).unwrap();
+        let two = run(2, Some(resumed));
+        assert_eq!(two.actor, a.actor);
+        assert_eq!(two.q2_target.params, a.q2_target.params);
+    }
+
+    #[test]
+    fn replay_ring_overwrites_oldest() {
+        let mut b = ReplayBuffer::new(2);
+        let o = |v: f64| Obs {
+            speed_mps: v,
+            rel_speed_mps: 0.0,
+            gap_m: 1.0,
+            time_gap_s: 1.0,
+        };
+        for k in 0..3 {
+            b.push(&o(k as f64), 0.0, k as f64, &o(0.0), false);
+        }
+        assert_eq!(b.len(), 2);
+        assert_eq!(b.reward, vec![2.0, 1.0]);
+        assert!(ReplayBuffer::from_bytes(&b.to_bytes()[..40], "r").is_err());
+    }
+
+    #[test]
+    fn config_errors_name_field_and_line() {
+        let e = Td3Config::from_toml_str("seed = 1\ntau = \"x\"\n", "c.toml").unwrap_err();
+        let m = format!("{e:#}");
+        assert!(m.contains("line 2") && m.contains("c.toml"), "{m}");
+        let e = Td3Config::from_toml_str("[env]\ntime_gaps_s = []\n", "c.toml").unwrap_err();
+        assert!(format!("{e:#}").contains("time_gaps_s"));
+        let e = Td3Config::from_toml_str("critic_hidden = [0]\n", "c.toml").unwrap_err();
+        assert!(format!("{e:#}").contains("critic_hidden"));
+    }
+
+    #[test]
+    fn policy_output_map_covers_the_range() {
+        let p = Policy::new(&Td3Config::default(), &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
+        assert_eq!(p.to_accel(1.0), 2.0);
+        assert_eq!(p.to_accel(-1.0), -4.0);
+        assert_eq!(p.to_norm(-1.0), 0.0);
+    }
+}

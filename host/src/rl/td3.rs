@@ -1088,6 +1088,12 @@ mod tests {
     }
 
     #[test]
+    fn shipped_config_is_the_default() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/td3.toml");
+        assert_eq!(Td3Config::load(&path).unwrap(), Td3Config::default());
+    }
+
+    #[test]
     fn policy_output_map_covers_the_range() {
         let p = Policy::new(&Td3Config::default(), &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
         assert_eq!(p.to_accel(1.0), 2.0);

@@ -7,6 +7,7 @@ pub mod fd;
 pub mod fuel;
 pub mod reproduce;
 pub mod simulate;
+pub mod train;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -35,6 +36,8 @@ pub enum Command {
     Fuel(fuel::Args),
     /// Every experiment of the paper, side by side with its numbers.
     Reproduce(reproduce::Args),
+    /// Train the TD3 car-following policy on the NGSIM training events.
+    Train(train::Args),
 }
 
 /// The `--data DIR` flag shared by commands that read NGSIM data.
@@ -61,6 +64,7 @@ pub fn main() -> ExitCode {
         Command::Fd(a) => fd::run(a),
         Command::Fuel(a) => fuel::run(a),
         Command::Reproduce(a) => reproduce::run(a),
+        Command::Train(a) => train::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,2 +1,120 @@
-//! TD3 benchmarks (filled in below).
-fn main() {}
+//! TD3 speed (issue 4): one update at batch 256 with actor 64-64 and
+//! 256-256 (critics 256-256), and environment steps per second.
+//!
+//! The machine is shared, so besides criterion's wall-clock figures this
+//! prints the thread's CPU time per update (from
+//! `/proc/thread-self/schedstat`, Linux only).
+//!
+//! `cargo bench -p host --bench td3`
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use host::leaders::Event;
+use host::rl::env::{CarFollowingEnv, EnvConfig, Obs};
+use host::rl::td3::{Td3, Td3Config};
+use rand::{Rng, SeedableRng};
+
+/// CPU time of this thread, ns (None off Linux).
+fn thread_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
+/// CPU time of the whole process (all threads), ns, from /proc/self/stat
+/// (clock ticks, assumed 100 Hz).
+fn process_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let rest = s.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: u64 = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
+    Some(ticks * 10_000_000)
+}
+
+/// A learner with a full batch's worth of random transitions.
+fn learner(actor: Vec<usize>, critic: Vec<usize>, parallel: bool) -> Td3 {
+    let cfg = Td3Config {
+        parallel_critics: parallel,
+        actor_hidden: actor,
+        critic_hidden: critic,
+        learning_starts: 0,
+        buffer_size: 100_000,
+        ..Td3Config::default()
+    };
+    let mut t = Td3::new(cfg).expect("config");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    for _ in 0..10_000 {
+        let o = Obs {
+            speed_mps: rng.random_range(0.0..25.0),
+            rel_speed_mps: rng.random_range(-5.0..5.0),
+            gap_m: rng.random_range(1.0..80.0),
+            time_gap_s: 1.5,
+        };
+        let a: f32 = rng.random_range(-1.0..1.0);
+        t.buffer.push(&o, a, rng.random_range(-1.0..1.0), &o, false);
+    }
+    t
+}
+
+fn bench_update(c: &mut Criterion) {
+    let mut g = c.benchmark_group("td3_update_batch256");
+    let cases = [
+        ("actor64-64_critic256-256_1thread", vec![64, 64], false),
+        ("actor64-64_critic256-256_2threads", vec![64, 64], true),
+        ("actor256-256_critic256-256_1thread", vec![256, 256], false),
+        ("actor256-256_critic256-256_2threads", vec![256, 256], true),
+    ];
+    for (name, actor, parallel) in cases {
+        let mut t = learner(actor, vec![256, 256], parallel);
+        // CPU time over a fixed number of updates (the machine is shared):
+        // this thread's, and the whole process's (both critic threads).
+        let n = 300;
+        if let (Some(c0), Some(p0)) = (thread_cpu_ns(), process_cpu_ns()) {
+            let w0 = std::time::Instant::now();
+            for _ in 0..n {
+                black_box(t.update());
+            }
+            let cpu = thread_cpu_ns().unwrap_or(c0) - c0;
+            let pcpu = process_cpu_ns().unwrap_or(p0) - p0;
+            println!(
+                "{name}: {:.3} ms main-thread CPU, {:.2} ms process CPU, {:.3} ms wall per update ({n} updates)",
+                cpu as f64 / n as f64 / 1e6,
+                pcpu as f64 / n as f64 / 1e6,
+                w0.elapsed().as_secs_f64() * 1e3 / n as f64
+            );
+        }
+        g.bench_function(name, |b| b.iter(|| black_box(t.update())));
+    }
+    g.finish();
+}
+
+fn bench_env(c: &mut Criterion) {
+    let n = 3001;
+    let vl: Vec<f64> = (0..n)
+        .map(|i| 15.0 + 3.0 * (i as f64 * 0.04).sin())
+        .collect();
+    let e = Event {
+        id: "sine".into(),
+        dt: 0.1,
+        gap_m: vec![30.0; n],
+        follower_speed_mps: vec![15.0; n],
+        relative_speed_mps: vl.iter().map(|v| v - 15.0).collect(),
+        leader_speed_mps: vl,
+    };
+    let mut env = CarFollowingEnv::new(vec![e], EnvConfig::default()).expect("env");
+    let mut g = c.benchmark_group("env");
+    g.throughput(criterion::Throughput::Elements(1000));
+    g.bench_function("1000_steps", |b| {
+        b.iter(|| {
+            env.reset_to(0, 1.5);
+            let mut r = 0.0;
+            for k in 0..1000 {
+                let s = env.step(if k % 2 == 0 { 0.5 } else { -0.5 });
+                r += s.reward.total;
+            }
+            black_box(r)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench_update, bench_env);
+criterion_main!(benches);

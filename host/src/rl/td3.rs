@@ -70,6 +70,9 @@ pub struct Td3Config {
     pub exploration_noise_mps2: f32,
     /// Critic updates per environment step after the warm-up (1).
     pub updates_per_step: u64,
+    /// Update Q1 and Q2 on two threads (true). They are independent, so the
+    /// weights are bit-identical to the single-thread run (tested).
+    pub parallel_critics: bool,
     /// Hidden layer widths of the actor ([64, 64]: what the ECU runs).
     pub actor_hidden: Vec<usize>,
     /// Hidden layer widths of each critic ([256, 256], the TD3 paper's).
@@ -106,6 +109,7 @@ impl Default for Td3Config {
             noise_clip_mps2: 1.5,
             exploration_noise_mps2: 0.3,
             updates_per_step: 1,
+            parallel_critics: true,
             actor_hidden: vec![64, 64],
             critic_hidden: vec![256, 256],
             actor_adam: AdamConfig::default(),
@@ -496,7 +500,9 @@ struct Scratch {
     x_next: Vec<f32>,
     target: Vec<f32>,
     d_out: Vec<f32>,
+    d_out2: Vec<f32>,
     grad_q: Vec<f32>,
+    grad_q2: Vec<f32>,
     grad_a: Vec<f32>,
     w_actor: MlpWork,
     w_actor_t: MlpWork,
@@ -689,8 +695,14 @@ impl Td3 {
             s.x_next[k * (OBS_DIM + 1) + OBS_DIM] = a;
         }
         // Clipped double-Q target.
-        let q1n = self.q1_target.forward(&s.x_next, b, &mut s.w_q1_t);
-        let q2n = self.q2_target.forward(&s.x_next, b, &mut s.w_q2_t);
+        let par = self.cfg.parallel_critics;
+        let (q1t, q2t) = (&self.q1_target, &self.q2_target);
+        let x_next = &s.x_next;
+        let (q1n, q2n) = join(
+            par,
+            || q1t.forward(x_next, b, &mut s.w_q1_t),
+            || q2t.forward(x_next, b, &mut s.w_q2_t),
+        );
         s.target.resize(b, 0.0);
         for k in 0..b {
             s.target[k] = s.rew[k] + self.cfg.gamma * s.not_done[k] * q1n[k].min(q2n[k]);
@@ -703,18 +715,49 @@ impl Td3 {
             s.x[k * (OBS_DIM + 1) + OBS_DIM] = s.act[k];
         }
         s.d_out.resize(b, 0.0);
-        let mut losses = Losses::default();
-        for (q, opt, work, loss) in [
-            (&mut self.q1, &mut self.q1_opt, &mut s.w_q1, &mut losses.q1),
-            (&mut self.q2, &mut self.q2_opt, &mut s.w_q2, &mut losses.q2),
-        ] {
-            let y = q.forward(&s.x, b, work);
-            *loss = mse(y, &s.target, &mut s.d_out);
-            s.grad_q.clear();
-            s.grad_q.resize(q.params.len(), 0.0);
-            q.backward(&s.d_out, b, work, Some(&mut s.grad_q), false);
-            opt.step(&self.cfg.critic_adam, &mut q.params, &s.grad_q);
-        }
+        s.d_out2.resize(b, 0.0);
+        let adam = &self.cfg.critic_adam;
+        let (x, target) = (&s.x, &s.target);
+        let (q1, q1_opt, q2, q2_opt) = (
+            &mut self.q1,
+            &mut self.q1_opt,
+            &mut self.q2,
+            &mut self.q2_opt,
+        );
+        let (l1, l2) = join(
+            par,
+            || {
+                critic_step(
+                    q1,
+                    q1_opt,
+                    adam,
+                    &mut s.w_q1,
+                    x,
+                    target,
+                    &mut s.d_out,
+                    &mut s.grad_q,
+                    b,
+                )
+            },
+            || {
+                critic_step(
+                    q2,
+                    q2_opt,
+                    adam,
+                    &mut s.w_q2,
+                    x,
+                    target,
+                    &mut s.d_out2,
+                    &mut s.grad_q2,
+                    b,
+                )
+            },
+        );
+        let mut losses = Losses {
+            q1: l1,
+            q2: l2,
+            actor: None,
+        };
         self.updates += 1;
         // Delayed actor and target updates.
         // `%` rather than `is_multiple_of`: the workspace's rust-version is 1.85.
@@ -864,6 +907,43 @@ impl Td3 {
             cfg: c.cfg,
         })
     }
+}
+
+/// Run `a` and `b`, on two threads (rayon) when `parallel`. The two are
+/// independent (Q1 and Q2), so the result is the same either way.
+fn join<RA: Send, RB: Send>(
+    parallel: bool,
+    a: impl FnOnce() -> RA + Send,
+    b: impl FnOnce() -> RB + Send,
+) -> (RA, RB) {
+    if parallel {
+        rayon::join(a, b)
+    } else {
+        (a(), b())
+    }
+}
+
+/// One critic regression step: forward, MSE against `target`, backward,
+/// Adam. Returns the loss.
+#[allow(clippy::too_many_arguments)]
+fn critic_step(
+    q: &mut Mlp,
+    opt: &mut Adam,
+    adam: &AdamConfig,
+    work: &mut MlpWork,
+    x: &[f32],
+    target: &[f32],
+    d_out: &mut [f32],
+    grad: &mut Vec<f32>,
+    batch: usize,
+) -> f32 {
+    let y = q.forward(x, batch, work);
+    let loss = mse(y, target, d_out);
+    grad.clear();
+    grad.resize(q.params.len(), 0.0);
+    q.backward(d_out, batch, work, Some(grad), false);
+    opt.step(adam, &mut q.params, grad);
+    loss
 }
 
 /// Evaluation over a set of events (every event at every T, no noise).
@@ -1042,6 +1122,18 @@ mod tests {
         let b = run(2, None);
         assert_eq!(a.actor, b.actor);
         assert_eq!(a.q1.params, b.q1.params);
+        // Single-thread mode gives the same bytes as the two-thread critics.
+        let mut serial = Td3::new(Td3Config {
+            parallel_critics: false,
+            ..cfg.clone()
+        })
+        .unwrap();
+        let mut env = CarFollowingEnv::new(ev.clone(), cfg.env.clone()).unwrap();
+        while serial.episodes < 2 {
+            serial.run_episode(&mut env);
+        }
+        assert_eq!(serial.actor, a.actor);
+        assert_eq!(serial.q2.params, a.q2.params);
         let c = Td3::new(Td3Config {
             seed: 4,
             ..cfg.clone()

@@ -196,8 +196,11 @@ struct TrainingJson {
 ///
 /// ```
 /// let rows = [(10.0, 10), (20.0, 10), (30.0, 10)];
+/// // Per-step rewards 1, 2, 3; rolling means over 2: 1, 1.5, 2.5; scaled: 0, 1/3, 1.
 /// let c = host::cli::train::normalised_rolling_reward(&rows, 2);
-/// assert_eq!(c, vec![(1.0, 0.0), (2.0, 0.5), (3.0, 1.0)]);
+/// assert_eq!(c[0], (1.0, 0.0));
+/// assert!((c[1].1 - 1.0 / 3.0).abs() < 1e-12);
+/// assert_eq!(c[2], (3.0, 1.0));
 /// ```
 pub fn normalised_rolling_reward(rows: &[(f64, usize)], window: usize) -> Vec<(f64, f64)> {
     let per_step: Vec<f64> = rows.iter().map(|(r, n)| r / (*n).max(1) as f64).collect();

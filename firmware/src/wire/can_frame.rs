@@ -43,11 +43,13 @@ impl CanFrame {
         if id > Self::MAX_ID {
             return Err(WireError::IdOutOfRange(u32::from(id)));
         }
+        if data.len() > 8 {
+            return Err(WireError::BadLength { len: data.len() });
+        }
         let mut bytes = [0u8; 8];
-        let dst = bytes
-            .get_mut(..data.len())
-            .ok_or(WireError::BadLength { len: data.len() })?;
-        dst.copy_from_slice(data);
+        for (dst, src) in bytes.iter_mut().zip(data) {
+            *dst = *src;
+        }
         Ok(CanFrame {
             id,
             // data.len() <= 8 here.

@@ -51,6 +51,15 @@ pub const COUNTER: Signal = Signal::plain("Counter", 52, 4, 0, 15);
 /// ```
 pub const CRC: Signal = Signal::plain("Crc", 56, 8, 0, 255);
 
+/// The first 8 bytes of a payload as a little-endian word (missing bytes are 0).
+fn load(payload: &[u8]) -> u64 {
+    let mut bytes = [0u8; 8];
+    for (dst, src) in bytes.iter_mut().zip(payload) {
+        *dst = *src;
+    }
+    u64::from_le_bytes(bytes)
+}
+
 impl Signal {
     /// An unsigned, unscaled signal (enumerations, flags, counters, IDs).
     ///
@@ -96,11 +105,7 @@ impl Signal {
     /// assert_eq!(EGO_ACCEL.read_raw(&[]), 0);
     /// ```
     pub fn read_raw(&self, payload: &[u8]) -> i64 {
-        let word = payload
-            .iter()
-            .take(8)
-            .enumerate()
-            .fold(0u64, |w, (i, b)| w | u64::from(*b) << (8 * i));
+        let word = load(payload);
         let mask = self.mask();
         let value = word.checked_shr(u32::from(self.start_bit)).unwrap_or(0) & mask;
         let sign_bit = 1u64
@@ -129,10 +134,9 @@ impl Signal {
         let shift = u32::from(self.start_bit);
         let field = mask.checked_shl(shift).unwrap_or(0);
         let bits = ((raw as u64) & mask).checked_shl(shift).unwrap_or(0);
-        for (i, byte) in payload.iter_mut().take(8).enumerate() {
-            let at = 8 * i as u32;
-            let keep = !(field >> at) as u8;
-            *byte = (*byte & keep) | (bits >> at) as u8;
+        let word = (load(payload) & !field) | (bits & field);
+        for (dst, src) in payload.iter_mut().zip(word.to_le_bytes()) {
+            *dst = src;
         }
     }
 

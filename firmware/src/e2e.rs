@@ -351,7 +351,7 @@ impl E2eCounters {
 /// use firmware::wire::{EgoMotionRepr, Message, MessageKind};
 /// let msg = Message::EgoMotion(EgoMotionRepr { ego_speed: 10.0, ego_accel: 0.0, time_gap: 1.5, engage: true });
 /// let mut rx = E2eReceiver::for_kind(MessageKind::EgoMotion);
-/// let mut frame = msg.emit(3);
+/// let frame = msg.emit(3);
 /// assert!(rx.on_frame(0, &frame).is_ok());
 /// let corrupted = firmware::wire::CanFrame::try_new(frame.raw_id(), &{
 ///     let mut d = msg.emit_payload(4);

@@ -2,6 +2,12 @@
 """Decode headway CAN frames with cantools and headway.dbc; print JSON.
 
 Usage: decode_frames.py DBC FRAMES
+       decode_frames.py --encode DBC SPEC_JSON
+
+--encode: SPEC_JSON is a list of {"name": MESSAGE, "counter": N,
+"signals": {SIGNAL: physical value, ...}} without Counter and Crc; each is
+encoded by cantools (strict ranges), the Counter set and the Crc computed
+here, and printed as one `ID#HEXDATA` line (the reverse direction).
 
 FRAMES has one frame per line: `ID#HEXDATA` (candump style, ID in hex).
 Output (stdout): a JSON list, one object per frame:
@@ -35,7 +41,29 @@ def crc8_sae_j1850(data: bytes) -> int:
     return crc ^ 0xFF
 
 
+def encode(dbc_path: str, spec_path: str) -> int:
+    db = cantools.database.load_file(dbc_path, strict=True)
+    with open(spec_path, encoding="utf-8") as f:
+        spec = json.load(f)
+    for i, item in enumerate(spec):
+        msg = db.get_message_by_name(item["name"])
+        values = dict(item["signals"])
+        values["Counter"] = item["counter"] % 16
+        values["Crc"] = 0
+        try:
+            payload = bytearray(msg.encode(values, strict=True, scaling=True))
+        except Exception as e:  # name the item that failed
+            print(f"{spec_path}: item {i} ({item['name']}): {e}", file=sys.stderr)
+            return 1
+        data_id = msg.dbc.attributes["E2EDataId"].value
+        payload[7] = crc8_sae_j1850(bytes([data_id & 0xFF, data_id >> 8]) + bytes(payload[:7]))
+        print(f"{msg.frame_id:03X}#{payload.hex().upper()}")
+    return 0
+
+
 def main() -> int:
+    if len(sys.argv) == 4 and sys.argv[1] == "--encode":
+        return encode(sys.argv[2], sys.argv[3])
     if len(sys.argv) != 3:
         print(__doc__, file=sys.stderr)
         return 1

@@ -3,6 +3,10 @@
 //! cantools' view of the bytes gives the same E2E CRC (recomputed in Python
 //! from the DBC's `E2EDataId`).
 //!
+//! The reverse direction too: cantools encodes the same values (Python
+//! computes counter and CRC), the firmware's E2E receiver accepts every frame
+//! and parses it, and re-emitting gives byte-identical frames.
+//!
 //! Needs `HEADWAY_PYTHON` (the venv `cargo xtask` builds, with cantools):
 //! without it the test says why and passes, unless `CI=true`.
 
@@ -11,6 +15,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::process::Command;
 
+use firmware::e2e::E2eBank;
 use firmware::wire::{
     AccelCommandRepr, EcuStatusRepr, EgoMotionRepr, Message, MessageKind, Mode, RadarTargetRepr,
     TargetStatus,
@@ -304,15 +309,8 @@ fn resolution(kind: MessageKind, signal: &str) -> f64 {
 
 #[test]
 fn cantools_decodes_what_the_firmware_meant() {
-    let Some(python) = tests::tool_or_skip(
-        "HEADWAY_PYTHON",
-        "cantools interop needs the test venv's Python",
-    ) else {
-        return;
-    };
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let dbc = root.join("firmware/headway.dbc");
-    let script = root.join("tests/py/decode_frames.py");
 
     let mut cases = known_cases();
     cases.extend(sweep_cases(400));
@@ -326,28 +324,11 @@ fn cantools_decodes_what_the_firmware_meant() {
     let frames = dir.path().join("frames.txt");
     std::fs::write(&frames, &text).unwrap();
 
-    let out = Command::new(&python)
-        .arg(&script)
-        .arg(&dbc)
-        .arg(&frames)
-        .output()
-        .unwrap_or_else(|e| panic!("running {}: {e}", python.display()));
-    if out.status.code() == Some(2) {
-        tests::skip_or_fail(&format!(
-            "{} has no cantools: {}",
-            python.display(),
-            String::from_utf8_lossy(&out.stderr).trim()
-        ));
+    let Some(stdout) = run_script(&[&dbc, &frames]) else {
         return;
-    }
-    assert!(
-        out.status.success(),
-        "{} failed: {}",
-        script.display(),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    };
     let decoded: Vec<Value> =
-        serde_json::from_slice(&out.stdout).expect("decode_frames.py prints JSON");
+        serde_json::from_slice(&stdout).expect("decode_frames.py prints JSON");
     assert_eq!(decoded.len(), cases.len());
 
     for (i, (c, d)) in cases.iter().zip(&decoded).enumerate() {
@@ -388,4 +369,88 @@ fn cantools_decodes_what_the_firmware_meant() {
         }
     }
     eprintln!("cantools decoded {} frames as meant", cases.len());
+}
+
+/// Runs `decode_frames.py` with `args`; `None` (after skip-or-fail) when the
+/// interpreter or cantools is missing.
+fn run_script(args: &[&Path]) -> Option<Vec<u8>> {
+    let python = tests::tool_or_skip(
+        "HEADWAY_PYTHON",
+        "cantools interop needs the test venv's Python",
+    )?;
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("py/decode_frames.py");
+    let out = Command::new(&python)
+        .arg(&script)
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("running {}: {e}", python.display()));
+    if out.status.code() == Some(2) {
+        tests::skip_or_fail(&format!(
+            "{} has no cantools: {}",
+            python.display(),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ));
+        return None;
+    }
+    assert!(
+        out.status.success(),
+        "{} failed: {}",
+        script.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Some(out.stdout)
+}
+
+#[test]
+fn firmware_accepts_and_parses_what_cantools_encodes() {
+    let dbc = Path::new(env!("CARGO_MANIFEST_DIR")).join("../firmware/headway.dbc");
+    let cases = sweep_cases(200);
+    let spec: Vec<Value> = cases
+        .iter()
+        .map(|c| {
+            let signals: serde_json::Map<String, Value> =
+                c.values.iter().map(|(k, v)| ((*k).to_owned(), Value::from(*v))).collect();
+            serde_json::json!({ "name": c.msg.kind().name(), "counter": c.counter, "signals": signals })
+        })
+        .collect();
+    let dir = tempfile::tempdir().unwrap();
+    let spec_path = dir.path().join("spec.json");
+    std::fs::write(&spec_path, serde_json::to_vec(&spec).unwrap()).unwrap();
+    let Some(stdout) = run_script(&[Path::new("--encode"), &dbc, &spec_path]) else {
+        return;
+    };
+    let text = String::from_utf8(stdout).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), cases.len());
+
+    for (i, (c, line)) in cases.iter().zip(&lines).enumerate() {
+        let (id, hex) = line
+            .split_once('#')
+            .unwrap_or_else(|| panic!("line {i}: {line:?}"));
+        let id = u16::from_str_radix(id, 16).unwrap();
+        let data: Vec<u8> = (0..hex.len())
+            .step_by(2)
+            .map(|j| u8::from_str_radix(&hex[j..j + 2], 16).unwrap())
+            .collect();
+        let frame = firmware::wire::CanFrame::try_new(id, &data).unwrap();
+        // The sweep gives each message counters 0, 4, 8, ... (jumps of 4), so
+        // every frame gets a fresh receiver: here only CRC and parse count.
+        let mut bank = E2eBank::new(&Default::default());
+        let parsed = bank
+            .on_frame(0, &frame)
+            .unwrap_or_else(|e| panic!("line {i} {line}: firmware rejects cantools frame: {e}"));
+        assert_eq!(parsed.kind(), c.msg.kind(), "line {i}");
+        assert_eq!(
+            parsed.emit(c.counter),
+            frame,
+            "line {i}: firmware re-emits other bytes than cantools encoded"
+        );
+        assert_eq!(
+            parsed.emit(c.counter),
+            c.msg.emit(c.counter),
+            "line {i}: meant {:?}",
+            c.msg
+        );
+        assert_eq!(bank.total_errors(), 0);
+    }
 }

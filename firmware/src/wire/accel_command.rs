@@ -5,6 +5,12 @@ use serde::{Deserialize, Serialize};
 use super::{Frame, WireError};
 
 /// Signals of `AccelCommand`.
+///
+/// ```
+/// use firmware::wire::{signals::accel_command, MessageKind};
+/// assert_eq!(&accel_command::ALL[..], MessageKind::AccelCommand.signals());
+/// assert_eq!(accel_command::ALL[0], accel_command::ACCEL_CMD);
+/// ```
 pub mod signals {
     use crate::wire::signal::Signal;
 

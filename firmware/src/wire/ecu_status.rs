@@ -5,6 +5,12 @@ use serde::{Deserialize, Serialize};
 use super::{Frame, WireError};
 
 /// Signals of `EcuStatus`.
+///
+/// ```
+/// use firmware::wire::{signals::ecu_status, MessageKind};
+/// assert_eq!(&ecu_status::ALL[..], MessageKind::EcuStatus.signals());
+/// assert_eq!(ecu_status::ALL[0], ecu_status::POLICY_ID);
+/// ```
 pub mod signals {
     use crate::wire::signal::Signal;
 

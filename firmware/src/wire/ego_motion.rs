@@ -5,6 +5,12 @@ use serde::{Deserialize, Serialize};
 use super::{Frame, WireError};
 
 /// Signals of `EgoMotion`.
+///
+/// ```
+/// use firmware::wire::{signals::ego_motion, MessageKind};
+/// assert_eq!(&ego_motion::ALL[..], MessageKind::EgoMotion.signals());
+/// assert_eq!(ego_motion::ALL[0], ego_motion::EGO_SPEED);
+/// ```
 pub mod signals {
     use crate::wire::signal::Signal;
 

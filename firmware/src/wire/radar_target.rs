@@ -5,6 +5,12 @@ use serde::{Deserialize, Serialize};
 use super::{Frame, WireError};
 
 /// Signals of `RadarTarget`.
+///
+/// ```
+/// use firmware::wire::{signals::radar_target, MessageKind};
+/// assert_eq!(&radar_target::ALL[..], MessageKind::RadarTarget.signals());
+/// assert_eq!(radar_target::ALL[0], radar_target::GAP);
+/// ```
 pub mod signals {
     use crate::wire::signal::Signal;
 

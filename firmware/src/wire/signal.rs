@@ -234,6 +234,52 @@ mod tests {
     }
 
     #[test]
+    fn offset_and_range_in_physical_units() {
+        let temp = Signal {
+            offset: -40.0,
+            counts_per_unit: 2,
+            ..S12
+        };
+        assert_eq!(temp.to_physical(10), -35.0);
+        assert_eq!(temp.from_physical(-35.0), 10);
+        assert_eq!(temp.from_physical(-40.0), 0);
+        assert_eq!(temp.physical_min(), -1064.0);
+        assert_eq!(temp.physical_max(), 983.5);
+        assert_eq!(temp.resolution(), 0.5);
+        assert_eq!(S12.physical_min(), -204.8);
+        assert_eq!(S12.physical_max(), 204.7);
+    }
+
+    #[test]
+    fn sign_extension_and_masking() {
+        let mut p = [0u8; 8];
+        S12.write_raw(&mut p, -1);
+        assert_eq!(u64::from_le_bytes(p), 0xfff << 5);
+        assert_eq!(S12.read_raw(&p), -1);
+        let unsigned = Signal {
+            signed: false,
+            ..S12
+        };
+        assert_eq!(unsigned.read_raw(&p), 4095);
+        // Full-width (64-bit) and single-bit fields.
+        let wide = Signal::plain("W", 0, 64, i64::MIN, i64::MAX);
+        wide.write_raw(&mut p, -2);
+        assert_eq!(p, [0xfe, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff]);
+        assert_eq!(
+            Signal {
+                signed: true,
+                ..wide
+            }
+            .read_raw(&p),
+            -2
+        );
+        let bit = Signal::plain("B", 63, 1, 0, 1);
+        assert_eq!(bit.read_raw(&p), 1);
+        bit.write_raw(&mut p, 0);
+        assert_eq!(p[7], 0x7f);
+    }
+
+    #[test]
     fn short_buffers_never_panic() {
         let mut empty: [u8; 0] = [];
         CRC.write_raw(&mut empty, 0x12);

@@ -90,7 +90,7 @@ pub struct Args {
     #[arg(long, default_value_t = 100, value_parser = parse_followers)]
     pub followers: usize,
     /// Length of the OU leader's run, s (spec §4: 900).
-    #[arg(long, value_name = "S", default_value_t = 900.0, value_parser = parse_duration)]
+    #[arg(long, value_name = "S", default_value_t = 900.0, value_parser = parse_duration, allow_negative_numbers = true)]
     pub duration: f64,
     /// Data window: `platoon` (between leader and last follower, spec §6) or `bbox` (bounding box).
     #[arg(long, value_enum, default_value = "platoon")]

@@ -31,6 +31,10 @@
 //!    [`FdConfig::min_per_speed`] accepted, the v* is skipped and all of
 //!    them are released.
 //!
+//! Candidates (step 1) in the platoon window exclude the leader's and the
+//! last follower's samples: they are the window's edges, and a
+//! parallelogram centred on an edge is never inside it **[choice]**.
+//!
 //! Cheap tests come first: corners in the window, then the overlap test
 //! (grid of selected shapes), then the exact side test, and only then the
 //! point set (grid of points), so the expensive work is done only for
@@ -400,6 +404,13 @@ pub fn estimate_with_progress(
         .iter()
         .flat_map(|p| p.v_mps.iter().map(|v| v * 3.6))
         .collect();
+    // [choice] In the platoon window the leader's and the last follower's
+    // paths are the window's edges; a parallelogram centred on an edge can
+    // never lie inside, so their points are not candidates (this changes
+    // only how far the tolerance widens: a leader holding a level exactly
+    // would otherwise satisfy "≥ 1000 candidates" at tolerance 0 alone).
+    let boundary_excluded = cfg.window == WindowMode::Platoon && tr.vehicles.len() >= 3;
+    let last_first = (tr.vehicles.len() - 1) * steps;
     let centre_of = |id: u32| -> (f64, f64) {
         let (k, i) = (id as usize / steps, id as usize % steps);
         (tr.time(i), tr.vehicles[k].x_m[i])
@@ -415,7 +426,7 @@ pub fn estimate_with_progress(
         near.clear();
         for (i, &v) in speeds_kmh.iter().enumerate() {
             let d = (v - vstar_kmh).abs();
-            if d <= max_tol {
+            if d <= max_tol && !(boundary_excluded && (i < steps || i >= last_first)) {
                 near.push((i as u32, d));
             }
         }

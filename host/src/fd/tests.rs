@@ -356,3 +356,70 @@ fn config_round_trips_through_json_and_rejects_unknown_fields() {
     let bbox: FdConfig = serde_json::from_str(r#"{"window": "bounding_box"}"#).unwrap();
     assert_eq!(bbox.window, WindowMode::BoundingBox);
 }
+
+/// IDM equilibrium spacing, spec §5 / issue: `s_e(v) = (s0 + vT)/sqrt(1 - (v/v0)^4)`.
+fn idm_equilibrium_gap(v: f64, s0: f64, t_gap: f64, v0: f64) -> f64 {
+    (s0 + v * t_gap) / (1.0 - (v / v0).powi(4)).sqrt()
+}
+
+#[test]
+fn idm_fd_agrees_with_its_equilibrium_on_a_settling_leader() {
+    use crate::leaders::Leader;
+    use crate::models::idm::{Idm, IdmParams};
+    use crate::sim::platoon::{simulate, PlatoonConfig};
+    // Levels 5, 10, ..., 90 km/h then a stop, each held long enough for the
+    // platoon to settle; 0.5 m/s² ramps between them.
+    let dt = 0.1;
+    let mut levels: Vec<f64> = (1..=18).map(|i| 5.0 * i as f64).collect();
+    levels.push(0.0);
+    let (mut speed, mut accel) = (Vec::new(), Vec::new());
+    let mut v = kmh_to_mps(levels[0]);
+    for (j, &l) in levels.iter().enumerate() {
+        let target = kmh_to_mps(l);
+        while (v - target).abs() > 1e-12 {
+            let a = ((target - v) / dt).clamp(-0.5, 0.5);
+            v += a * dt;
+            speed.push(v);
+            accel.push(a);
+        }
+        let hold = if j == 0 { 3000 } else { 1500 };
+        speed.extend(std::iter::repeat_n(target, hold));
+        accel.extend(std::iter::repeat_n(0.0, hold));
+    }
+    let leader = Leader {
+        dt,
+        speed_mps: speed,
+        accel_mps2: accel,
+    };
+    let params = IdmParams::spec();
+    let t_gap = 1.5;
+    let mut idm = Idm::new(params).unwrap();
+    let platoon = PlatoonConfig::uniform(40, t_gap, 4);
+    let run = simulate(&platoon, &leader, &mut [&mut idm]).unwrap();
+    assert!(run.collisions.is_empty());
+    let fd = estimate(&run.trajectories, &FdConfig::default(), 4).unwrap();
+    let len = platoon.vehicle_length_m;
+    let mut checked = 0;
+    for p in &fd.points {
+        let v = kmh_to_mps(p.speed_kmh);
+        let k_eq = 1000.0
+            / (idm_equilibrium_gap(v, params.min_gap_m, t_gap, params.desired_speed_mps) + len);
+        let q_eq = 3600.0 * v * k_eq / 1000.0;
+        assert!(
+            (p.density_veh_km - k_eq).abs() / k_eq < 0.05,
+            "v* {}: k {} vs equilibrium {k_eq}",
+            p.speed_kmh,
+            p.density_veh_km
+        );
+        if v > 0.0 {
+            assert!(
+                (p.flow_veh_h - q_eq).abs() / q_eq < 0.05,
+                "v* {}: q {} vs equilibrium {q_eq}",
+                p.speed_kmh,
+                p.flow_veh_h
+            );
+        }
+        checked += 1;
+    }
+    assert!(checked >= 15, "only {checked} speeds: {:?}", fd.speeds);
+}

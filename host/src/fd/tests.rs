@@ -160,8 +160,8 @@ fn selection_respects_every_rule() {
                 .iter()
                 .filter(|&&t| t < r.tolerance_kmh);
             for &t in smaller {
-                let c = tr
-                    .vehicles
+                // Candidates come from the vehicles inside the platoon window.
+                let c = tr.vehicles[1..tr.vehicles.len() - 1]
                     .iter()
                     .flat_map(|p| &p.v_mps)
                     .filter(|&&v| (v * 3.6 - r.speed_kmh).abs() <= t + cfg.speed_match_eps_kmh)

@@ -435,6 +435,7 @@ struct TimeSpace<'a> {
     polygons: &'a [Polygon],
     range: ((f64, f64), (f64, f64)),
     title: String,
+    stroke: u32,
 }
 
 impl TimeSpace<'_> {
@@ -477,13 +478,29 @@ impl Draw for TimeSpace<'_> {
             .min(steps.saturating_sub(1));
         let stride = ((i1 - i0) / self.spec.max_samples_per_path.max(1)).max(1);
         for p in &self.tr.vehicles {
-            // Runs of samples in one speed bin become one polyline.
+            // Runs of samples in one speed bin become one polyline; a run
+            // also ends where the path leaves the shown range (no clamping
+            // onto the frame).
             let mut run: Vec<(f64, f64)> = Vec::new();
             let mut run_bin = usize::MAX;
             let mut i = i0;
             while i <= i1 {
                 let b = self.bin(p.v_mps[i]);
                 let pt = (self.tr.time(i), p.x_m[i]);
+                if pt.1 < x0 || pt.1 > x1 || pt.0 < t0 || pt.0 > t1 {
+                    if run.len() > 1 {
+                        let col = rgb(speed_color(run_bin, nbins));
+                        chart
+                            .draw_series(std::iter::once(PathElement::new(
+                                std::mem::take(&mut run),
+                                col.stroke_width(1),
+                            )))
+                            .map_err(plot_err)?;
+                    }
+                    run.clear();
+                    i += stride;
+                    continue;
+                }
                 if b != run_bin && !run.is_empty() {
                     run.push(pt);
                     let col = rgb(speed_color(run_bin, nbins));
@@ -506,14 +523,13 @@ impl Draw for TimeSpace<'_> {
             }
         }
         for poly in self.polygons {
-            let mut pts = poly.corners.clone();
-            if let Some(&f) = pts.first() {
-                pts.push(f);
-            }
+            let mut pts = clip_polygon(&poly.corners, self.range);
+            let Some(&f) = pts.first() else { continue };
+            pts.push(f);
             chart
                 .draw_series(std::iter::once(PathElement::new(
                     pts,
-                    rgb(poly.color).stroke_width(2),
+                    rgb(poly.color).stroke_width(self.stroke),
                 )))
                 .map_err(plot_err)?;
         }
@@ -596,6 +612,7 @@ pub fn time_space_diagram(
         polygons,
         range: (t_range, x_range),
         title: spec.chart.title.clone(),
+        stroke: 1,
     };
     let mut files = write_png_svg(out, stem, size, &full)?;
     if let Some(region) = spec.region {
@@ -605,10 +622,60 @@ pub fn time_space_diagram(
             polygons,
             range: region,
             title: format!("{} (detail)", spec.chart.title),
+            stroke: 2,
         };
         files.extend(write_png_svg(out, &format!("{stem}_zoom"), size, &zoom)?);
     }
     Ok(files)
+}
+
+/// Clip a polygon to the rectangle `((x0, x1), (y0, y1))`
+/// (Sutherland-Hodgman); empty when it lies outside.
+///
+/// ```
+/// let sq = [(0.0, 0.0), (2.0, 0.0), (2.0, 2.0), (0.0, 2.0)];
+/// let c = host::plot::clip_polygon(&sq, ((1.0, 3.0), (-1.0, 1.0)));
+/// assert_eq!(c.len(), 4);
+/// assert!(c.iter().all(|p| p.0 >= 1.0 && p.1 <= 1.0));
+/// assert!(host::plot::clip_polygon(&sq, ((5.0, 6.0), (5.0, 6.0))).is_empty());
+/// ```
+pub fn clip_polygon(poly: &[(f64, f64)], rect: ((f64, f64), (f64, f64))) -> Vec<(f64, f64)> {
+    let ((x0, x1), (y0, y1)) = rect;
+    // (axis: 0 = x / 1 = y, boundary value, keep the side >= (true) or <= (false)).
+    let edges = [
+        (0usize, x0, true),
+        (0, x1, false),
+        (1, y0, true),
+        (1, y1, false),
+    ];
+    let mut out: Vec<(f64, f64)> = poly.to_vec();
+    for (axis, v, ge) in edges {
+        let input = std::mem::take(&mut out);
+        let n = input.len();
+        let coord = |p: (f64, f64)| if axis == 0 { p.0 } else { p.1 };
+        let inside = |p: (f64, f64)| if ge { coord(p) >= v } else { coord(p) <= v };
+        let cut = |p: (f64, f64), q: (f64, f64)| {
+            let f = (v - coord(p)) / (coord(q) - coord(p));
+            if axis == 0 {
+                (v, p.1 + f * (q.1 - p.1))
+            } else {
+                (p.0 + f * (q.0 - p.0), v)
+            }
+        };
+        for i in 0..n {
+            let (p, q) = (input[i], input[(i + 1) % n]);
+            match (inside(p), inside(q)) {
+                (true, true) => out.push(q),
+                (true, false) => out.push(cut(p, q)),
+                (false, true) => {
+                    out.push(cut(p, q));
+                    out.push(q);
+                }
+                (false, false) => {}
+            }
+        }
+    }
+    out
 }
 
 #[cfg(test)]

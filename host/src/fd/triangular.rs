@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 /// use host::fd::triangular::fit_triangular;
 /// let pts: Vec<(f64, f64)> = [5.0, 10.0, 15.0, 40.0, 80.0, 120.0]
 ///     .iter()
-///     .map(|&k| (k, (90.0 * k).min(18.0 * (150.0 - k))))
+///     .map(|&k: &f64| (k, (90.0 * k).min(18.0 * (150.0 - k))))
 ///     .collect();
 /// let f = fit_triangular(&pts).unwrap();
 /// assert!((f.free_flow_speed_kmh - 90.0).abs() < 1e-6);

@@ -51,11 +51,11 @@ pub enum WindowTest {
 /// use host::fd::{geometry::Shape, window::{DataWindow, WindowMode, WindowTest}};
 /// use host::sim::trajectory::{Trajectories, VehiclePath};
 /// let path = |x0: f64| VehiclePath { length_m: 5.0, x_m: (0..1000).map(|i| x0 + i as f64).collect(), v_mps: vec![10.0; 1000], a_mps2: vec![0.0; 1000] };
-/// let tr = Trajectories { dt: 0.1, t0: 0.0, vehicles: vec![path(500.0), path(0.0)] };
+/// let tr = Trajectories { dt: 0.1, t0: 0.0, vehicles: vec![path(1000.0), path(0.0)] };
 /// let w = DataWindow::new(&tr, WindowMode::Platoon, WindowTest::Whole);
 /// let s = Shape::new(-5.0, 10.0, 200.0, 5.0);
-/// assert!(w.contains(&s.at((50.0, 750.0))));
-/// assert!(!w.contains(&s.at((50.0, 1050.0))));
+/// assert!(w.contains(&s.at((50.0, 1000.0))));
+/// assert!(!w.contains(&s.at((50.0, 1550.0))));
 /// ```
 #[derive(Debug, Clone)]
 pub struct DataWindow<'a> {

@@ -92,10 +92,10 @@ pub struct Args {
     /// Length of the OU leader's run, s (spec §4: 900).
     #[arg(long, value_name = "S", default_value_t = 900.0, value_parser = parse_duration, allow_negative_numbers = true)]
     pub duration: f64,
-    /// Data window: `platoon` (between leader and last follower, spec §6) or `bbox` (bounding box).
-    #[arg(long, value_enum, default_value = "platoon")]
-    pub window: WindowArg,
-    /// FD config as JSON (any subset of the fields of `host::fd::FdConfig`); `--window` overrides its window.
+    /// Data window: `platoon` (between leader and last follower, spec §6 default) or `bbox` (bounding box) [default: platoon, or the --fd-config file's window].
+    #[arg(long, value_enum)]
+    pub window: Option<WindowArg>,
+    /// FD config as JSON (any subset of the fields of `host::fd::FdConfig`); `--window`, when given, overrides its window.
     #[arg(long = "fd-config", value_name = "FILE")]
     pub fd_config: Option<PathBuf>,
     /// Output folder (created if missing).
@@ -188,7 +188,9 @@ pub fn fd_config(args: &Args) -> Result<FdConfig> {
                 .with_context(|| format!("--fd-config {}: not a valid FD config", p.display()))?
         }
     };
-    cfg.window = args.window.into();
+    if let Some(w) = args.window {
+        cfg.window = w.into();
+    }
     cfg.validate().with_context(|| "--fd-config")?;
     Ok(cfg)
 }
@@ -457,6 +459,31 @@ mod tests {
         let e = format!("{:#}", fd_to(&a).unwrap_err());
         assert!(e.contains("--fd-config") && e.contains("height"), "{e}");
         assert!(!out.exists(), "no output folder for a failed run");
+        // The window: flag over file over default.
+        assert_eq!(
+            fd_config(&parse(&["--out", "x"]).unwrap()).unwrap().window,
+            WindowMode::Platoon
+        );
+        assert_eq!(
+            fd_config(&parse(&["--window", "bbox", "--out", "x"]).unwrap())
+                .unwrap()
+                .window,
+            WindowMode::BoundingBox
+        );
+        std::fs::write(&cfg, r#"{"window": "bounding_box"}"#).unwrap();
+        let c = cfg.to_str().unwrap();
+        assert_eq!(
+            fd_config(&parse(&["--fd-config", c, "--out", "x"]).unwrap())
+                .unwrap()
+                .window,
+            WindowMode::BoundingBox
+        );
+        assert_eq!(
+            fd_config(&parse(&["--fd-config", c, "--window", "platoon", "--out", "x"]).unwrap())
+                .unwrap()
+                .window,
+            WindowMode::Platoon
+        );
         std::fs::write(&cfg, r#"{"hieght": 5}"#).unwrap();
         let e = format!("{:#}", fd_to(&a).unwrap_err());
         assert!(e.contains("hieght"), "{e}");

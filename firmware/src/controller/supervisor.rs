@@ -403,7 +403,9 @@ impl Supervisor {
 
     /// One 100 ms cycle: update the mode from `inputs`, compute the raw
     /// command (the policy in Active, the fallback target in Fallback, 0
-    /// otherwise) and pass it through the envelope.
+    /// otherwise) and pass it through the envelope. A policy that fails
+    /// while engaged sends the controller to Fallback; one that fails on the
+    /// cycle that would engage keeps it in Standby.
     ///
     /// ```
     /// use firmware::controller::{ControllerConfig, CycleInputs, EgoInput, PolicyState, RadarInput, Supervisor};
@@ -423,6 +425,7 @@ impl Supervisor {
         if inputs.ego.is_none() {
             faults.insert(Faults::EGO_LOST);
         }
+        let engaging = self.mode == Mode::Standby;
         self.mode = self.next_mode(inputs);
 
         let mut raw = 0;
@@ -434,7 +437,12 @@ impl Supervisor {
                         Some(a) => raw = a,
                         None => {
                             faults.insert(Faults::POLICY_ERROR);
-                            self.enter_fallback();
+                            if engaging {
+                                // Never engage on a failing policy.
+                                self.mode = Mode::Standby;
+                            } else {
+                                self.enter_fallback();
+                            }
                         }
                     }
                 }

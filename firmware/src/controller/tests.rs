@@ -180,6 +180,24 @@ fn fallback_to_active_after_n_good_cycles_and_not_before() {
 }
 
 #[test]
+fn a_failing_policy_never_engages() {
+    let mut sup = Supervisor::new(ControllerConfig::default(), true);
+    let mut p = Fixed {
+        a: None,
+        calls: 0,
+        last: None,
+    };
+    for _ in 0..5 {
+        let out = sup.step(&good(), &mut p);
+        assert_eq!((out.mode, out.command_milli), (Mode::Standby, 0));
+        assert!(out.faults.contains(Faults::POLICY_ERROR));
+    }
+    assert_eq!(p.calls, 5);
+    p.a = Some(100);
+    assert_eq!(sup.step(&good(), &mut p).mode, Mode::Active);
+}
+
+#[test]
 fn a_bad_cycle_restarts_the_recovery_count() {
     let (mut sup, mut p) = active();
     sup.step(&no_ego(), &mut p);
@@ -582,4 +600,82 @@ fn physical_state_uses_the_wire_resolutions() {
         t_ds: 15,
     };
     assert_eq!(s.physical(), [25.37, -12.34, 200.0, 1.5]);
+}
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// One cycle's inputs: radar/ego present, engage, policy success.
+    fn cycle() -> impl Strategy<Value = (bool, bool, bool, bool)> {
+        (
+            prop::bool::weighted(0.8),
+            prop::bool::weighted(0.8),
+            prop::bool::weighted(0.9),
+            prop::bool::weighted(0.95),
+        )
+    }
+
+    proptest! {
+        #[test]
+        fn mode_rules_hold_on_any_sequence(
+            seq in prop::collection::vec(cycle(), 1..120),
+            n in 1u16..6,
+            blob_ok in prop::bool::weighted(0.9),
+        ) {
+            let cfg = ControllerConfig { recovery_cycles: n, ..Default::default() };
+            let mut sup = Supervisor::new(cfg, blob_ok);
+            let mut good_run = 0u16;
+            let mut prev = sup.mode();
+            for (radar, ego, engage, ok) in seq {
+                let inputs = CycleInputs {
+                    radar: radar.then_some(RADAR),
+                    ego: ego.then_some(EgoInput { engage, ..EGO }),
+                };
+                let mut p = Fixed::new(-300);
+                if !ok {
+                    p.a = None;
+                }
+                let out = sup.step(&inputs, &mut p);
+                let good = radar && ego && engage;
+                good_run = if good { good_run.saturating_add(1) } else { 0 };
+                prop_assert_eq!(out.faults.contains(Faults::RADAR_LOST), !radar);
+                prop_assert_eq!(out.faults.contains(Faults::EGO_LOST), !ego);
+                if !blob_ok {
+                    prop_assert_eq!(out.mode, Mode::Fault);
+                }
+                match out.mode {
+                    Mode::Fault => {
+                        prop_assert!(!blob_ok);
+                        prop_assert_eq!(out.command_milli, 0);
+                        prop_assert_eq!(p.calls, 0);
+                    }
+                    Mode::Standby => {
+                        prop_assert_eq!(out.command_milli, 0);
+                        let stays = prev == Mode::Standby && (!good || !ok);
+                        prop_assert_eq!(p.calls, u32::from(prev == Mode::Standby && good));
+                        let leaves = prev != Mode::Standby && ego && !engage;
+                        prop_assert!(stays || leaves);
+                    }
+                    Mode::Active => {
+                        prop_assert!(good && ok);
+                        prop_assert_eq!(p.calls, 1);
+                        prop_assert_eq!(out.raw_milli, -300);
+                        if prev == Mode::Fallback {
+                            prop_assert!(good_run >= n, "recovered after {} < {} cycles", good_run, n);
+                        }
+                    }
+                    Mode::Fallback => {
+                        prop_assert!(prev == Mode::Active || prev == Mode::Fallback);
+                        prop_assert!(!(ego && !engage));
+                        prop_assert_eq!(out.raw_milli, -2_000);
+                        if prev == Mode::Active {
+                            prop_assert!(!good || !ok);
+                        }
+                    }
+                }
+                prev = out.mode;
+            }
+        }
+    }
 }

@@ -154,3 +154,104 @@ fn cycles_at_10_hz_and_echoes_frames() {
         .unwrap();
     assert_eq!(after, None, "no frames while closed");
 }
+
+/// xorshift32, as in `firmware/ecu/src/bin/kernel-check.rs`.
+struct XorShift(u32);
+
+impl XorShift {
+    fn next(&mut self) -> u32 {
+        let mut x = self.0;
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        self.0 = x;
+        x
+    }
+}
+
+/// The checksum `kernel-check` prints, computed on the host with the
+/// portable kernel over the same vectors.
+fn host_kernel_checksum() -> (u32, u32) {
+    const MAX_LEN: usize = 300;
+    let mut rng = XorShift(0x1234_5678);
+    let mut w = [0u8; 2 * MAX_LEN + 8];
+    let mut x = [0i16; MAX_LEN + 2];
+    let (mut vectors, mut checksum) = (0u32, 0u32);
+    for len in 0..=MAX_LEN {
+        for w_off in 0..4usize {
+            let x_off = w_off % 2;
+            let extreme = vectors % 4 == 3;
+            for b in w.iter_mut() {
+                *b = if extreme { 0x80 } else { rng.next() as u8 };
+            }
+            for v in x.iter_mut() {
+                *v = if extreme { i16::MIN } else { rng.next() as i16 };
+            }
+            let p = firmware::policy::kernel::portable::dot(
+                &w[w_off..w_off + 2 * len],
+                &x[x_off..x_off + len],
+            );
+            vectors += 1;
+            checksum = checksum.rotate_left(5) ^ (p as u32);
+        }
+    }
+    (vectors, checksum)
+}
+
+#[test]
+fn portable_and_dsp_kernels_agree_on_the_target() {
+    let Some(qemu) = require_env("HEADWAY_QEMU") else {
+        return;
+    };
+    let Some(ecu_elf) = require_env("HEADWAY_ECU_ELF") else {
+        return;
+    };
+    let elf = ecu_elf.with_file_name("kernel-check");
+    let mut child = std::process::Command::new(&qemu)
+        .args([
+            "-machine",
+            "mps2-an386",
+            "-cpu",
+            "cortex-m4",
+            "-nographic",
+            "-monitor",
+            "none",
+        ])
+        .args([
+            "-semihosting-config",
+            "enable=on,target=native",
+            "-serial",
+            "null",
+            "-kernel",
+        ])
+        .arg(&elf)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("start kernel-check under QEMU");
+    let deadline = std::time::Instant::now() + Duration::from_secs(120);
+    let status = loop {
+        if let Some(status) = child.try_wait().expect("wait for QEMU") {
+            break status;
+        }
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("kernel-check did not exit within 120 s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut stdout = String::new();
+    std::io::Read::read_to_string(&mut child.stdout.take().expect("piped stdout"), &mut stdout)
+        .expect("read kernel-check output");
+    eprintln!("{stdout}");
+    assert!(status.success(), "kernel-check failed ({status}): {stdout}");
+    let (vectors, checksum) = host_kernel_checksum();
+    let want = format!(
+        "kernel-check: vectors {vectors} mismatches 0 forward 200 forward_mismatches 0 checksum {checksum:08x}"
+    );
+    assert!(
+        stdout.lines().any(|l| l == want),
+        "wanted `{want}` in the output"
+    );
+}

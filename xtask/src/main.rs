@@ -7,7 +7,11 @@
 //! - `cargo xtask setup`: only the installation part.
 //! - `cargo xtask ecu`: cross-build the ECU binary (release).
 //! - `cargo xtask fuzz [SECONDS]`: bounded run of every fuzz target.
+//! - `cargo xtask bench-firmware`: exact instruction counts per inference
+//!   under QEMU (portable and DSP kernels, 4-64-64-1 and 4-256-256-1) and the
+//!   ECU's flash and RAM.
 
+mod bench;
 mod setup;
 mod steps;
 
@@ -24,11 +28,14 @@ fn main() -> ExitCode {
             let secs = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(20);
             setup::all().and_then(|env| steps::fuzz(&env, secs))
         }
+        "bench-firmware" => bench::bench_firmware(),
         "help" | "--help" | "-h" => {
-            println!("usage: cargo xtask <test|setup|ecu|fuzz [SECONDS]>");
+            println!("usage: cargo xtask <test|setup|ecu|fuzz [SECONDS]|bench-firmware>");
             Ok(())
         }
-        other => Err(format!("unknown xtask command `{other}` (try `cargo xtask help`)")),
+        other => Err(format!(
+            "unknown xtask command `{other}` (try `cargo xtask help`)"
+        )),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

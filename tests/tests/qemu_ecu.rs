@@ -4,14 +4,22 @@
 
 use std::time::Duration;
 
-use firmware::policy::{AlignedBuf, Kernel, Policy};
+use firmware::controller::{Controller, ControllerConfig};
+use firmware::policy::{AlignedBuf, Policy};
 use firmware::slcan::{encode, parse_line, Command};
-use firmware::wire::CanFrame;
+use firmware::wire::signals::accel_command;
+use firmware::wire::{
+    CanFrame, EgoMotionRepr, Frame, Message, MessageKind, Mode, RadarTargetRepr, TargetStatus,
+};
 use tests::qemu::{require_env, QemuEcu};
 
-/// Heartbeat id of the ECU's stand-in node (`firmware/ecu/src/node.rs`).
-const HEARTBEAT_ID: u16 = 0x7F0;
 const T: Duration = Duration::from_secs(5);
+
+/// The ECU's embedded blob, read from the repository.
+const BLOB_PATH: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../firmware/ecu/policy/synthetic-4-64-64-1.hwp"
+);
 
 fn boot() -> Option<QemuEcu> {
     let qemu = require_env("HEADWAY_QEMU")?;
@@ -28,20 +36,92 @@ fn frame_of(line: &[u8]) -> Option<CanFrame> {
     }
 }
 
-/// The stand-in's heartbeat: (cycle, policy id, AccelCmd in 0.001 m/s²).
-fn heartbeat(f: &CanFrame) -> Option<(u16, u32, i16)> {
-    match f.data() {
-        &[c0, c1, i0, i1, i2, i3, a0, a1] if f.raw_id() == HEARTBEAT_ID => Some((
-            u16::from_le_bytes([c0, c1]),
-            u32::from_le_bytes([i0, i1, i2, i3]),
-            i16::from_le_bytes([a0, a1]),
-        )),
-        _ => None,
+/// The next `AccelCommand` frame the ECU sends, and how many plain `\r`
+/// replies (acknowledged `t` lines) came before it.
+fn next_accel_command(ecu: &mut QemuEcu) -> (CanFrame, usize) {
+    let mut acks = 0;
+    loop {
+        let line = ecu
+            .read_line(T)
+            .unwrap()
+            .expect("AccelCommand before timeout");
+        if line == b"\r" {
+            acks += 1;
+        }
+        if let Some(f) = frame_of(&line).filter(|f| f.raw_id() == MessageKind::AccelCommand.id()) {
+            return (f, acks);
+        }
     }
 }
 
-/// The state the stand-in feeds its policy (`firmware/ecu/src/node.rs`).
-const STANDIN_STATE: [f32; 4] = [20.0, -1.0, 30.0, 1.5];
+/// Cycle `k` of the scenario: a leader closing in and then pulling away,
+/// the driver engaged throughout.
+fn scenario(k: u32) -> [Message; 2] {
+    let t = k as f32;
+    let radar = Message::RadarTarget(RadarTargetRepr {
+        gap: Some(40.0 - 0.25 * t + 0.002 * t * t),
+        rel_speed: -2.5 + 0.04 * t,
+        status: TargetStatus::Tracked,
+    });
+    let ego = Message::EgoMotion(EgoMotionRepr {
+        ego_speed: 15.0 + 0.02 * t,
+        ego_accel: 0.0,
+        time_gap: 1.5,
+        engage: true,
+    });
+    [radar, ego]
+}
+
+/// Cycles of the closed-loop test.
+const CYCLES: u32 = 100;
+
+/// One lock-step run: after each `AccelCommand` the host sends the next
+/// cycle's `RadarTarget` and `EgoMotion`, so the ECU's next cycle uses them.
+/// The ECU acknowledges each `t` line with `\r` as soon as the controller has
+/// it, before any later cycle's output, so two acknowledgements before the
+/// next `AccelCommand` prove the pair reached that cycle; a cycle without them
+/// (a host or QEMU stall longer than the cycle) marks the run `in_step =
+/// false`. Returns the ECU's commands, the in-process controller's, `in_step`.
+fn closed_loop_run(ecu: &mut QemuEcu, blob: &[u8]) -> (Vec<CanFrame>, Vec<CanFrame>, bool) {
+    ecu.send(b"C\rS6\rO\r").unwrap();
+    let (sync, _) = next_accel_command(ecu);
+    let mut in_step = true;
+    let mut got = Vec::new();
+    for k in 0..CYCLES {
+        for m in scenario(k) {
+            ecu.send(&encode(&m.emit((k % 16) as u8)).unwrap()).unwrap();
+        }
+        let (command, acks) = next_accel_command(ecu);
+        got.push(command);
+        if acks < 2 {
+            eprintln!("cycle {k}: the frames reached the ECU after its cycle ({acks} acks)");
+            in_step = false;
+        }
+    }
+
+    // In process: the same controller code, idle-polled until its alive
+    // counter is where the ECU's was at sync, then fed the same frames one
+    // cycle before each poll.
+    let mut reference = Controller::new(ControllerConfig::default(), blob);
+    let sync_counter = Frame::new_unchecked(sync.data()).counter();
+    let mut now = 0u64;
+    loop {
+        let frames = reference.poll(now);
+        now += 100;
+        if Frame::new_unchecked(frames[0].data()).counter() == sync_counter {
+            break;
+        }
+    }
+    let mut want = Vec::new();
+    for k in 0..CYCLES {
+        for m in scenario(k) {
+            reference.receive(now - 99, &m.emit((k % 16) as u8));
+        }
+        want.push(reference.poll(now)[0]);
+        now += 100;
+    }
+    (got, want, in_step)
+}
 
 fn expect_line(ecu: &mut QemuEcu, want: &[u8]) {
     let got = ecu
@@ -61,6 +141,10 @@ fn expect_line(ecu: &mut QemuEcu, want: &[u8]) {
 fn boots_and_answers_the_python_can_open_sequence_and_identity() {
     let Some(mut ecu) = boot() else { return };
     // Closed: no frames flow, a `t` is refused with a bell, `F` too.
+    let early = ecu
+        .read_until(Duration::from_millis(300), |l| l.starts_with(b"t"))
+        .unwrap();
+    assert_eq!(early, None, "no frames before the channel is opened");
     ecu.send(b"t1230\rF\r").unwrap();
     expect_line(&mut ecu, b"\x07");
     expect_line(&mut ecu, b"\x07");
@@ -88,71 +172,60 @@ fn boots_and_answers_the_python_can_open_sequence_and_identity() {
 }
 
 #[test]
-fn cycles_at_10_hz_and_echoes_frames() {
-    let Some(mut ecu) = boot() else { return };
-    ecu.send(b"O\r").unwrap();
-    let mut cycles = Vec::new();
-    while cycles.len() < 10 {
-        let line = ecu.read_line(T).unwrap().expect("heartbeat before timeout");
-        if let Some(hb) = frame_of(&line).as_ref().and_then(heartbeat) {
-            cycles.push(hb);
-        }
-    }
-    assert!(
-        cycles.windows(2).all(|w| w[1].0 == w[0].0.wrapping_add(1)),
-        "one heartbeat per cycle, none skipped: {cycles:?}"
-    );
-
-    // The boot check passed and the policy on the target computes what the
-    // same blob computes in-process (both kernels agree bit for bit).
-    let bytes = std::fs::read(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../firmware/ecu/policy/synthetic-4-64-64-1.hwp"
-    ))
-    .expect("read the embedded blob");
+fn engaged_closed_loop_matches_the_in_process_controller() {
+    let bytes = std::fs::read(BLOB_PATH).expect("read the embedded blob");
     let mut buf = AlignedBuf([0u8; 16384]);
     buf.0[..bytes.len()].copy_from_slice(&bytes);
-    let policy = Policy::load(&buf.0[..bytes.len()]).expect("blob loads on the host");
-    let host = policy
-        .forward_with(Kernel::Portable, &STANDIN_STATE)
-        .unwrap();
-    assert_eq!(
-        policy.forward_with(Kernel::Dsp, &STANDIN_STATE).unwrap(),
-        host
-    );
-    for &(_, id, accel) in &cycles {
-        assert_eq!(id, policy.id(), "policy id (CRC-32) reported by the ECU");
-        assert_eq!(
-            i32::from(accel),
-            host.accel_milli,
-            "target vs host inference"
-        );
-    }
+    let blob = &buf.0[..bytes.len()];
+    let policy_id = Policy::load(blob).expect("blob loads on the host").id();
 
-    let sent: Vec<CanFrame> = (0..5u8)
-        .map(|i| {
-            CanFrame::try_new(0x100 + u16::from(i), &[i, 0xA5, 0x5A][..usize::from(i % 4)]).unwrap()
-        })
-        .collect();
-    for f in &sent {
-        ecu.send(&encode(f).unwrap()).unwrap();
-    }
-    let mut echoed = Vec::new();
-    while echoed.len() < sent.len() {
-        let line = ecu.read_line(T).unwrap().expect("echo before timeout");
-        if let Some(f) = frame_of(&line).filter(|f| heartbeat(f).is_none()) {
-            echoed.push(f);
+    // A host or QEMU stall of more than a cycle shifts which frames a cycle
+    // sees; such a run (detected by the acknowledgements) is repeated, up to
+    // 3 runs. A mismatch in a run that stayed in step fails at once.
+    for attempt in 1..=3 {
+        let Some(mut ecu) = boot() else { return };
+        let (got, want, in_step) = closed_loop_run(&mut ecu, blob);
+        if got == want {
+            let modes: Vec<Mode> = got
+                .iter()
+                .map(|f| match Message::parse(f) {
+                    Ok(Message::AccelCommand(c)) => c.mode,
+                    other => panic!("not an AccelCommand: {other:?}"),
+                })
+                .collect();
+            let active = modes.iter().filter(|&&m| m == Mode::Active).count();
+            assert!(active >= 90, "engaged for most of the run: {modes:?}");
+            let accels: std::collections::BTreeSet<i64> = got
+                .iter()
+                .map(|f| Frame::new_unchecked(f.data()).get(&accel_command::ACCEL_CMD))
+                .collect();
+            assert!(
+                accels.len() > 10,
+                "the command follows the scenario: {accels:?}"
+            );
+            // EcuStatus reports the embedded blob's id.
+            ecu.send(b"O\r").unwrap();
+            let status = ecu
+                .read_until(T, |l| {
+                    frame_of(l).is_some_and(|f| f.raw_id() == MessageKind::EcuStatus.id())
+                })
+                .unwrap()
+                .and_then(|l| frame_of(&l))
+                .expect("EcuStatus within 5 s");
+            match Message::parse(&status) {
+                Ok(Message::EcuStatus(s)) => assert_eq!(s.policy_id, policy_id),
+                other => panic!("not an EcuStatus: {other:?}"),
+            }
+            return;
         }
+        let first = got.iter().zip(&want).position(|(g, w)| g != w);
+        assert!(
+            !in_step,
+            "ECU and in-process controller differ at cycle {first:?} in a run that stayed in step:\nECU  {got:?}\nhost {want:?}"
+        );
+        eprintln!("attempt {attempt}: out of step (host or QEMU stalled), differing at {first:?}; repeating");
     }
-    assert_eq!(echoed, sent);
-
-    // Closed again: the ECU stops sending frames.
-    ecu.send(b"C\r").unwrap();
-    let _ = ecu.read_until(Duration::from_millis(300), |_| false);
-    let after = ecu
-        .read_until(Duration::from_millis(500), |l| l.starts_with(b"t"))
-        .unwrap();
-    assert_eq!(after, None, "no frames while closed");
+    panic!("three runs out of step: the machine is too loaded to compare");
 }
 
 /// xorshift32, as in `firmware/ecu/src/bin/kernel-check.rs`.

@@ -79,15 +79,15 @@ impl Clock {
         })
     }
 
-    /// Milliseconds since [`Clock::take`] (wraps after ~49 days).
-    pub fn now_ms(&mut self) -> u32 {
+    /// Milliseconds since [`Clock::take`].
+    pub fn now_ms(&mut self) -> u64 {
         let value = self.regs.value.get();
         // Down-counter: elapsed = last - value (mod 2^32).
         self.ticks = self
             .ticks
             .wrapping_add(u64::from(self.last.wrapping_sub(value)));
         self.last = value;
-        (self.ticks / self.ticks_per_ms) as u32
+        self.ticks / self.ticks_per_ms
     }
 }
 

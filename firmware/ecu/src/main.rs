@@ -16,10 +16,11 @@ mod uart;
 
 use clock::Clock;
 use cortex_m_rt::entry;
-use firmware::policy::{AlignedBuf, Policy};
+use firmware::controller::{Controller, ControllerConfig};
+use firmware::policy::AlignedBuf;
 use firmware::slcan::{self, DeviceConfig};
 use firmware::wire::CanFrame;
-use node::{Node, StandIn, TxFrames};
+use node::Node;
 use uart::Uart0;
 
 #[cfg(not(debug_assertions))]
@@ -32,12 +33,9 @@ pub struct BoardConfig {
     /// SysTick rate, Hz: how often an idle `wfi` wakes up to poll UART0.
     pub tick_hz: u32,
     /// Controller cycle, ms (10 Hz).
-    pub cycle_ms: u32,
+    pub cycle_ms: u64,
     /// UART0 baud rate (ignored by QEMU).
     pub baud: u32,
-    /// Stay awake (no `wfi`) this many ms after the last received byte, so a
-    /// line arriving byte by byte is read without a tick of delay per byte.
-    pub awake_after_rx_ms: u32,
 }
 
 /// The board configuration.
@@ -46,7 +44,6 @@ pub const BOARD: BoardConfig = BoardConfig {
     tick_hz: 10_000,
     cycle_ms: 100,
     baud: 115_200,
-    awake_after_rx_ms: 2,
 };
 
 /// The embedded policy blob, 4-byte aligned in flash and read in place
@@ -65,37 +62,35 @@ fn main() -> ! {
     let Some(mut clock) = Clock::take(cp.SYST, BOARD.sysclk_hz, BOARD.tick_hz) else {
         halt()
     };
-    // Boot check: a blob that fails any check leaves the node without a
-    // policy (Fault: it never engages).
-    let mut node = StandIn::new(Policy::load(&POLICY_BLOB.0).ok());
+    // Boot check: `Controller::new` runs `Policy::load` on the blob; one that
+    // fails any check puts the controller in Fault for good (it never engages
+    // and reports BLOB_INVALID in every AccelCommand).
+    let mut node = Controller::new(ControllerConfig::default(), &POLICY_BLOB.0);
     run(&mut uart, &mut clock, &mut node)
 }
 
 /// The main loop: UART bytes → SLCAN → node; every cycle node → SLCAN → UART.
 fn run(uart: &mut Uart0, clock: &mut Clock, node: &mut impl Node) -> ! {
     let mut link = slcan::Device::<{ slcan::MAX_LINE }>::new(DeviceConfig::default());
-    let mut next_cycle = clock.now_ms().wrapping_add(BOARD.cycle_ms);
-    let mut last_rx = clock.now_ms();
+    let mut next_cycle = clock.now_ms().saturating_add(BOARD.cycle_ms);
     loop {
         while let Some(byte) = uart.read() {
-            last_rx = clock.now_ms();
             if let Some(out) = link.push::<CanFrame>(byte) {
                 uart.write_all(&out.reply);
                 if let Some(frame) = out.frame {
-                    node.on_frame(last_rx, &frame);
+                    node.on_frame(clock.now_ms(), &frame);
                 }
             }
         }
         let now = clock.now_ms();
         if is_due(now, next_cycle) {
-            next_cycle = next_cycle.wrapping_add(BOARD.cycle_ms);
+            next_cycle = next_cycle.saturating_add(BOARD.cycle_ms);
             if is_due(now, next_cycle) {
                 // More than a whole cycle late (should not happen): restart the
                 // schedule from now rather than bursting the missed cycles.
-                next_cycle = now.wrapping_add(BOARD.cycle_ms);
+                next_cycle = now.saturating_add(BOARD.cycle_ms);
             }
-            let mut tx = TxFrames::new();
-            node.cycle(now, &mut tx);
+            let tx = node.cycle(now);
             if link.is_open() {
                 for frame in &tx {
                     if let Ok(line) = slcan::encode(frame) {
@@ -104,15 +99,16 @@ fn run(uart: &mut Uart0, clock: &mut Clock, node: &mut impl Node) -> ! {
                 }
             }
         }
-        if now.wrapping_sub(last_rx) > BOARD.awake_after_rx_ms {
-            cortex_m::asm::wfi();
-        }
+        // Sleep until the next SysTick. Busy-polling UART0 instead would
+        // contend with QEMU's I/O thread, which delivers each received byte,
+        // and slow reception down under load.
+        cortex_m::asm::wfi();
     }
 }
 
-/// True when `deadline` is at or before `now` on the wrapping ms clock.
-fn is_due(now: u32, deadline: u32) -> bool {
-    now.wrapping_sub(deadline) < u32::MAX / 2
+/// True when `deadline` is at or before `now`.
+fn is_due(now: u64, deadline: u64) -> bool {
+    now >= deadline
 }
 
 /// Stop for good (nothing to run without the core peripherals or UART0).

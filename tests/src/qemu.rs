@@ -11,19 +11,16 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// The path in environment variable `var`, or `None` after printing why the
-/// test is skipped. Under `CI=true` a missing variable panics, so CI cannot
-/// pass by skipping.
+/// The path in environment variable `var`, or `None` after
+/// [`crate::skip_or_fail`] (so under `CI=true` a missing variable fails the
+/// test).
 pub fn require_env(var: &str) -> Option<PathBuf> {
     match std::env::var_os(var) {
         Some(v) if !v.is_empty() => Some(PathBuf::from(v)),
         _ => {
-            let why = format!("{var} is not set (run the tests through `cargo xtask test`)");
-            assert!(
-                std::env::var("CI").as_deref() != Ok("true"),
-                "CI=true but {why}"
-            );
-            eprintln!("skipped: {why}");
+            crate::skip_or_fail(&format!(
+                "{var} is not set (run the tests through `cargo xtask test`)"
+            ));
             None
         }
     }
@@ -50,18 +47,32 @@ impl QemuEcu {
     /// Boot `elf` under `qemu` and connect to UART0 (retrying for up to 10 s
     /// while QEMU starts).
     pub fn start(qemu: &Path, elf: &Path) -> std::io::Result<Self> {
+        let mut ecu = Self::spawn(qemu, elf)?;
+        let stream = ecu.wait_listening()?;
+        stream.set_nodelay(true)?;
+        ecu.stream = Some(stream);
+        Ok(ecu)
+    }
+
+    /// Boot `elf` and wait until UART0's port accepts connections, without
+    /// staying connected (QEMU serves one client at a time), so another
+    /// client (python-can) can connect to [`QemuEcu::port`].
+    pub fn start_unconnected(qemu: &Path, elf: &Path) -> std::io::Result<Self> {
+        let mut ecu = Self::spawn(qemu, elf)?;
+        drop(ecu.wait_listening()?);
+        Ok(ecu)
+    }
+
+    fn spawn(qemu: &Path, elf: &Path) -> std::io::Result<Self> {
         let port = free_port()?;
         let child = Command::new(qemu)
+            .args(["-machine", "mps2-an386", "-cpu", "cortex-m4", "-nographic"])
             .args([
-                "-machine",
-                "mps2-an386",
-                "-cpu",
-                "cortex-m4",
-                "-nographic",
                 "-monitor",
                 "none",
+                "-semihosting-config",
+                "enable=on,target=native",
             ])
-            .args(["-semihosting-config", "enable=on,target=native"])
             .arg("-serial")
             .arg(format!(
                 "tcp:127.0.0.1:{port},server=on,wait=off,nodelay=on"
@@ -72,23 +83,23 @@ impl QemuEcu {
             .stdout(Stdio::inherit())
             .stderr(Stdio::inherit())
             .spawn()?;
-        let mut ecu = Self {
+        Ok(Self {
             child,
             stream: None,
             port,
             pending: Vec::new(),
-        };
+        })
+    }
+
+    fn wait_listening(&mut self) -> std::io::Result<TcpStream> {
         let deadline = Instant::now() + Duration::from_secs(10);
-        let stream = loop {
-            match TcpStream::connect(("127.0.0.1", port)) {
-                Ok(s) => break s,
+        loop {
+            match TcpStream::connect(("127.0.0.1", self.port)) {
+                Ok(s) => return Ok(s),
                 Err(e) if Instant::now() > deadline => return Err(e),
                 Err(_) => std::thread::sleep(Duration::from_millis(50)),
             }
-        };
-        stream.set_nodelay(true)?;
-        ecu.stream = Some(stream);
-        Ok(ecu)
+        }
     }
 
     /// Write raw bytes to UART0.

@@ -34,6 +34,10 @@ struct Row {
     macs: u64,
     instructions: u64,
     accel_milli: i64,
+    /// Peak stack of the region, bytes.
+    stack: u64,
+    /// Size of the controller value itself (controller-cycle row only).
+    state: Option<u64>,
 }
 
 /// Flash and static RAM of an ELF, from `arm-none-eabi-size` (Berkeley).
@@ -250,6 +254,10 @@ fn parse_label(line: &str, instructions: u64) -> Result<Row, String> {
         accel_milli: get("accel")?
             .parse()
             .map_err(|e| format!("bench line `{line}`: accel: {e}"))?,
+        stack: get("stack")?
+            .parse()
+            .map_err(|e| format!("bench line `{line}`: stack: {e}"))?,
+        state: get("state").ok().and_then(|s| s.parse().ok()),
         instructions,
     })
 }
@@ -281,23 +289,30 @@ fn elf_size(elf: &Path) -> Result<Size, String> {
 fn print_and_save(rows: &[Row], overhead: u64, size: Size, qemu: &Path) -> Result<(), String> {
     println!("headway firmware benchmark (QEMU mps2-an386, Cortex-M4F; exact instruction counts)");
     println!(
-        "{:<14} {:<9} {:>7} {:>13} {:>10} {:>7}",
-        "shape", "kernel", "MACs", "instructions", "instr/MAC", "accel"
+        "{:<27} {:<9} {:>6} {:>12} {:>9} {:>6} {:>6}",
+        "region", "kernel", "MACs", "instructions", "instr/MAC", "accel", "stack"
     );
     for r in rows {
         println!(
-            "{:<14} {:<9} {:>7} {:>13} {:>10.3} {:>7}",
+            "{:<27} {:<9} {:>6} {:>12} {:>9.3} {:>6} {:>6}",
             r.shape,
             r.kernel,
             r.macs,
             r.instructions,
             r.instructions as f64 / r.macs.max(1) as f64,
-            r.accel_milli
+            r.accel_milli,
+            r.stack
         );
     }
-    println!("(marker overhead of {overhead} instructions subtracted; instructions per full inference incl. input quantisation and tanh head)");
     println!(
-        "headway-ecu (release): flash {} B (text {} + data {}), static RAM {} B (data {} + bss {}; stack not included)",
+        "(marker overhead of {overhead} instructions subtracted; an inference is Policy::forward_with: \
+         input normalisation and quantisation, every layer, tanh head; the controller cycle is \
+         2 x receive + poll while Active; stack = peak bytes of the region)"
+    );
+    let state = rows.iter().find_map(|r| r.state).unwrap_or(0);
+    println!(
+        "headway-ecu (release): flash {} B (text {} + data {}), static RAM {} B (data {} + bss {}); \
+         the controller ({state} B) lives on the stack",
         size.text + size.data,
         size.text,
         size.data,
@@ -309,18 +324,19 @@ fn print_and_save(rows: &[Row], overhead: u64, size: Size, qemu: &Path) -> Resul
         .iter()
         .map(|r| {
             format!(
-                "    {{\"shape\": \"{}\", \"kernel\": \"{}\", \"macs\": {}, \"instructions\": {}, \"instructions_per_mac\": {:.4}, \"accel_milli\": {}}}",
+                "    {{\"region\": \"{}\", \"kernel\": \"{}\", \"macs\": {}, \"instructions\": {}, \"instructions_per_mac\": {:.4}, \"accel_milli\": {}, \"stack_bytes\": {}}}",
                 r.shape,
                 r.kernel,
                 r.macs,
                 r.instructions,
                 r.instructions as f64 / r.macs.max(1) as f64,
-                r.accel_milli
+                r.accel_milli,
+                r.stack
             )
         })
         .collect();
     let json = format!(
-        "{{\n  \"method\": \"QEMU -d exec,nochain with one instruction per TB; count from headway_bench_begin to headway_bench_end minus the empty-region count\",\n  \"qemu\": \"{}\",\n  \"seed\": {SEED},\n  \"marker_overhead\": {overhead},\n  \"inference\": [\n{}\n  ],\n  \"ecu_size\": {{\"text\": {}, \"data\": {}, \"bss\": {}, \"flash\": {}, \"static_ram\": {}}}\n}}\n",
+        "{{\n  \"method\": \"QEMU -d exec,nochain with one instruction per TB; count from headway_bench_begin to headway_bench_end minus the empty-region count\",\n  \"qemu\": \"{}\",\n  \"seed\": {SEED},\n  \"marker_overhead\": {overhead},\n  \"regions\": [\n{}\n  ],\n  \"ecu_size\": {{\"text\": {}, \"data\": {}, \"bss\": {}, \"flash\": {}, \"static_ram\": {}, \"controller_state\": {state}}}\n}}\n",
         qemu.display(),
         json_rows.join(",\n"),
         size.text,
@@ -354,7 +370,7 @@ mod tests {
     #[test]
     fn parses_bench_lines() {
         let r = parse_label(
-            "bench: tag 3 shape 4-256-256-1 kernel dsp macs 66816 accel -2002",
+            "bench: tag 3 shape 4-256-256-1 kernel dsp macs 66816 accel -2002 stack 1192",
             70000,
         )
         .unwrap();
@@ -362,6 +378,10 @@ mod tests {
             (r.shape.as_str(), r.kernel.as_str(), r.macs, r.accel_milli),
             ("4-256-256-1", "dsp", 66816, -2002)
         );
-        assert!(parse_label("bench: tag 3 shape x kernel dsp macs many accel 0", 1).is_err());
+        assert!(parse_label(
+            "bench: tag 3 shape x kernel dsp macs many accel 0 stack 0",
+            1
+        )
+        .is_err());
     }
 }

@@ -1,8 +1,10 @@
 //! headway ECU for QEMU's mps2-an386 (Cortex-M4F): board glue only.
 //!
-//! UART0 carries SLCAN ([`firmware::slcan`]) to and from the node; the CMSDK
-//! dual timer gives the time; the embedded policy blob is checked at boot; every 100 ms the node is polled and its frames are written
-//! as SLCAN `t` lines while the channel is open.
+//! UART0 carries SLCAN ([`firmware::slcan`]) to and from the controller
+//! (`firmware::controller::Controller`, through the small [`node::Node`]
+//! trait); the CMSDK dual timer gives the time; the embedded policy blob is
+//! checked at boot; every 100 ms the controller is polled and its frames are
+//! written as SLCAN `t` lines while the channel is open.
 //!
 //! Release builds link `panic-never`: the link fails if any panic is
 //! reachable, so a release build is the proof that the firmware has no panic

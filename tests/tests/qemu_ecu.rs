@@ -4,7 +4,7 @@
 
 use std::time::{Duration, Instant};
 
-use firmware::controller::{Controller, ControllerConfig};
+use firmware::controller::{Controller, ControllerConfig, Faults};
 use firmware::policy::{AlignedBuf, Policy};
 use firmware::slcan::{encode, parse_line, Command};
 use firmware::wire::signals::accel_command;
@@ -442,4 +442,55 @@ fn python_can_slcan_talks_to_the_ecu() {
         commands.windows(2).all(|w| w[1] == (w[0] + 1) % 16),
         "alive counter steps by one per cycle: {commands:?}"
     );
+}
+
+#[test]
+fn a_corrupt_embedded_blob_puts_the_ecu_in_fault() {
+    let Some(qemu) = require_env("HEADWAY_QEMU") else {
+        return;
+    };
+    let Some(elf) = require_env("HEADWAY_ECU_ELF") else {
+        return;
+    };
+    // The same ELF with one weight byte of the embedded blob flipped: the
+    // boot check (CRC-32) must fail.
+    let mut image = std::fs::read(&elf).expect("read the ECU ELF");
+    let blob = std::fs::read(BLOB_PATH).expect("read the embedded blob");
+    let at = image
+        .windows(blob.len())
+        .position(|w| w == blob.as_slice())
+        .expect("the blob is embedded in the ELF");
+    image[at + blob.len() / 2] ^= 0x01;
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("headway-ecu-bad-blob");
+    std::fs::write(&bad, &image).unwrap();
+
+    let mut ecu = QemuEcu::start(&qemu, &bad).expect("start QEMU");
+    ecu.send(b"O\r").unwrap();
+    for k in 0..15 {
+        // Engage with fresh, valid inputs: a Fault ECU must not engage.
+        for m in scenario(k) {
+            ecu.send(&encode(&m.emit((k % 16) as u8)).unwrap()).unwrap();
+        }
+        let (f, _) = next_accel_command(&mut ecu);
+        match Message::parse(&f) {
+            Ok(Message::AccelCommand(c)) => {
+                assert_eq!(c.mode, Mode::Fault, "cycle {k}");
+                assert!(Faults::from_bits(c.faults).contains(Faults::BLOB_INVALID));
+                assert_eq!(c.accel_cmd, 0.0, "no command from a Fault ECU");
+            }
+            other => panic!("not an AccelCommand: {other:?}"),
+        }
+    }
+    let status = ecu
+        .read_until(T, |l| {
+            frame_of(l).is_some_and(|f| f.raw_id() == MessageKind::EcuStatus.id())
+        })
+        .unwrap()
+        .and_then(|l| frame_of(&l))
+        .expect("EcuStatus within 5 s");
+    match Message::parse(&status) {
+        Ok(Message::EcuStatus(s)) => assert_eq!(s.policy_id, 0, "no valid policy"),
+        other => panic!("not an EcuStatus: {other:?}"),
+    }
 }

@@ -24,13 +24,13 @@ pub fn fuzz(_env: &Env, secs: u64) -> Result<(), String> {
     }
     setup::fuzz_tools()?;
     let out = Command::new("cargo")
-        .current_dir(&root())
+        .current_dir(root())
         .args(["+nightly", "fuzz", "list"])
         .output()
         .map_err(|e| e.to_string())?;
     let list = String::from_utf8_lossy(&out.stdout).to_string();
     for target in list.lines().map(str::trim).filter(|l| !l.is_empty()) {
-        run(Command::new("cargo").current_dir(&root()).args([
+        run(Command::new("cargo").current_dir(root()).args([
             "+nightly",
             "fuzz",
             "run",

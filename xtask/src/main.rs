@@ -10,6 +10,8 @@
 //! - `cargo xtask bench-firmware`: exact instruction counts per inference
 //!   under QEMU (portable and DSP kernels, 4-64-64-1 and 4-256-256-1) and the
 //!   ECU's flash and RAM.
+//! - `cargo xtask mutants`: cargo-mutants over the E2E, envelope and
+//!   controller modules (kill rate; not part of `test`).
 
 mod bench;
 mod setup;
@@ -29,8 +31,9 @@ fn main() -> ExitCode {
             setup::all().and_then(|env| steps::fuzz(&env, secs))
         }
         "bench-firmware" => bench::bench_firmware(),
+        "mutants" => steps::mutants(),
         "help" | "--help" | "-h" => {
-            println!("usage: cargo xtask <test|setup|ecu|fuzz [SECONDS]|bench-firmware>");
+            println!("usage: cargo xtask <test|setup|ecu|fuzz [SECONDS]|bench-firmware|mutants>");
             Ok(())
         }
         other => Err(format!(

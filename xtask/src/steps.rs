@@ -61,3 +61,34 @@ pub fn test(_args: &[String]) -> Result<(), String> {
     eprintln!("xtask: all tests passed");
     Ok(())
 }
+
+/// `cargo xtask mutants`: mutation testing of the firmware's safety-relevant
+/// modules (E2E receive checks, the envelope, the controller) with
+/// cargo-mutants. Not part of `test` (it rebuilds once per mutant); the kill
+/// rates it printed are recorded in the README.
+pub fn mutants() -> Result<(), String> {
+    let ok = Command::new("cargo")
+        .args(["mutants", "--version"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !ok {
+        run(Command::new("cargo").args(["install", "cargo-mutants", "--locked"]))?;
+    }
+    run(Command::new("cargo").current_dir(root()).args([
+        "mutants",
+        "-p",
+        "firmware",
+        "-f",
+        "firmware/src/e2e.rs",
+        "-f",
+        "firmware/src/envelope.rs",
+        "-f",
+        "firmware/src/controller/*.rs",
+        "--timeout",
+        "120",
+        "--",
+        "--lib",
+        "--tests",
+    ]))
+}

@@ -12,12 +12,15 @@
 //! - [`envelope`]: the safety envelope applied after the policy.
 //! - [`controller`]: the 10 Hz sans-IO state machine tying it all together.
 //! - [`slcan`]: the Lawicel ASCII protocol used over the ECU's UART.
+//! - [`ecu_loop`]: the sans-IO main loop (SLCAN bytes + time in, bytes out)
+//!   shared by the bare-metal ECU and the native ECU process.
 #![no_std]
 #![forbid(unsafe_op_in_unsafe_fn)]
 #![deny(missing_docs)]
 
 pub mod controller;
 pub mod e2e;
+pub mod ecu_loop;
 pub mod envelope;
 pub mod policy;
 pub mod slcan;

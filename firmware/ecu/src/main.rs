@@ -1,8 +1,8 @@
 //! headway ECU for QEMU's mps2-an386 (Cortex-M4F): board glue only.
 //!
 //! UART0 carries SLCAN ([`firmware::slcan`]) to and from the controller
-//! (`firmware::controller::Controller`, through the small [`node::Node`]
-//! trait); the CMSDK dual timer gives the time; the embedded policy blob is
+//! (`firmware::controller::Controller`, through `firmware::ecu_loop`, the
+//! main loop shared with the native ECU process); the CMSDK dual timer gives the time; the embedded policy blob is
 //! checked at boot; every 100 ms the controller is polled and its frames are
 //! written as SLCAN `t` lines while the channel is open.
 //!
@@ -13,16 +13,14 @@
 #![no_main]
 
 mod clock;
-mod node;
 mod uart;
 
 use clock::Clock;
 use cortex_m_rt::entry;
 use firmware::controller::{Controller, ControllerConfig};
+use firmware::ecu_loop::{EcuLoop, EcuLoopConfig, Node};
 use firmware::policy::AlignedBuf;
 use firmware::slcan::{self, DeviceConfig};
-use firmware::wire::CanFrame;
-use node::Node;
 use uart::Uart0;
 
 #[cfg(not(debug_assertions))]
@@ -67,50 +65,29 @@ fn main() -> ! {
     // Boot check: `Controller::new` runs `Policy::load` on the blob; one that
     // fails any check puts the controller in Fault for good (it never engages
     // and reports BLOB_INVALID in every AccelCommand).
-    let mut node = Controller::new(ControllerConfig::default(), &POLICY_BLOB.0);
-    run(&mut uart, &mut clock, &mut node)
+    let node = Controller::new(ControllerConfig::default(), &POLICY_BLOB.0);
+    run(&mut uart, &mut clock, node)
 }
 
-/// The main loop: UART bytes → SLCAN → node; every cycle node → SLCAN → UART.
-fn run(uart: &mut Uart0, clock: &mut Clock, node: &mut impl Node) -> ! {
-    let mut link = slcan::Device::<{ slcan::MAX_LINE }>::new(DeviceConfig::default());
-    let mut next_cycle = clock.now_ms().saturating_add(BOARD.cycle_ms);
+/// The main loop: UART bytes → [`EcuLoop`] (SLCAN → node); every cycle
+/// node → SLCAN → UART. The loop logic itself is `firmware::ecu_loop`, shared
+/// with the native ECU process; this is only the board I/O around it.
+fn run(uart: &mut Uart0, clock: &mut Clock, node: impl Node) -> ! {
+    let config = EcuLoopConfig {
+        cycle_ms: BOARD.cycle_ms,
+        device: DeviceConfig::default(),
+    };
+    let mut ecu = EcuLoop::<_, { slcan::MAX_LINE }>::new(config, node, clock.now_ms());
     loop {
         while let Some(byte) = uart.read() {
-            if let Some(out) = link.push::<CanFrame>(byte) {
-                uart.write_all(&out.reply);
-                if let Some(frame) = out.frame {
-                    node.on_frame(clock.now_ms(), &frame);
-                }
-            }
+            ecu.on_byte(clock.now_ms(), byte, &mut |b: &[u8]| uart.write_all(b));
         }
-        let now = clock.now_ms();
-        if is_due(now, next_cycle) {
-            next_cycle = next_cycle.saturating_add(BOARD.cycle_ms);
-            if is_due(now, next_cycle) {
-                // More than a whole cycle late (should not happen): restart the
-                // schedule from now rather than bursting the missed cycles.
-                next_cycle = now.saturating_add(BOARD.cycle_ms);
-            }
-            let tx = node.cycle(now);
-            if link.is_open() {
-                for frame in &tx {
-                    if let Ok(line) = slcan::encode(frame) {
-                        uart.write_all(&line);
-                    }
-                }
-            }
-        }
+        ecu.poll(clock.now_ms(), &mut |b: &[u8]| uart.write_all(b));
         // Sleep until the next SysTick. Busy-polling UART0 instead would
         // contend with QEMU's I/O thread, which delivers each received byte,
         // and slow reception down under load.
         cortex_m::asm::wfi();
     }
-}
-
-/// True when `deadline` is at or before `now`.
-fn is_due(now: u64, deadline: u64) -> bool {
-    now >= deadline
 }
 
 /// Stop for good (nothing to run without the core peripherals or UART0).

@@ -6,7 +6,9 @@
 //! lacks its tool says why and returns, **unless** `CI=true`, where a missing
 //! tool is a failure (the CI must never skip silently).
 
+pub mod closed_loop;
 pub mod qemu;
+pub mod slcan_ecu;
 
 use std::path::{Path, PathBuf};
 

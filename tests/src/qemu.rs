@@ -1,11 +1,11 @@
 //! Running the ECU binary under QEMU (mps2-an386) with UART0 on a TCP socket.
 //!
 //! [`QemuEcu::start`] picks a free port, starts `qemu-system-arm` with the
-//! same options as `firmware/ecu/qemu-run.sh`, connects, and kills QEMU when
-//! dropped. [`require_env`] gives the paths `cargo xtask test` exports, or
+//! same options as `firmware/ecu/qemu-run.sh`, connects (an
+//! [`crate::slcan_ecu::SlcanEcu`], the same connection type the native ECU's
+//! tests use), and kills QEMU when dropped. [`require_env`] gives the paths `cargo xtask test` exports, or
 //! skips (outside CI) / fails (under `CI=true`) when one is missing.
 
-use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -26,16 +26,17 @@ pub fn require_env(var: &str) -> Option<PathBuf> {
     }
 }
 
+use crate::slcan_ecu::SlcanEcu;
+
 /// A QEMU process running an ECU ELF, with a TCP connection to its UART0.
 pub struct QemuEcu {
     child: Child,
-    /// Set once connected (`None` only inside [`QemuEcu::start`], so a
-    /// failed connect still kills QEMU on drop).
-    stream: Option<TcpStream>,
+    /// Set once connected (`None` inside [`QemuEcu::start`], so a failed
+    /// connect still kills QEMU on drop, and after
+    /// [`QemuEcu::start_unconnected`]).
+    link: Option<SlcanEcu>,
     /// The TCP port of UART0.
     pub port: u16,
-    /// Bytes received but not yet returned by [`QemuEcu::read_line`].
-    pending: Vec<u8>,
 }
 
 /// A port that was free a moment ago (QEMU binds it next).
@@ -49,8 +50,7 @@ impl QemuEcu {
     pub fn start(qemu: &Path, elf: &Path) -> std::io::Result<Self> {
         let mut ecu = Self::spawn(qemu, elf)?;
         let stream = ecu.wait_listening()?;
-        stream.set_nodelay(true)?;
-        ecu.stream = Some(stream);
+        ecu.link = Some(SlcanEcu::from_stream(stream)?);
         Ok(ecu)
     }
 
@@ -85,9 +85,8 @@ impl QemuEcu {
             .spawn()?;
         Ok(Self {
             child,
-            stream: None,
+            link: None,
             port,
-            pending: Vec::new(),
         })
     }
 
@@ -102,64 +101,31 @@ impl QemuEcu {
         }
     }
 
-    /// Write raw bytes to UART0.
-    pub fn send(&mut self, bytes: &[u8]) -> std::io::Result<()> {
-        self.stream()?.write_all(bytes)
-    }
-
-    fn stream(&mut self) -> std::io::Result<&mut TcpStream> {
-        self.stream
+    /// The SLCAN connection to UART0 (an error after
+    /// [`QemuEcu::start_unconnected`]).
+    pub fn link(&mut self) -> std::io::Result<&mut SlcanEcu> {
+        self.link
             .as_mut()
             .ok_or_else(|| std::io::Error::other("not connected"))
     }
 
-    /// The next reply "line": bytes up to and including a `\r` or `\x07`
-    /// (the terminators python-can's reader uses), or `None` on timeout.
-    pub fn read_line(&mut self, timeout: Duration) -> std::io::Result<Option<Vec<u8>>> {
-        let deadline = Instant::now() + timeout;
-        loop {
-            if let Some(i) = self.pending.iter().position(|&b| b == b'\r' || b == 0x07) {
-                let rest = self.pending.split_off(i + 1);
-                return Ok(Some(std::mem::replace(&mut self.pending, rest)));
-            }
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                return Ok(None);
-            }
-            let stream = self.stream()?;
-            stream.set_read_timeout(Some(left.max(Duration::from_millis(1))))?;
-            let mut buf = [0u8; 512];
-            match stream.read(&mut buf) {
-                Ok(0) => {
-                    return Err(std::io::Error::new(
-                        std::io::ErrorKind::UnexpectedEof,
-                        "QEMU closed UART0",
-                    ))
-                }
-                Ok(n) => self.pending.extend_from_slice(&buf[..n]),
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                    ) => {}
-                Err(e) => return Err(e),
-            }
-        }
+    /// Write raw bytes to UART0.
+    pub fn send(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        self.link()?.send(bytes)
     }
 
-    /// Read lines until `pred` accepts one (returned) or `timeout` passes.
+    /// The next reply line (see [`SlcanEcu::read_line`]).
+    pub fn read_line(&mut self, timeout: Duration) -> std::io::Result<Option<Vec<u8>>> {
+        self.link()?.read_line(timeout)
+    }
+
+    /// Read lines until `pred` accepts one (see [`SlcanEcu::read_until`]).
     pub fn read_until(
         &mut self,
         timeout: Duration,
-        mut pred: impl FnMut(&[u8]) -> bool,
+        pred: impl FnMut(&[u8]) -> bool,
     ) -> std::io::Result<Option<Vec<u8>>> {
-        let deadline = Instant::now() + timeout;
-        while let Some(line) = self.read_line(deadline.saturating_duration_since(Instant::now()))? {
-            if pred(&line) {
-                return Ok(Some(line));
-            }
-        }
-        Ok(None)
+        self.link()?.read_until(timeout, pred)
     }
 }
 

@@ -2,24 +2,17 @@
 //! SLCAN over UART0 on TCP. Needs `HEADWAY_QEMU` and `HEADWAY_ECU_ELF` (set by
 //! `cargo xtask test`); skipped without them, except under `CI=true`.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use firmware::controller::{Controller, ControllerConfig, Faults};
-use firmware::policy::{AlignedBuf, Policy};
-use firmware::slcan::{encode, parse_line, Command};
-use firmware::wire::signals::accel_command;
-use firmware::wire::{
-    CanFrame, EgoMotionRepr, Frame, Message, MessageKind, Mode, RadarTargetRepr, TargetStatus,
+use firmware::controller::Faults;
+use firmware::policy::Policy;
+use firmware::slcan::encode;
+use firmware::wire::{CanFrame, Frame, Message, MessageKind, Mode};
+use tests::closed_loop::{
+    check_open_sequence_and_identity, closed_loop_run, frame_of, late_cycles, modes_and_commands,
+    next_accel_command, replay, scenario, with_embedded_blob, BLOB_PATH, T,
 };
 use tests::qemu::{require_env, QemuEcu};
-
-const T: Duration = Duration::from_secs(5);
-
-/// The ECU's embedded blob, read from the repository.
-const BLOB_PATH: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../firmware/ecu/policy/synthetic-4-64-64-1.hwp"
-);
 
 fn boot() -> Option<QemuEcu> {
     let qemu = require_env("HEADWAY_QEMU")?;
@@ -27,197 +20,18 @@ fn boot() -> Option<QemuEcu> {
     Some(QemuEcu::start(&qemu, &elf).expect("start QEMU and connect to UART0"))
 }
 
-/// The frame of a `t` line, `None` for any other line.
-fn frame_of(line: &[u8]) -> Option<CanFrame> {
-    let body = line.strip_suffix(b"\r")?;
-    match parse_line::<CanFrame>(body) {
-        Ok(Command::Transmit(f)) => Some(f),
-        _ => None,
-    }
-}
-
-/// The next `AccelCommand` frame the ECU sends, and how many plain `\r`
-/// replies came before it.
-fn next_accel_command(ecu: &mut QemuEcu) -> (CanFrame, usize) {
-    let mut acks = 0;
-    loop {
-        let line = ecu
-            .read_line(T)
-            .unwrap()
-            .expect("AccelCommand before timeout");
-        if line == b"\r" {
-            acks += 1;
-        }
-        if let Some(f) = frame_of(&line).filter(|f| f.raw_id() == MessageKind::AccelCommand.id()) {
-            return (f, acks);
-        }
-    }
-}
-
-/// Cycle `k` of the scenario: a leader closing in and then pulling away,
-/// the driver engaged throughout.
-fn scenario(k: u32) -> [Message; 2] {
-    let t = k as f32;
-    let radar = Message::RadarTarget(RadarTargetRepr {
-        gap: Some(40.0 - 0.25 * t + 0.002 * t * t),
-        rel_speed: -2.5 + 0.04 * t,
-        status: TargetStatus::Tracked,
-    });
-    let ego = Message::EgoMotion(EgoMotionRepr {
-        ego_speed: 15.0 + 0.02 * t,
-        ego_accel: 0.0,
-        time_gap: 1.5,
-        engage: true,
-    });
-    [radar, ego]
-}
-
-/// Cycles of the closed-loop test.
-const CYCLES: u32 = 100;
-
-/// What the ECU did, in order, as its UART stream shows it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Event {
-    /// The controller received this frame (the ECU acknowledged the line).
-    Received(CanFrame),
-    /// A cycle ran and sent this `AccelCommand`.
-    Cycle(CanFrame),
-}
-
-/// One engaged run of [`CYCLES`] cycles: after each `AccelCommand` the host
-/// sends the next `RadarTarget` and `EgoMotion`. The ECU acknowledges each
-/// `t` line with `\r` right after handing the frame to the controller and
-/// before any later cycle's output, so the UART stream gives the exact order
-/// of receive and cycle events on the target, even when a frame is late for
-/// its cycle. Returns the events and the longest gap between two cycles'
-/// outputs as seen by the host.
-fn closed_loop_run(ecu: &mut QemuEcu) -> (CanFrame, Vec<Event>, Duration) {
-    ecu.send(b"C\rS6\rO\r").unwrap();
-    let sync = next_accel_command(ecu).0;
-    let mut pending = std::collections::VecDeque::new();
-    let send_cycle =
-        |ecu: &mut QemuEcu, pending: &mut std::collections::VecDeque<CanFrame>, k: u32| {
-            for m in scenario(k) {
-                let frame = m.emit((k % 16) as u8);
-                ecu.send(&encode(&frame).unwrap()).unwrap();
-                pending.push_back(frame);
-            }
-        };
-    send_cycle(ecu, &mut pending, 0);
-    let mut events = Vec::new();
-    let mut cycles = 0;
-    let mut last = Instant::now();
-    let mut longest = Duration::ZERO;
-    while cycles < CYCLES {
-        let line = ecu
-            .read_line(T)
-            .unwrap()
-            .expect("ECU output before timeout");
-        if line == b"\r" {
-            let frame = pending
-                .pop_front()
-                .expect("an acknowledgement for a sent frame");
-            events.push(Event::Received(frame));
-        } else if let Some(f) =
-            frame_of(&line).filter(|f| f.raw_id() == MessageKind::AccelCommand.id())
-        {
-            events.push(Event::Cycle(f));
-            cycles += 1;
-            longest = longest.max(last.elapsed());
-            last = Instant::now();
-            if cycles < CYCLES {
-                send_cycle(ecu, &mut pending, cycles);
-            }
-        } else {
-            assert!(line != b"\x07", "the ECU refused a frame");
-        }
-    }
-    (sync, events, longest)
-}
-
-/// The same events replayed through the in-process controller: idle polls
-/// until its alive counter is where the ECU's was at `sync`, then each
-/// received frame 1 ms after the previous cycle and one cycle per 100 ms.
-/// Returns the ECU's `AccelCommand` frames and the replay's.
-fn replay(blob: &[u8], sync: CanFrame, events: &[Event]) -> (Vec<CanFrame>, Vec<CanFrame>) {
-    let mut reference = Controller::new(ControllerConfig::default(), blob);
-    let sync_counter = Frame::new_unchecked(sync.data()).counter();
-    let mut now = 0u64;
-    loop {
-        let frames = reference.poll(now);
-        now += 100;
-        if Frame::new_unchecked(frames[0].data()).counter() == sync_counter {
-            break;
-        }
-    }
-    let (mut got, mut want) = (Vec::new(), Vec::new());
-    for e in events {
-        match *e {
-            Event::Received(f) => reference.receive(now - 99, &f),
-            Event::Cycle(f) => {
-                got.push(f);
-                want.push(reference.poll(now)[0]);
-                now += 100;
-            }
-        }
-    }
-    (got, want)
-}
-
-fn expect_line(ecu: &mut QemuEcu, want: &[u8]) {
-    let got = ecu
-        .read_line(T)
-        .expect("read UART0")
-        .expect("reply before timeout");
-    assert_eq!(
-        got,
-        want,
-        "reply {:?}, wanted {:?}",
-        String::from_utf8_lossy(&got),
-        String::from_utf8_lossy(want)
-    );
-}
-
 #[test]
 fn boots_and_answers_the_python_can_open_sequence_and_identity() {
     let Some(mut ecu) = boot() else { return };
-    // Closed: no frames flow, a `t` is refused with a bell, `F` too.
-    let early = ecu
-        .read_until(Duration::from_millis(300), |l| l.starts_with(b"t"))
-        .unwrap();
-    assert_eq!(early, None, "no frames before the channel is opened");
-    ecu.send(b"t1230\rF\r").unwrap();
-    expect_line(&mut ecu, b"\x07");
-    expect_line(&mut ecu, b"\x07");
-    // What python-can writes for `Bus(interface="slcan", bitrate=500000)`.
-    ecu.send(b"C\rS6\r\rO\rO\r").unwrap();
-    for _ in 0..5 {
-        expect_line(&mut ecu, b"\r");
-    }
-    ecu.send(b"V\rN\rT123456780\rS4\r").unwrap();
-    let version = ecu
-        .read_until(T, |l| l.starts_with(b"V"))
-        .unwrap()
-        .expect("V reply");
-    assert_eq!(version, b"V1001\r");
-    let serial = ecu
-        .read_until(T, |l| l.starts_with(b"N"))
-        .unwrap()
-        .expect("N reply");
-    assert_eq!(serial, b"NHW01\r");
-    // Extended frame refused; bitrate change while open refused.
-    let bell = ecu.read_until(T, |l| l == b"\x07").unwrap();
-    assert!(bell.is_some(), "extended frame must be refused with a bell");
-    let bell = ecu.read_until(T, |l| l == b"\x07").unwrap();
-    assert!(bell.is_some(), "S while open must be refused with a bell");
+    check_open_sequence_and_identity(ecu.link().unwrap());
 }
 
 #[test]
 fn engaged_closed_loop_matches_the_in_process_controller() {
-    let bytes = std::fs::read(BLOB_PATH).expect("read the embedded blob");
-    let mut buf = AlignedBuf([0u8; 16384]);
-    buf.0[..bytes.len()].copy_from_slice(&bytes);
-    let blob = &buf.0[..bytes.len()];
+    with_embedded_blob(closed_loop_matches)
+}
+
+fn closed_loop_matches(blob: &[u8]) {
     let policy_id = Policy::load(blob).expect("blob loads on the host").id();
 
     // Frame times in the replay are within a cycle of the ECU's, so the E2E
@@ -226,26 +40,13 @@ fn engaged_closed_loop_matches_the_in_process_controller() {
     // mismatch in a run without a stall fails at once.
     for attempt in 1..=3 {
         let Some(mut ecu) = boot() else { return };
-        let (sync, events, longest) = closed_loop_run(&mut ecu);
+        let (sync, events, longest) = closed_loop_run(ecu.link().unwrap());
         let (got, want) = replay(blob, sync, &events);
-        let late = events
-            .windows(3)
-            .filter(|w| matches!(w, [Event::Cycle(_), Event::Received(_), Event::Cycle(_)]))
-            .count();
+        let late = late_cycles(&events);
         eprintln!("attempt {attempt}: longest gap {longest:?}, {late} cycles with a frame late");
         if got == want {
-            let modes: Vec<Mode> = got
-                .iter()
-                .map(|f| match Message::parse(f) {
-                    Ok(Message::AccelCommand(c)) => c.mode,
-                    other => panic!("not an AccelCommand: {other:?}"),
-                })
-                .collect();
+            let (modes, accels) = modes_and_commands(&got);
             assert!(modes.contains(&Mode::Active), "the ECU engaged: {modes:?}");
-            let accels: std::collections::BTreeSet<i64> = got
-                .iter()
-                .map(|f| Frame::new_unchecked(f.data()).get(&accel_command::ACCEL_CMD))
-                .collect();
             assert!(
                 accels.len() > 10,
                 "the command follows the scenario: {accels:?}"
@@ -472,7 +273,7 @@ fn a_corrupt_embedded_blob_puts_the_ecu_in_fault() {
         for m in scenario(k) {
             ecu.send(&encode(&m.emit((k % 16) as u8)).unwrap()).unwrap();
         }
-        let (f, _) = next_accel_command(&mut ecu);
+        let (f, _) = next_accel_command(ecu.link().unwrap());
         match Message::parse(&f) {
             Ok(Message::AccelCommand(c)) => {
                 assert_eq!(c.mode, Mode::Fault, "cycle {k}");

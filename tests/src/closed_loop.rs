@@ -1,0 +1,254 @@
+//! The closed-loop harness shared by the QEMU and native ECU tests: engage
+//! an SLCAN-over-TCP ECU, feed [`CYCLES`] cycles of a scenario, and replay
+//! the same events through the in-process controller.
+//!
+//! The ECU acknowledges each `t` line with `\r` right after handing the frame
+//! to the controller and before any later cycle's output, so the order of
+//! acknowledgements and `AccelCommand` lines gives the exact order of
+//! receive and cycle events on the ECU; [`replay`] feeds them in that order.
+
+use std::time::{Duration, Instant};
+
+use firmware::controller::{Controller, ControllerConfig};
+use firmware::policy::AlignedBuf;
+use firmware::slcan::{encode, parse_line, Command};
+use firmware::wire::{
+    CanFrame, EgoMotionRepr, Frame, Message, MessageKind, RadarTargetRepr, TargetStatus,
+};
+
+use crate::slcan_ecu::SlcanEcu;
+
+/// How long the harness waits for any one reply.
+pub const T: Duration = Duration::from_secs(5);
+
+/// The ECU's embedded blob, read from the repository.
+pub const BLOB_PATH: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../firmware/ecu/policy/synthetic-4-64-64-1.hwp"
+);
+
+/// The frame of a `t` line, `None` for any other line.
+pub fn frame_of(line: &[u8]) -> Option<CanFrame> {
+    let body = line.strip_suffix(b"\r")?;
+    match parse_line::<CanFrame>(body) {
+        Ok(Command::Transmit(f)) => Some(f),
+        _ => None,
+    }
+}
+
+/// The next `AccelCommand` frame the ECU sends, and how many plain `\r`
+/// replies came before it.
+pub fn next_accel_command(ecu: &mut SlcanEcu) -> (CanFrame, usize) {
+    let mut acks = 0;
+    loop {
+        let line = ecu
+            .read_line(T)
+            .unwrap()
+            .expect("AccelCommand before timeout");
+        if line == b"\r" {
+            acks += 1;
+        }
+        if let Some(f) = frame_of(&line).filter(|f| f.raw_id() == MessageKind::AccelCommand.id()) {
+            return (f, acks);
+        }
+    }
+}
+
+/// Cycle `k` of the scenario: a leader closing in and then pulling away,
+/// the driver engaged throughout.
+pub fn scenario(k: u32) -> [Message; 2] {
+    let t = k as f32;
+    let radar = Message::RadarTarget(RadarTargetRepr {
+        gap: Some(40.0 - 0.25 * t + 0.002 * t * t),
+        rel_speed: -2.5 + 0.04 * t,
+        status: TargetStatus::Tracked,
+    });
+    let ego = Message::EgoMotion(EgoMotionRepr {
+        ego_speed: 15.0 + 0.02 * t,
+        ego_accel: 0.0,
+        time_gap: 1.5,
+        engage: true,
+    });
+    [radar, ego]
+}
+
+/// Cycles of the closed-loop test.
+pub const CYCLES: u32 = 100;
+
+/// What the ECU did, in order, as its UART stream shows it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Event {
+    /// The controller received this frame (the ECU acknowledged the line).
+    Received(CanFrame),
+    /// A cycle ran and sent this `AccelCommand`.
+    Cycle(CanFrame),
+}
+
+/// One engaged run of [`CYCLES`] cycles: after each `AccelCommand` the host
+/// sends the next `RadarTarget` and `EgoMotion`. The ECU acknowledges each
+/// `t` line with `\r` right after handing the frame to the controller and
+/// before any later cycle's output, so the UART stream gives the exact order
+/// of receive and cycle events on the target, even when a frame is late for
+/// its cycle. Returns the events and the longest gap between two cycles'
+/// outputs as seen by the host.
+pub fn closed_loop_run(ecu: &mut SlcanEcu) -> (CanFrame, Vec<Event>, Duration) {
+    ecu.send(b"C\rS6\rO\r").unwrap();
+    let sync = next_accel_command(ecu).0;
+    let mut pending = std::collections::VecDeque::new();
+    let send_cycle =
+        |ecu: &mut SlcanEcu, pending: &mut std::collections::VecDeque<CanFrame>, k: u32| {
+            for m in scenario(k) {
+                let frame = m.emit((k % 16) as u8);
+                ecu.send(&encode(&frame).unwrap()).unwrap();
+                pending.push_back(frame);
+            }
+        };
+    send_cycle(ecu, &mut pending, 0);
+    let mut events = Vec::new();
+    let mut cycles = 0;
+    let mut last = Instant::now();
+    let mut longest = Duration::ZERO;
+    while cycles < CYCLES {
+        let line = ecu
+            .read_line(T)
+            .unwrap()
+            .expect("ECU output before timeout");
+        if line == b"\r" {
+            let frame = pending
+                .pop_front()
+                .expect("an acknowledgement for a sent frame");
+            events.push(Event::Received(frame));
+        } else if let Some(f) =
+            frame_of(&line).filter(|f| f.raw_id() == MessageKind::AccelCommand.id())
+        {
+            events.push(Event::Cycle(f));
+            cycles += 1;
+            longest = longest.max(last.elapsed());
+            last = Instant::now();
+            if cycles < CYCLES {
+                send_cycle(ecu, &mut pending, cycles);
+            }
+        } else {
+            assert!(line != b"\x07", "the ECU refused a frame");
+        }
+    }
+    (sync, events, longest)
+}
+
+/// The same events replayed through the in-process controller: idle polls
+/// until its alive counter is where the ECU's was at `sync`, then each
+/// received frame 1 ms after the previous cycle and one cycle per 100 ms.
+/// Returns the ECU's `AccelCommand` frames and the replay's.
+pub fn replay(blob: &[u8], sync: CanFrame, events: &[Event]) -> (Vec<CanFrame>, Vec<CanFrame>) {
+    let mut reference = Controller::new(ControllerConfig::default(), blob);
+    let sync_counter = Frame::new_unchecked(sync.data()).counter();
+    let mut now = 0u64;
+    loop {
+        let frames = reference.poll(now);
+        now += 100;
+        if Frame::new_unchecked(frames[0].data()).counter() == sync_counter {
+            break;
+        }
+    }
+    let (mut got, mut want) = (Vec::new(), Vec::new());
+    for e in events {
+        match *e {
+            Event::Received(f) => reference.receive(now - 99, &f),
+            Event::Cycle(f) => {
+                got.push(f);
+                want.push(reference.poll(now)[0]);
+                now += 100;
+            }
+        }
+    }
+    (got, want)
+}
+
+/// Run `f` on the embedded blob's bytes, read from the repository into a
+/// 4-byte aligned buffer (the loader reads blobs in place).
+pub fn with_embedded_blob<R>(f: impl FnOnce(&[u8]) -> R) -> R {
+    let bytes = std::fs::read(BLOB_PATH).expect("read the embedded blob");
+    let mut buf = Box::new(AlignedBuf([0u8; 16384]));
+    buf.0[..bytes.len()].copy_from_slice(&bytes);
+    f(&buf.0[..bytes.len()])
+}
+
+/// Frames that were late for their cycle: a receive between two cycles
+/// other than right after the previous one, counted by windows.
+pub fn late_cycles(events: &[Event]) -> usize {
+    events
+        .windows(3)
+        .filter(|w| matches!(w, [Event::Cycle(_), Event::Received(_), Event::Cycle(_)]))
+        .count()
+}
+
+/// The modes and distinct commands of `AccelCommand` frames (panics on a
+/// frame that is not one).
+pub fn modes_and_commands(
+    frames: &[CanFrame],
+) -> (Vec<firmware::wire::Mode>, std::collections::BTreeSet<i64>) {
+    let modes = frames
+        .iter()
+        .map(|f| match Message::parse(f) {
+            Ok(Message::AccelCommand(c)) => c.mode,
+            other => panic!("not an AccelCommand: {other:?}"),
+        })
+        .collect();
+    let accels = frames
+        .iter()
+        .map(|f| {
+            Frame::new_unchecked(f.data()).get(&firmware::wire::signals::accel_command::ACCEL_CMD)
+        })
+        .collect();
+    (modes, accels)
+}
+
+fn expect_line(ecu: &mut SlcanEcu, want: &[u8]) {
+    let got = ecu
+        .read_line(T)
+        .expect("read UART0")
+        .expect("reply before timeout");
+    assert_eq!(
+        got,
+        want,
+        "reply {:?}, wanted {:?}",
+        String::from_utf8_lossy(&got),
+        String::from_utf8_lossy(want)
+    );
+}
+
+/// What python-can and a Lawicel host expect of the device, from a fresh
+/// (closed) ECU: no frames while closed, `t` and `F` refused, python-can's
+/// open sequence acknowledged, `V` and `N` answered, extended frames and `S`
+/// while open refused.
+pub fn check_open_sequence_and_identity(ecu: &mut SlcanEcu) {
+    // Closed: no frames flow, a `t` is refused with a bell, `F` too.
+    let early = ecu
+        .read_until(Duration::from_millis(300), |l| l.starts_with(b"t"))
+        .unwrap();
+    assert_eq!(early, None, "no frames before the channel is opened");
+    ecu.send(b"t1230\rF\r").unwrap();
+    expect_line(ecu, b"\x07");
+    expect_line(ecu, b"\x07");
+    // What python-can writes for `Bus(interface="slcan", bitrate=500000)`.
+    ecu.send(b"C\rS6\r\rO\rO\r").unwrap();
+    for _ in 0..5 {
+        expect_line(ecu, b"\r");
+    }
+    ecu.send(b"V\rN\rT123456780\rS4\r").unwrap();
+    let version = ecu
+        .read_until(T, |l| l.starts_with(b"V"))
+        .unwrap()
+        .expect("V reply");
+    assert_eq!(version, b"V1001\r");
+    let serial = ecu
+        .read_until(T, |l| l.starts_with(b"N"))
+        .unwrap()
+        .expect("N reply");
+    assert_eq!(serial, b"NHW01\r");
+    // Extended frame refused; bitrate change while open refused.
+    let bell = ecu.read_until(T, |l| l == b"\x07").unwrap();
+    assert!(bell.is_some(), "extended frame must be refused with a bell");
+    let bell = ecu.read_until(T, |l| l == b"\x07").unwrap();
+    assert!(bell.is_some(), "S while open must be refused with a bell");
+}

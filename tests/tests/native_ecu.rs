@@ -1,0 +1,197 @@
+//! End-to-end: the native ECU (`hil_sim::ecu::native`, the firmware's
+//! controller and SLCAN code behind a TCP SLCAN server) driven by the same
+//! harness as the QEMU ECU, compared byte for byte with the in-process
+//! controller. Runs everywhere (no outside tools), except the QEMU and
+//! python-can parts, which need `HEADWAY_QEMU`/`HEADWAY_ECU_ELF` and
+//! `HEADWAY_PYTHON` (skipped without them, failing under `CI=true`).
+
+use std::time::Duration;
+
+use firmware::policy::Policy;
+use firmware::slcan::encode;
+use firmware::wire::{CanFrame, Frame, Message, MessageKind, Mode};
+use hil_sim::ecu::native::{Blob, ClockMode, NativeEcu, NativeEcuConfig};
+use tests::closed_loop::{
+    check_open_sequence_and_identity, closed_loop_run, frame_of, late_cycles, modes_and_commands,
+    next_accel_command, replay, scenario, with_embedded_blob, Event, T,
+};
+use tests::qemu::{require_env, QemuEcu};
+use tests::slcan_ecu::SlcanEcu;
+
+fn start(clock: ClockMode) -> (NativeEcu, SlcanEcu) {
+    let config = NativeEcuConfig {
+        clock,
+        ..NativeEcuConfig::default()
+    };
+    let ecu = NativeEcu::spawn("127.0.0.1:0", Blob::embedded(), config).expect("start native ECU");
+    let link = SlcanEcu::connect(ecu.addr(), Duration::from_secs(5)).expect("connect");
+    (ecu, link)
+}
+
+/// A closed loop against the in-process replay; the ECU's frames.
+fn run_once(link: &mut SlcanEcu, blob: &[u8]) -> (Vec<CanFrame>, Vec<CanFrame>, Duration, usize) {
+    let (sync, events, longest) = closed_loop_run(link);
+    let late = late_cycles(&events);
+    let (got, want) = replay(blob, sync, &events);
+    (got, want, longest, late)
+}
+
+fn assert_engaged(got: &[CanFrame]) {
+    let (modes, accels) = modes_and_commands(got);
+    assert!(modes.contains(&Mode::Active), "the ECU engaged: {modes:?}");
+    assert!(
+        accels.len() > 10,
+        "the command follows the scenario: {accels:?}"
+    );
+}
+
+#[test]
+fn answers_the_python_can_open_sequence_and_identity() {
+    let (_ecu, mut link) = start(ClockMode::Wall);
+    check_open_sequence_and_identity(&mut link);
+}
+
+#[test]
+fn wall_clock_closed_loop_matches_the_in_process_controller() {
+    with_embedded_blob(|blob| {
+        // As on QEMU: a host stall over ~150 ms can change an E2E freshness
+        // verdict, so a run with a stall over 250 ms is repeated.
+        for attempt in 1..=3 {
+            let (_ecu, mut link) = start(ClockMode::Wall);
+            let (got, want, longest, late) = run_once(&mut link, blob);
+            eprintln!("attempt {attempt}: longest gap {longest:?}, {late} late");
+            if got == want {
+                assert_eq!(got.len(), tests::closed_loop::CYCLES as usize);
+                assert_engaged(&got);
+                return;
+            }
+            let first = got.iter().zip(&want).position(|(g, w)| g != w);
+            assert!(
+                longest > Duration::from_millis(250),
+                "native ECU and in-process controller differ at {first:?} without a stall"
+            );
+        }
+        panic!("three runs with stalls over 250 ms: the machine is too loaded to compare");
+    });
+}
+
+#[test]
+fn lockstep_closed_loop_matches_exactly_and_reports_the_policy() {
+    with_embedded_blob(|blob| {
+        let (_ecu, mut link) = start(ClockMode::Lockstep);
+        let (sync, events, _) = closed_loop_run(&mut link);
+        // Lockstep: every cycle runs right after its two inputs, never late.
+        assert_eq!(late_cycles(&events), 0);
+        let received = events
+            .iter()
+            .filter(|e| matches!(e, Event::Received(_)))
+            .count();
+        assert_eq!(received, 2 * (tests::closed_loop::CYCLES as usize - 1) + 2);
+        let (got, want) = replay(blob, sync, &events);
+        assert_eq!(got, want, "lockstep native ECU vs in-process controller");
+        assert_engaged(&got);
+        let status = link
+            .read_until(T, |l| {
+                frame_of(l).is_some_and(|f| f.raw_id() == MessageKind::EcuStatus.id())
+            })
+            .unwrap()
+            .and_then(|l| frame_of(&l))
+            .expect("EcuStatus within 5 s");
+        let id = Policy::load(blob).unwrap().id();
+        match Message::parse(&status) {
+            Ok(Message::EcuStatus(s)) => assert_eq!(s.policy_id, id),
+            other => panic!("not an EcuStatus: {other:?}"),
+        }
+    });
+}
+
+#[test]
+fn a_corrupt_blob_puts_the_native_ecu_in_fault() {
+    let mut bytes = std::fs::read(tests::closed_loop::BLOB_PATH).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x01;
+    let ecu = NativeEcu::spawn(
+        "127.0.0.1:0",
+        Blob::from_bytes(&bytes),
+        NativeEcuConfig::default(),
+    )
+    .unwrap();
+    let mut link = SlcanEcu::connect(ecu.addr(), Duration::from_secs(5)).unwrap();
+    link.send(b"O\r").unwrap();
+    for k in 0..5 {
+        for m in scenario(k) {
+            link.send(&encode(&m.emit((k % 16) as u8)).unwrap())
+                .unwrap();
+        }
+        let (f, _) = next_accel_command(&mut link);
+        match Message::parse(&f) {
+            Ok(Message::AccelCommand(c)) => {
+                assert_eq!(c.mode, Mode::Fault, "cycle {k}");
+                assert_eq!(c.accel_cmd, 0.0);
+            }
+            other => panic!("not an AccelCommand: {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn bad_client_input_and_disconnects_do_not_stop_it() {
+    let (ecu, mut link) = start(ClockMode::Wall);
+    // Binary junk, an overlong line, extended/remote frames, bad hex.
+    let mut junk: Vec<u8> = (0u8..=255).collect();
+    junk.extend_from_slice(&[b'7'; 200]);
+    junk.extend_from_slice(b"\rT123456780\rr1230\rt12X1zz\rt1239\r\r");
+    link.send(&junk).unwrap();
+    let bells = (0..6)
+        .filter_map(|_| link.read_until(T, |l| l.ends_with(b"\x07")).unwrap())
+        .count();
+    assert_eq!(bells, 6, "each bad line refused with a bell");
+    drop(link); // abrupt disconnect
+    let mut link = SlcanEcu::connect(ecu.addr(), Duration::from_secs(5)).unwrap();
+    link.send(b"V\r").unwrap();
+    let v = link.read_until(T, |l| l.starts_with(b"V")).unwrap();
+    assert_eq!(v.as_deref(), Some(&b"V1001\r"[..]), "still answering");
+    ecu.stop().expect("the server ends cleanly");
+}
+
+#[test]
+fn native_and_qemu_ecus_send_identical_commands_for_identical_inputs() {
+    let Some(qemu) = require_env("HEADWAY_QEMU") else {
+        return;
+    };
+    let Some(elf) = require_env("HEADWAY_ECU_ELF") else {
+        return;
+    };
+    with_embedded_blob(|blob| {
+        // Both ECUs run the scenario; each is replayed through the in-process
+        // controller, and, aligned on the alive counter (the runs start at
+        // different idle-cycle counts), the two ECUs' frames must be equal.
+        for attempt in 1..=3 {
+            let mut q = QemuEcu::start(&qemu, &elf).expect("start QEMU");
+            let (q_sync, q_events, q_longest) = closed_loop_run(q.link().unwrap());
+            let (q_got, q_want) = replay(blob, q_sync, &q_events);
+            let (_ecu, mut link) = start(ClockMode::Lockstep);
+            let (n_sync, n_events, _) = closed_loop_run(&mut link);
+            let (n_got, n_want) = replay(blob, n_sync, &n_events);
+            assert_eq!(n_got, n_want);
+            let qemu_late = late_cycles(&q_events);
+            eprintln!("attempt {attempt}: QEMU longest gap {q_longest:?}, {qemu_late} late");
+            if q_got != q_want || qemu_late != 0 {
+                assert!(
+                    q_longest > Duration::from_millis(250),
+                    "QEMU differs without a stall"
+                );
+                continue;
+            }
+            // Same inputs, same order: the frames differ at most in the alive
+            // counter (and so the CRC). Re-run the native ECU's replay from
+            // QEMU's sync counter: it must give QEMU's bytes exactly.
+            let (_, from_native_events) = replay(blob, q_sync, &n_events);
+            assert_eq!(from_native_events, q_got, "native inputs, QEMU counters");
+            let counter = |f: &CanFrame| Frame::new_unchecked(f.data()).counter();
+            assert_eq!(counter(&q_got[0]), counter(&q_sync).wrapping_add(1) % 16);
+            return;
+        }
+        panic!("three QEMU runs with stalls");
+    });
+}

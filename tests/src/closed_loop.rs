@@ -92,8 +92,31 @@ pub enum Event {
 /// its cycle. Returns the events and the longest gap between two cycles'
 /// outputs as seen by the host.
 pub fn closed_loop_run(ecu: &mut SlcanEcu) -> (CanFrame, Vec<Event>, Duration) {
+    closed_loop_run_from(ecu, None)
+}
+
+/// [`closed_loop_run`], starting (when `counter` is given) only after an
+/// `AccelCommand` with that alive counter, so two ECUs can be run in the
+/// same phase and their frames compared directly.
+pub fn closed_loop_run_from(
+    ecu: &mut SlcanEcu,
+    counter: Option<u8>,
+) -> (CanFrame, Vec<Event>, Duration) {
     ecu.send(b"C\rS6\rO\r").unwrap();
-    let sync = next_accel_command(ecu).0;
+    let mut sync = next_accel_command(ecu).0;
+    if let Some(c) = counter {
+        for _ in 0..16 {
+            if Frame::new_unchecked(sync.data()).counter() == c {
+                break;
+            }
+            sync = next_accel_command(ecu).0;
+        }
+        assert_eq!(
+            Frame::new_unchecked(sync.data()).counter(),
+            c,
+            "sync on counter {c}"
+        );
+    }
     let mut pending = std::collections::VecDeque::new();
     let send_cycle =
         |ecu: &mut SlcanEcu, pending: &mut std::collections::VecDeque<CanFrame>, k: u32| {
@@ -251,4 +274,66 @@ pub fn check_open_sequence_and_identity(ecu: &mut SlcanEcu) {
     assert!(bell.is_some(), "extended frame must be refused with a bell");
     let bell = ecu.read_until(T, |l| l == b"\x07").unwrap();
     assert!(bell.is_some(), "S while open must be refused with a bell");
+}
+
+/// Run `tests/py/slcan_ecu.py` (python-can's `slcan` interface over
+/// `socket://127.0.0.1:PORT`) with `python` against the ECU on `port` and
+/// check what python-can saw: the `V` and `N` replies, 12 well-formed
+/// headway frames with valid E2E CRCs, an `AccelCommand` every cycle.
+pub fn check_python_can_slcan(python: &std::path::Path, port: u16) {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/py/slcan_ecu.py");
+    let out = std::process::Command::new(&python)
+        .arg(script)
+        .arg(port.to_string())
+        .arg("12")
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("run slcan_ecu.py");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "slcan_ecu.py failed ({}): {stdout}{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect();
+    // python-can parses the V and N replies: hw 10, sw 01, serial HW01.
+    assert_eq!(lines[0]["version"], serde_json::json!([10, 1]));
+    assert_eq!(lines[0]["serial"], "HW01");
+    let frames: Vec<CanFrame> = lines[1..]
+        .iter()
+        .map(|l| {
+            assert_eq!(l["extended"], false);
+            let data: Vec<u8> = (0..l["dlc"].as_u64().unwrap() as usize)
+                .map(|i| {
+                    u8::from_str_radix(&l["data"].as_str().unwrap()[2 * i..2 * i + 2], 16).unwrap()
+                })
+                .collect();
+            CanFrame::try_new(l["id"].as_u64().unwrap() as u16, &data).unwrap()
+        })
+        .collect();
+    assert_eq!(frames.len(), 12);
+    // Every frame python-can decoded is a well-formed headway message with a
+    // valid E2E CRC; AccelCommand comes every cycle (Standby: no inputs).
+    for f in &frames {
+        let kind = MessageKind::from_id(f.raw_id()).expect("a headway message id");
+        assert!(
+            Frame::new_unchecked(f.data()).verify_crc(kind.data_id()),
+            "CRC of {f:?}"
+        );
+        assert!(Message::parse(f).is_ok(), "{f:?}");
+    }
+    let commands: Vec<u8> = frames
+        .iter()
+        .filter(|f| f.raw_id() == MessageKind::AccelCommand.id())
+        .map(|f| Frame::new_unchecked(f.data()).counter())
+        .collect();
+    assert!(commands.len() >= 10, "{frames:?}");
+    assert!(
+        commands.windows(2).all(|w| w[1] == (w[0] + 1) % 16),
+        "alive counter steps by one per cycle: {commands:?}"
+    );
 }

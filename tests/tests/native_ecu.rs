@@ -12,8 +12,9 @@ use firmware::slcan::encode;
 use firmware::wire::{CanFrame, Frame, Message, MessageKind, Mode};
 use hil_sim::ecu::native::{Blob, ClockMode, NativeEcu, NativeEcuConfig};
 use tests::closed_loop::{
-    check_open_sequence_and_identity, closed_loop_run, frame_of, late_cycles, modes_and_commands,
-    next_accel_command, replay, scenario, with_embedded_blob, Event, T,
+    check_open_sequence_and_identity, check_python_can_slcan, closed_loop_run,
+    closed_loop_run_from, frame_of, late_cycles, modes_and_commands, next_accel_command, replay,
+    scenario, with_embedded_blob, Event, T,
 };
 use tests::qemu::{require_env, QemuEcu};
 use tests::slcan_ecu::SlcanEcu;
@@ -163,35 +164,50 @@ fn native_and_qemu_ecus_send_identical_commands_for_identical_inputs() {
         return;
     };
     with_embedded_blob(|blob| {
-        // Both ECUs run the scenario; each is replayed through the in-process
-        // controller, and, aligned on the alive counter (the runs start at
-        // different idle-cycle counts), the two ECUs' frames must be equal.
+        // QEMU runs the scenario (checked against the in-process replay);
+        // then the native ECU runs it in lockstep, starting in the same phase
+        // of the alive counter, and its frames must equal QEMU's exactly.
         for attempt in 1..=3 {
             let mut q = QemuEcu::start(&qemu, &elf).expect("start QEMU");
             let (q_sync, q_events, q_longest) = closed_loop_run(q.link().unwrap());
             let (q_got, q_want) = replay(blob, q_sync, &q_events);
-            let (_ecu, mut link) = start(ClockMode::Lockstep);
-            let (n_sync, n_events, _) = closed_loop_run(&mut link);
-            let (n_got, n_want) = replay(blob, n_sync, &n_events);
-            assert_eq!(n_got, n_want);
             let qemu_late = late_cycles(&q_events);
             eprintln!("attempt {attempt}: QEMU longest gap {q_longest:?}, {qemu_late} late");
-            if q_got != q_want || qemu_late != 0 {
+            if q_got != q_want {
                 assert!(
                     q_longest > Duration::from_millis(250),
-                    "QEMU differs without a stall"
+                    "QEMU differs from the replay without a stall"
                 );
                 continue;
             }
-            // Same inputs, same order: the frames differ at most in the alive
-            // counter (and so the CRC). Re-run the native ECU's replay from
-            // QEMU's sync counter: it must give QEMU's bytes exactly.
-            let (_, from_native_events) = replay(blob, q_sync, &n_events);
-            assert_eq!(from_native_events, q_got, "native inputs, QEMU counters");
-            let counter = |f: &CanFrame| Frame::new_unchecked(f.data()).counter();
-            assert_eq!(counter(&q_got[0]), counter(&q_sync).wrapping_add(1) % 16);
+            if qemu_late != 0 {
+                // A lockstep ECU never sees a frame late; compare on a run
+                // where QEMU did not either.
+                continue;
+            }
+            // The native ECU (lockstep: every frame on time, as QEMU's were
+            // in this run), started in QEMU's phase of the alive counter.
+            let counter = Frame::new_unchecked(q_sync.data()).counter();
+            let (_ecu, mut link) = start(ClockMode::Lockstep);
+            let (n_sync, n_events, _) = closed_loop_run_from(&mut link, Some(counter));
+            assert_eq!(n_sync, q_sync, "same sync frame");
+            let order = |ev: &[Event]| -> Vec<bool> {
+                ev.iter().map(|e| matches!(e, Event::Cycle(_))).collect()
+            };
+            assert_eq!(order(&n_events), order(&q_events), "same event order");
+            assert_eq!(n_events, q_events, "native and QEMU ECUs: identical bytes");
             return;
         }
-        panic!("three QEMU runs with stalls");
+        panic!("three QEMU runs with stalls or late frames: the machine is too loaded to compare");
     });
+}
+
+#[test]
+fn python_can_slcan_talks_to_the_native_ecu() {
+    let Some(python) = require_env("HEADWAY_PYTHON") else {
+        return;
+    };
+    let ecu = NativeEcu::spawn("127.0.0.1:0", Blob::embedded(), NativeEcuConfig::default())
+        .expect("start native ECU");
+    check_python_can_slcan(&python, ecu.addr().port());
 }

@@ -7,10 +7,11 @@ use std::time::Duration;
 use firmware::controller::Faults;
 use firmware::policy::Policy;
 use firmware::slcan::encode;
-use firmware::wire::{CanFrame, Frame, Message, MessageKind, Mode};
+use firmware::wire::{Message, MessageKind, Mode};
 use tests::closed_loop::{
-    check_open_sequence_and_identity, closed_loop_run, frame_of, late_cycles, modes_and_commands,
-    next_accel_command, replay, scenario, with_embedded_blob, BLOB_PATH, T,
+    check_open_sequence_and_identity, check_python_can_slcan, closed_loop_run, frame_of,
+    late_cycles, modes_and_commands, next_accel_command, replay, scenario, with_embedded_blob,
+    BLOB_PATH, T,
 };
 use tests::qemu::{require_env, QemuEcu};
 
@@ -188,61 +189,7 @@ fn python_can_slcan_talks_to_the_ecu() {
         return;
     };
     let ecu = QemuEcu::start_unconnected(&qemu, &elf).expect("start QEMU");
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/py/slcan_ecu.py");
-    let out = std::process::Command::new(&python)
-        .arg(script)
-        .arg(ecu.port.to_string())
-        .arg("12")
-        .stdin(std::process::Stdio::null())
-        .output()
-        .expect("run slcan_ecu.py");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "slcan_ecu.py failed ({}): {stdout}{}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let lines: Vec<serde_json::Value> = stdout
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("a JSON line"))
-        .collect();
-    // python-can parses the V and N replies: hw 10, sw 01, serial HW01.
-    assert_eq!(lines[0]["version"], serde_json::json!([10, 1]));
-    assert_eq!(lines[0]["serial"], "HW01");
-    let frames: Vec<CanFrame> = lines[1..]
-        .iter()
-        .map(|l| {
-            assert_eq!(l["extended"], false);
-            let data: Vec<u8> = (0..l["dlc"].as_u64().unwrap() as usize)
-                .map(|i| {
-                    u8::from_str_radix(&l["data"].as_str().unwrap()[2 * i..2 * i + 2], 16).unwrap()
-                })
-                .collect();
-            CanFrame::try_new(l["id"].as_u64().unwrap() as u16, &data).unwrap()
-        })
-        .collect();
-    assert_eq!(frames.len(), 12);
-    // Every frame python-can decoded is a well-formed headway message with a
-    // valid E2E CRC; AccelCommand comes every cycle (Standby: no inputs).
-    for f in &frames {
-        let kind = MessageKind::from_id(f.raw_id()).expect("a headway message id");
-        assert!(
-            Frame::new_unchecked(f.data()).verify_crc(kind.data_id()),
-            "CRC of {f:?}"
-        );
-        assert!(Message::parse(f).is_ok(), "{f:?}");
-    }
-    let commands: Vec<u8> = frames
-        .iter()
-        .filter(|f| f.raw_id() == MessageKind::AccelCommand.id())
-        .map(|f| Frame::new_unchecked(f.data()).counter())
-        .collect();
-    assert!(commands.len() >= 10, "{frames:?}");
-    assert!(
-        commands.windows(2).all(|w| w[1] == (w[0] + 1) % 16),
-        "alive counter steps by one per cycle: {commands:?}"
-    );
+    check_python_can_slcan(&python, ecu.port);
 }
 
 #[test]

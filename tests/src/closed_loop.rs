@@ -282,7 +282,7 @@ pub fn check_open_sequence_and_identity(ecu: &mut SlcanEcu) {
 /// headway frames with valid E2E CRCs, an `AccelCommand` every cycle.
 pub fn check_python_can_slcan(python: &std::path::Path, port: u16) {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/py/slcan_ecu.py");
-    let out = std::process::Command::new(&python)
+    let out = std::process::Command::new(python)
         .arg(script)
         .arg(port.to_string())
         .arg("12")

@@ -31,8 +31,14 @@ pub fn candidates(flag: Option<&Path>) -> Vec<(PathBuf, &'static str)> {
         out.push((PathBuf::from(p), "$HEADWAY_DATA"));
         return out;
     }
-    out.push((workspace_root().join("../shared/data"), "default (../shared/data beside the workspace)"));
-    out.push((PathBuf::from("../shared/data"), "default (../shared/data beside the current folder)"));
+    out.push((
+        workspace_root().join("../shared/data"),
+        "default (../shared/data beside the workspace)",
+    ));
+    out.push((
+        PathBuf::from("../shared/data"),
+        "default (../shared/data beside the current folder)",
+    ));
     out
 }
 

@@ -87,8 +87,8 @@ impl OutDir {
 
     /// Serialise `value` as pretty JSON into `name` atomically.
     pub fn write_json<T: Serialize>(&self, name: &str, value: &T) -> Result<PathBuf> {
-        let mut bytes = serde_json::to_vec_pretty(value)
-            .with_context(|| format!("cannot serialise {name}"))?;
+        let mut bytes =
+            serde_json::to_vec_pretty(value).with_context(|| format!("cannot serialise {name}"))?;
         bytes.push(b'\n');
         self.write_bytes(name, &bytes)
     }
@@ -97,7 +97,8 @@ impl OutDir {
     pub fn write_csv<T: Serialize>(&self, name: &str, rows: &[T]) -> Result<PathBuf> {
         let mut w = csv::Writer::from_writer(Vec::new());
         for r in rows {
-            w.serialize(r).with_context(|| format!("cannot write a row of {name}"))?;
+            w.serialize(r)
+                .with_context(|| format!("cannot write a row of {name}"))?;
         }
         let bytes = w.into_inner().context("cannot finish CSV")?;
         self.write_bytes(name, &bytes)
@@ -130,13 +131,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<PathBuf> {
         .unwrap_or_else(|| "out".into());
     let tmp = parent.join(format!(".{file_name}.partial"));
     {
-        let mut f = fs::File::create(&tmp)
-            .with_context(|| format!("cannot create {}", tmp.display()))?;
+        let mut f =
+            fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
         f.write_all(bytes)
             .with_context(|| format!("cannot write {}", tmp.display()))?;
         f.sync_all().ok();
     }
-    fs::rename(&tmp, path)
-        .with_context(|| format!("cannot move {} into place", path.display()))?;
+    fs::rename(&tmp, path).with_context(|| format!("cannot move {} into place", path.display()))?;
     Ok(path.to_path_buf())
 }

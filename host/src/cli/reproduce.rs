@@ -66,8 +66,11 @@ pub struct Protocol {
 impl Protocol {
     /// The protocol named by the flags.
     pub fn from_args(args: &Args) -> Self {
-        let (seeds, followers, duration_s) =
-            if args.quick { (2, 50, 900.0) } else { (args.seeds, 100, 900.0) };
+        let (seeds, followers, duration_s) = if args.quick {
+            (2, 50, 900.0)
+        } else {
+            (args.seeds, 100, 900.0)
+        };
         Self {
             seeds: (1..=seeds).collect(),
             followers,
@@ -98,7 +101,11 @@ pub struct FdRun {
 }
 
 fn idm(time_gap: f64, set: IdmSet) -> ModelArgs {
-    ModelArgs { model: ModelKind::Idm, time_gap, idm_set: set }
+    ModelArgs {
+        model: ModelKind::Idm,
+        time_gap,
+        idm_set: set,
+    }
 }
 
 fn scenario_name(t: f64) -> String {
@@ -113,7 +120,10 @@ fn fd_run(
     time_gap: f64,
     seed: u64,
 ) -> Result<(FdRun, FdResult, crate::sim::trajectory::Trajectories)> {
-    let ou_cfg = OuConfig { total_s: p.duration_s, ..OuConfig::default() };
+    let ou_cfg = OuConfig {
+        total_s: p.duration_s,
+        ..OuConfig::default()
+    };
     let leader = ou::generate(&ou_cfg, seed).with_context(|| format!("OU leader, seed {seed}"))?;
     let platoon = PlatoonConfig::uniform(p.followers, time_gap, seed);
     let mut model = idm(time_gap, IdmSet::Spec).build()?;
@@ -127,7 +137,11 @@ fn fd_run(
         seed,
         capacity_veh_h: fd.capacity_veh_h,
         optimal_density_veh_km: fd.optimal_density_veh_km,
-        points: fd.points.iter().map(|q| (q.speed_kmh, q.density_veh_km, q.flow_veh_h)).collect(),
+        points: fd
+            .points
+            .iter()
+            .map(|q| (q.speed_kmh, q.density_veh_km, q.flow_veh_h))
+            .collect(),
         collisions: sim.collisions.len(),
     };
     Ok((run, fd, sim.trajectories))
@@ -136,13 +150,19 @@ fn fd_run(
 /// Mean FD point per target speed over seeds (speeds found in every seed
 /// count equally; a speed missing in a seed is averaged over the rest).
 fn mean_points(runs: &[&FdRun]) -> Vec<(f64, f64)> {
-    let mut speeds: Vec<f64> = runs.iter().flat_map(|r| r.points.iter().map(|p| p.0)).collect();
+    let mut speeds: Vec<f64> = runs
+        .iter()
+        .flat_map(|r| r.points.iter().map(|p| p.0))
+        .collect();
     speeds.sort_by(f64::total_cmp);
     speeds.dedup();
     speeds
         .iter()
         .filter_map(|&v| {
-            let pts: Vec<_> = runs.iter().flat_map(|r| r.points.iter().filter(|p| p.0 == v)).collect();
+            let pts: Vec<_> = runs
+                .iter()
+                .flat_map(|r| r.points.iter().filter(|p| p.0 == v))
+                .collect();
             let k = stats::mean(&pts.iter().map(|p| p.1).collect::<Vec<_>>())?;
             let q = stats::mean(&pts.iter().map(|p| p.2).collect::<Vec<_>>())?;
             Some((k, q))
@@ -169,7 +189,10 @@ fn fuel_block(args: &Args, p: &Protocol) -> Result<FuelBlock> {
     let events = crate::leaders::events::read_events(&path)?;
     let bins = BinConfig::default();
     let si = VtCpfmParams::default();
-    let literal = VtCpfmParams { units: Units::SeedLiteral, ..VtCpfmParams::default() };
+    let literal = VtCpfmParams {
+        units: Units::SeedLiteral,
+        ..VtCpfmParams::default()
+    };
     let one = |m: ModelArgs, fuel: &VtCpfmParams| {
         let config = serde_json::json!({ "model": m.config_json(), "events_file": path.display().to_string(), "fuel": fuel, "bins": bins });
         super::fuel::analyse(&m, &events, fuel, bins, config)
@@ -182,9 +205,20 @@ fn fuel_block(args: &Args, p: &Protocol) -> Result<FuelBlock> {
     })
 }
 
-fn bin_series(name: &str, t: &BinTable, f: impl Fn(&crate::fuel::bins::Bin) -> Option<f64>) -> Series {
-    let pts = t.bins.iter().filter_map(|b| f(b).map(|y| ((b.lo_kmh + b.hi_kmh) / 2.0, y))).collect();
-    Series { style: crate::plot::SeriesStyle::LineAndPoints, ..Series::line(name, pts) }
+fn bin_series(
+    name: &str,
+    t: &BinTable,
+    f: impl Fn(&crate::fuel::bins::Bin) -> Option<f64>,
+) -> Series {
+    let pts = t
+        .bins
+        .iter()
+        .filter_map(|b| f(b).map(|y| ((b.lo_kmh + b.hi_kmh) / 2.0, y)))
+        .collect();
+    Series {
+        style: crate::plot::SeriesStyle::LineAndPoints,
+        ..Series::line(name, pts)
+    }
 }
 
 const NEEDS_POLICY: &str = "needs the trained TD3 policy (issue 4)";
@@ -194,8 +228,11 @@ pub fn run(args: &Args) -> Result<()> {
     let p = Protocol::from_args(args);
     let fd_cfg = FdConfig::default();
     let out = OutDir::create(&args.out)?;
-    let jobs: Vec<(f64, u64)> =
-        p.time_gaps_s.iter().flat_map(|&t| p.seeds.iter().map(move |&s| (t, s))).collect();
+    let jobs: Vec<(f64, u64)> = p
+        .time_gaps_s
+        .iter()
+        .flat_map(|&t| p.seeds.iter().map(move |&s| (t, s)))
+        .collect();
     let bar = ProgressBar::new(jobs.len() as u64);
     bar.set_style(
         ProgressStyle::with_template("reproduce {bar:30} {pos}/{len} runs [{elapsed}<{eta}] {msg}")
@@ -215,28 +252,71 @@ pub fn run(args: &Args) -> Result<()> {
     let mut rows = Vec::new();
     let mut figures = Vec::new();
     let mut skipped = Vec::new();
-    let by_t = |t: f64| runs.iter().filter(move |r| r.time_gap_s == t).collect::<Vec<_>>();
+    let by_t = |t: f64| {
+        runs.iter()
+            .filter(move |r| r.time_gap_s == t)
+            .collect::<Vec<_>>()
+    };
     let caps = |t: f64| by_t(t).iter().map(|r| r.capacity_veh_h).collect::<Vec<_>>();
-    let dens = |t: f64| by_t(t).iter().map(|r| r.optimal_density_veh_km).collect::<Vec<_>>();
+    let dens = |t: f64| {
+        by_t(t)
+            .iter()
+            .map(|r| r.optimal_density_veh_km)
+            .collect::<Vec<_>>()
+    };
     for s in paper::SCENARIOS {
-        let (d_name, c_name) = (format!("{}: optimal density", s.name), format!("{}: capacity", s.name));
+        let (d_name, c_name) = (
+            format!("{}: optimal density", s.name),
+            format!("{}: capacity", s.name),
+        );
         if s.name == "RL 0 % (all IDM)" {
-            rows.push(Row::measured(&d_name, "veh/km", Some(s.optimal_density_veh_km), &dens(1.5)));
-            rows.push(Row::measured(&c_name, "veh/h", Some(s.capacity_veh_h), &caps(1.5)));
+            rows.push(Row::measured(
+                &d_name,
+                "veh/km",
+                Some(s.optimal_density_veh_km),
+                &dens(1.5),
+            ));
+            rows.push(Row::measured(
+                &c_name,
+                "veh/h",
+                Some(s.capacity_veh_h),
+                &caps(1.5),
+            ));
         } else {
-            rows.push(Row::missing(&d_name, "veh/km", Some(s.optimal_density_veh_km), NEEDS_POLICY));
-            rows.push(Row::missing(&c_name, "veh/h", Some(s.capacity_veh_h), NEEDS_POLICY));
+            rows.push(Row::missing(
+                &d_name,
+                "veh/km",
+                Some(s.optimal_density_veh_km),
+                NEEDS_POLICY,
+            ));
+            rows.push(Row::missing(
+                &c_name,
+                "veh/h",
+                Some(s.capacity_veh_h),
+                NEEDS_POLICY,
+            ));
         }
     }
     for &t in &p.time_gaps_s {
-        rows.push(Row::measured(&format!("{}: capacity (no paper value)", scenario_name(t)), "veh/h", None, &caps(t)));
+        rows.push(Row::measured(
+            &format!("{}: capacity (no paper value)", scenario_name(t)),
+            "veh/h",
+            None,
+            &caps(t),
+        ));
     }
     let collisions: usize = runs.iter().map(|r| r.collisions).sum();
 
     // Trends of spec §8 (the RL ones need the policy); the IDM analogue of
     // "capacity falls as T rises" is checked as a sanity line.
-    let mean_caps: Vec<Option<f64>> = p.time_gaps_s.iter().map(|&t| stats::mean(&caps(t))).collect();
-    let falls = mean_caps.windows(2).all(|w| matches!(w, [Some(a), Some(b)] if a > b));
+    let mean_caps: Vec<Option<f64>> = p
+        .time_gaps_s
+        .iter()
+        .map(|&t| stats::mean(&caps(t)))
+        .collect();
+    let falls = mean_caps
+        .windows(2)
+        .all(|w| matches!(w, [Some(a), Some(b)] if a > b));
     let evidence = p
         .time_gaps_s
         .iter()
@@ -245,11 +325,27 @@ pub fn run(args: &Args) -> Result<()> {
         .collect::<Vec<_>>()
         .join(", ");
     let trends = vec![
-        Trend::checked("capacity falls as T rises (single T, all RL)", None, NEEDS_POLICY),
-        Trend::checked("T-mixture ordering: more short-T vehicles, more capacity", None, NEEDS_POLICY),
+        Trend::checked(
+            "capacity falls as T rises (single T, all RL)",
+            None,
+            NEEDS_POLICY,
+        ),
+        Trend::checked(
+            "T-mixture ordering: more short-T vehicles, more capacity",
+            None,
+            NEEDS_POLICY,
+        ),
         Trend::checked("capacity rises with RL share", None, NEEDS_POLICY),
-        Trend::checked("fuel gain of RL over IDM larger above 50 km/h", None, NEEDS_POLICY),
-        Trend::checked("IDM (not a paper claim): capacity falls as T rises", Some(falls), &evidence),
+        Trend::checked(
+            "fuel gain of RL over IDM larger above 50 km/h",
+            None,
+            NEEDS_POLICY,
+        ),
+        Trend::checked(
+            "IDM (not a paper claim): capacity falls as T rises",
+            Some(falls),
+            &evidence,
+        ),
     ];
 
     // Figures: the representative time-space diagram and the three FDs.
@@ -264,38 +360,86 @@ pub fn run(args: &Args) -> Result<()> {
     let series: Vec<FdSeries> = p
         .time_gaps_s
         .iter()
-        .map(|&t| FdSeries { name: format!("IDM, T = {t} s"), points: mean_points(&by_t(t)), fit: None })
+        .map(|&t| FdSeries {
+            name: format!("IDM, T = {t} s"),
+            points: mean_points(&by_t(t)),
+            fit: None,
+        })
         .collect();
     let spec = ChartSpec::new(
-        &format!("Flow-density, all-IDM platoons (mean over {} seeds)", p.seeds.len()),
+        &format!(
+            "Flow-density, all-IDM platoons (mean over {} seeds)",
+            p.seeds.len()
+        ),
         "density (veh/km)",
         "flow (veh/h)",
     );
-    figures.extend(name_all(flow_density_diagram(&out, "fd_idm_time_gaps", &spec, &series)?));
+    figures.extend(name_all(flow_density_diagram(
+        &out,
+        "fd_idm_time_gaps",
+        &spec,
+        &series,
+    )?));
 
     let fuel = match fuel_block(args, &p) {
         Ok(f) => {
-            let sets = [("IDM (SI)", &f.idm), ("IDM, seed-literal units", &f.idm_seed_literal), ("IDM a=0.73 b=1.67", &f.idm_treiber2000)];
+            let sets = [
+                ("IDM (SI)", &f.idm),
+                ("IDM, seed-literal units", &f.idm_seed_literal),
+                ("IDM a=0.73 b=1.67", &f.idm_treiber2000),
+            ];
             for (name, rep) in sets {
-                for (lo, hi, agg) in [(0.0, 50.0, &rep.model_vs_ngsim.below), (50.0, 90.0, &rep.model_vs_ngsim.above)] {
+                for (lo, hi, agg) in [
+                    (0.0, 50.0, &rep.model_vs_ngsim.below),
+                    (50.0, 90.0, &rep.model_vs_ngsim.above),
+                ] {
                     if let Some(x) = agg.pooled {
-                        rows.push(Row::measured(&format!("fuel {name} vs NGSIM followers, {lo:.0}-{hi:.0} km/h, pooled"), "%", None, &[100.0 * x]));
+                        rows.push(Row::measured(
+                            &format!(
+                                "fuel {name} vs NGSIM followers, {lo:.0}-{hi:.0} km/h, pooled"
+                            ),
+                            "%",
+                            None,
+                            &[100.0 * x],
+                        ));
                     }
                 }
             }
-            rows.push(Row::missing("fuel gain RL vs IDM above 50 km/h", "%", Some(100.0 * paper::FUEL_GAIN_ABOVE_50), NEEDS_POLICY));
-            rows.push(Row::missing("fuel gain RL vs IDM below 50 km/h", "%", Some(100.0 * paper::FUEL_GAIN_BELOW_50), NEEDS_POLICY));
+            rows.push(Row::missing(
+                "fuel gain RL vs IDM above 50 km/h",
+                "%",
+                Some(100.0 * paper::FUEL_GAIN_ABOVE_50),
+                NEEDS_POLICY,
+            ));
+            rows.push(Row::missing(
+                "fuel gain RL vs IDM below 50 km/h",
+                "%",
+                Some(100.0 * paper::FUEL_GAIN_BELOW_50),
+                NEEDS_POLICY,
+            ));
             let eff = [
                 bin_series("IDM, T = 1.5 s", &f.idm.model, |b| b.km_per_l),
                 bin_series("NGSIM followers", &f.idm.ngsim_follower, |b| b.km_per_l),
             ];
-            let spec = ChartSpec::new("Fuel efficiency per speed bin, 403 test events (VT-CPFM-1)", "ego speed (km/h, bin centre)", "fuel efficiency (km/L)");
+            let spec = ChartSpec::new(
+                "Fuel efficiency per speed bin, 403 test events (VT-CPFM-1)",
+                "ego speed (km/h, bin centre)",
+                "fuel efficiency (km/L)",
+            );
             figures.extend(name_all(xy_chart(&out, "fuel_efficiency", &spec, &eff)?));
             let share = [
-                bin_series("IDM, T = 1.5 s", &f.idm.model, |b| b.share_accel_nonneg.map(|s| 100.0 * s)),
-                bin_series("NGSIM followers", &f.idm.ngsim_follower, |b| b.share_accel_nonneg.map(|s| 100.0 * s)),
+                bin_series("IDM, T = 1.5 s", &f.idm.model, |b| {
+                    b.share_accel_nonneg.map(|s| 100.0 * s)
+                }),
+                bin_series("NGSIM followers", &f.idm.ngsim_follower, |b| {
+                    b.share_accel_nonneg.map(|s| 100.0 * s)
+                }),
             ];
-            let spec = ChartSpec::new("Share of time with a ≥ 0 per speed bin, 403 test events", "ego speed (km/h, bin centre)", "time with a ≥ 0 (%)");
+            let spec = ChartSpec::new(
+                "Share of time with a ≥ 0 per speed bin, 403 test events",
+                "ego speed (km/h, bin centre)",
+                "time with a ≥ 0 (%)",
+            );
             figures.extend(name_all(xy_chart(&out, "accel_share", &spec, &share)?));
             Some(f)
         }
@@ -304,24 +448,43 @@ pub fn run(args: &Args) -> Result<()> {
             None
         }
     };
-    skipped.push(format!("every RL scenario and the RL fuel comparison: {NEEDS_POLICY}"));
+    skipped.push(format!(
+        "every RL scenario and the RL fuel comparison: {NEEDS_POLICY}"
+    ));
 
     let config = serde_json::json!({
         "seeds": p.seeds, "protocol": p, "fd": fd_cfg, "ou": OuConfig { total_s: p.duration_s, ..OuConfig::default() },
         "idm": IdmSet::Spec.params(), "platoon_collisions": collisions,
     });
-    let report = Report { run: RunInfo::new("reproduce", Some(first), config), rows, trends, skipped, figures };
+    let report = Report {
+        run: RunInfo::new("reproduce", Some(first), config),
+        rows,
+        trends,
+        skipped,
+        figures,
+    };
     out.write_json("runs.json", &runs)?;
     if let Some(f) = &fuel {
         out.write_json("fuel.json", f)?;
     }
     out.write_bytes("report.md", report.to_markdown().as_bytes())?;
     out.write_json("report.json", &report)?;
-    println!("{}", report.to_markdown().lines().take(40).collect::<Vec<_>>().join("\n"));
+    println!(
+        "{}",
+        report
+            .to_markdown()
+            .lines()
+            .take(40)
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
     println!("reproduce: report in {}", out.join("report.md").display());
     Ok(())
 }
 
 fn name_all(files: Vec<PathBuf>) -> Vec<String> {
-    files.iter().filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned())).collect()
+    files
+        .iter()
+        .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .collect()
 }

@@ -91,6 +91,10 @@ impl Leader {
         for i in 1..v.len() {
             a[i] = (v[i] - v[i - 1]) / e.dt;
         }
-        Self { dt: e.dt, speed_mps: v, accel_mps2: a }
+        Self {
+            dt: e.dt,
+            speed_mps: v,
+            accel_mps2: a,
+        }
     }
 }

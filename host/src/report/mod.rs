@@ -93,7 +93,11 @@ pub struct Trend {
 impl Trend {
     /// A trend with its verdict and evidence.
     pub fn checked(name: &str, holds: Option<bool>, evidence: &str) -> Self {
-        Self { name: name.into(), holds, evidence: evidence.into() }
+        Self {
+            name: name.into(),
+            holds,
+            evidence: evidence.into(),
+        }
     }
 }
 
@@ -134,12 +138,19 @@ impl Report {
         s.push_str(&format!(
             "headway {} · seeds {} · config in report.json\n\n",
             self.run.version,
-            self.run.config.get("seeds").map_or("?".into(), |v| v.to_string())
+            self.run
+                .config
+                .get("seeds")
+                .map_or("?".into(), |v| v.to_string())
         ));
-        s.push_str("| quantity | unit | paper | ours (mean) | 95 % interval | ours − paper | note |\n");
+        s.push_str(
+            "| quantity | unit | paper | ours (mean) | 95 % interval | ours − paper | note |\n",
+        );
         s.push_str("|---|---|---|---|---|---|---|\n");
         for r in &self.rows {
-            let ci = r.ci95.map_or("–".into(), |[a, b]| format!("[{a:.0}, {b:.0}]"));
+            let ci = r
+                .ci95
+                .map_or("–".into(), |[a, b]| format!("[{a:.0}, {b:.0}]"));
             s.push_str(&format!(
                 "| {} | {} | {} | {} | {} | {} | {} |\n",
                 r.name,
@@ -151,7 +162,9 @@ impl Report {
                 r.note.as_deref().unwrap_or("")
             ));
         }
-        s.push_str("\n## Trends claimed by the paper\n\n| trend | holds | evidence |\n|---|---|---|\n");
+        s.push_str(
+            "\n## Trends claimed by the paper\n\n| trend | holds | evidence |\n|---|---|---|\n",
+        );
         for t in &self.trends {
             let h = match t.holds {
                 Some(true) => "yes",

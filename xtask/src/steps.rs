@@ -24,13 +24,13 @@ pub fn fuzz(_env: &Env, secs: u64) -> Result<(), String> {
     }
     setup::fuzz_tools()?;
     let out = Command::new("cargo")
-        .current_dir(&root())
+        .current_dir(root())
         .args(["+nightly", "fuzz", "list"])
         .output()
         .map_err(|e| e.to_string())?;
     let list = String::from_utf8_lossy(&out.stdout).to_string();
     for target in list.lines().map(str::trim).filter(|l| !l.is_empty()) {
-        run(Command::new("cargo").current_dir(&root()).args([
+        run(Command::new("cargo").current_dir(root()).args([
             "+nightly",
             "fuzz",
             "run",
@@ -60,4 +60,35 @@ pub fn test(_args: &[String]) -> Result<(), String> {
     fuzz(&env, 15)?;
     eprintln!("xtask: all tests passed");
     Ok(())
+}
+
+/// `cargo xtask mutants`: mutation testing of the firmware's safety-relevant
+/// modules (E2E receive checks, the envelope, the controller) with
+/// cargo-mutants. Not part of `test` (it rebuilds once per mutant); the kill
+/// rates it printed are recorded in the README.
+pub fn mutants() -> Result<(), String> {
+    let ok = Command::new("cargo")
+        .args(["mutants", "--version"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !ok {
+        run(Command::new("cargo").args(["install", "cargo-mutants", "--locked"]))?;
+    }
+    run(Command::new("cargo").current_dir(root()).args([
+        "mutants",
+        "-p",
+        "firmware",
+        "-f",
+        "firmware/src/e2e.rs",
+        "-f",
+        "firmware/src/envelope.rs",
+        "-f",
+        "firmware/src/controller/*.rs",
+        "--timeout",
+        "120",
+        "--",
+        "--lib",
+        "--tests",
+    ]))
 }

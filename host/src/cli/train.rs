@@ -364,10 +364,16 @@ pub fn run(args: &Args) -> Result<()> {
             && !validation.is_empty()
         {
             let e = evaluate(&td3.actor, &validation, &cfg.env, &eval_t)?;
-            bar.println(format!(
+            let line = format!(
                 "episode {}: validation mean reward {:.1}, collisions {}/{}, min TTC {:.2} s, mean |jerk| {:.3} m/s³",
                 td3.episodes, e.mean_reward, e.collisions, e.episodes, e.min_ttc_s, e.mean_abs_jerk
-            ));
+            );
+            // A hidden bar (stderr not a terminal) drops println: log anyway.
+            if bar.is_hidden() {
+                eprintln!("{line}");
+            } else {
+                bar.println(line);
+            }
             evals.push(EvalRow::of(td3.episodes, &e));
         }
         if cfg.checkpoint_every_episodes > 0 && td3.episodes % cfg.checkpoint_every_episodes == 0 {

@@ -339,30 +339,12 @@ pub fn parse_events(bytes: &[u8], name: &str, cfg: &EventsConfig) -> Result<Vec<
 
 /// Cell `i` as trimmed UTF-8.
 fn cell_str<'a>(rec: &'a csv::ByteRecord, i: usize, name: &str, line: u64) -> Result<&'a str> {
-    std::str::from_utf8(&rec[i])
-        .map(str::trim)
-        .with_context(|| format!("{name}:{line}: column `{}` is not UTF-8", COLUMNS[i]))
+    super::cells::utf8(rec, i, name, line, COLUMNS[i])
 }
 
 /// Cell `i` as a finite number.
 fn num(rec: &csv::ByteRecord, i: usize, name: &str, line: u64) -> Result<f64> {
-    let s = cell_str(rec, i, name, line)?;
-    if s.is_empty() {
-        bail!("{name}:{line}: column `{}` is empty", COLUMNS[i]);
-    }
-    let v: f64 = s.parse().map_err(|_| {
-        anyhow::anyhow!(
-            "{name}:{line}: column `{}`: `{s}` is not a number",
-            COLUMNS[i]
-        )
-    })?;
-    if !v.is_finite() {
-        bail!(
-            "{name}:{line}: column `{}`: `{s}` is not finite",
-            COLUMNS[i]
-        );
-    }
-    Ok(v)
+    super::cells::number(rec, i, name, line, COLUMNS[i])
 }
 
 /// Write events in the same format, atomically (temporary file, then rename).

@@ -6,6 +6,7 @@
 //! - [`dataset`]: `headway data build`: merge, de-duplicate against the test set, split;
 //! - [`ou`]: the seeded Ornstein-Uhlenbeck leader used for fundamental diagrams.
 
+pub mod cells;
 pub mod dataset;
 pub mod events;
 pub mod ou;

@@ -149,20 +149,7 @@ pub fn read_raw(path: &Path, cfg: &RawNgsimConfig) -> Result<Vec<RawRow>> {
             );
         }
         let get = |k: usize| -> Result<f64> {
-            let s = fields[index[k]].trim();
-            let v: f64 = s.parse().map_err(|_| {
-                anyhow::anyhow!(
-                    "{name}:{line}: column `{}`: `{s}` is not a number",
-                    COLUMNS[NEEDED[k]]
-                )
-            })?;
-            if !v.is_finite() {
-                bail!(
-                    "{name}:{line}: column `{}`: `{s}` is not finite",
-                    COLUMNS[NEEDED[k]]
-                );
-            }
-            Ok(v)
+            super::cells::finite(&fields[index[k]], &name, line, COLUMNS[NEEDED[k]])
         };
         let int = |k: usize| -> Result<f64> {
             let v = get(k)?;

@@ -286,25 +286,7 @@ impl TeryzhPair {
 
 /// Cell `i` as a finite number.
 fn num(rec: &csv::ByteRecord, i: usize, name: &str, line: u64) -> Result<f64> {
-    let s = std::str::from_utf8(&rec[i])
-        .map(str::trim)
-        .with_context(|| format!("{name}:{line}: column `{}` is not UTF-8", COLUMNS[i]))?;
-    if s.is_empty() {
-        bail!("{name}:{line}: column `{}` is empty", COLUMNS[i]);
-    }
-    let v: f64 = s.parse().map_err(|_| {
-        anyhow::anyhow!(
-            "{name}:{line}: column `{}`: `{s}` is not a number",
-            COLUMNS[i]
-        )
-    })?;
-    if !v.is_finite() {
-        bail!(
-            "{name}:{line}: column `{}`: `{s}` is not finite",
-            COLUMNS[i]
-        );
-    }
-    Ok(v)
+    super::cells::number(rec, i, name, line, COLUMNS[i])
 }
 
 /// Read one pair file, convert it to SI and check it.

@@ -483,7 +483,7 @@ impl E2eReceiver {
     /// ```
     /// use firmware::e2e::{E2eError, E2eReceiver};
     /// use firmware::wire::{EcuStatusRepr, Message, MessageKind};
-    /// let msg = Message::EcuStatus(EcuStatusRepr { policy_id: 1, cycle_count: 2, rx_errors: 0 });
+    /// let msg = Message::EcuStatus(EcuStatusRepr { policy_id: 1, cycle_count: 2, rx_errors: 0, interventions: 0 });
     /// let mut rx = E2eReceiver::for_kind(MessageKind::EcuStatus);
     /// assert!(rx.on_frame(0, &msg.emit(0)).is_ok());
     /// assert_eq!(rx.on_frame(1000, &msg.emit(5)), Err(E2eError::Sequence { jump: 5 }));
@@ -1128,6 +1128,7 @@ mod tests {
             policy_id: 1,
             cycle_count: 0,
             rx_errors: 0,
+            interventions: 0,
         });
         assert!(bank.on_frame(300, &status.emit(0)).is_ok());
         assert!(bank.receiver(MessageKind::EcuStatus).is_valid());

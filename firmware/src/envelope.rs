@@ -43,6 +43,11 @@
 use serde::{Deserialize, Serialize};
 
 /// Acceleration in milli-m/s² (the `AccelCmd` resolution, 0.001 m/s²).
+///
+/// ```
+/// let a: firmware::envelope::MilliAccel = -1_250; // -1.25 m/s²
+/// assert_eq!(a as f32 / 1000.0, -1.25);
+/// ```
 pub type MilliAccel = i32;
 
 /// The controller's operating mode, the `Mode` signal of `AccelCommand`
@@ -68,8 +73,16 @@ pub struct TxLimits {
 }
 
 /// Action range of spec §1, `[a_min, a_max] = [-4, 2]` m/s², in milli-m/s².
+///
+/// ```
+/// assert_eq!(firmware::envelope::A_MIN_MILLI, -4_000);
+/// ```
 pub const A_MIN_MILLI: MilliAccel = -4_000;
 /// Upper end of the action range of spec §1 (2 m/s²), in milli-m/s².
+///
+/// ```
+/// assert_eq!(firmware::envelope::A_MAX_MILLI, 2_000);
+/// ```
 pub const A_MAX_MILLI: MilliAccel = 2_000;
 
 /// Default jerk limit in Active: 5 m/s³ (0.5 m/s² per 100 ms cycle).
@@ -81,10 +94,20 @@ pub const A_MAX_MILLI: MilliAccel = 2_000;
 /// cuts bang-bang steps (a full -4 → 2 swing takes 1.2 s instead of one
 /// cycle) while leaving the smooth commands a jerk-penalised policy produces
 /// untouched, so the envelope rarely changes the policy's behaviour.
+///
+/// ```
+/// // 0.5 m/s² per 100 ms cycle
+/// assert_eq!(firmware::envelope::JERK_ACTIVE_MILLI / 10, 500);
+/// ```
 pub const JERK_ACTIVE_MILLI: u32 = 5_000;
 
 /// Default jerk limit of the fallback manoeuvre: 2.5 m/s³, comfort level,
 /// since no driver asked for this deceleration.
+///
+/// ```
+/// use firmware::envelope::{JERK_ACTIVE_MILLI, JERK_FALLBACK_MILLI};
+/// assert!(JERK_FALLBACK_MILLI < JERK_ACTIVE_MILLI);
+/// ```
 pub const JERK_FALLBACK_MILLI: u32 = 2_500;
 
 /// The transmit limits per mode, opendbc style: one row per [`Mode`], in the
@@ -329,14 +352,34 @@ pub struct Interventions(u8);
 
 impl Interventions {
     /// No rule intervened.
+    ///
+    /// ```
+    /// assert!(firmware::envelope::Interventions::NONE.is_empty());
+    /// ```
     pub const NONE: Self = Self(0);
     /// Rule 1: the raw command was above the mode's `a_max`.
+    ///
+    /// ```
+    /// assert_eq!(firmware::envelope::Interventions::CLAMP_HIGH.bits(), 1);
+    /// ```
     pub const CLAMP_HIGH: Self = Self(0x01);
     /// Rule 1: the raw command was below the mode's `a_min`.
+    ///
+    /// ```
+    /// assert_eq!(firmware::envelope::Interventions::CLAMP_LOW.bits(), 2);
+    /// ```
     pub const CLAMP_LOW: Self = Self(0x02);
     /// Rule 2: the jerk limit moved the command.
+    ///
+    /// ```
+    /// assert_eq!(firmware::envelope::Interventions::JERK.bits(), 4);
+    /// ```
     pub const JERK: Self = Self(0x04);
     /// Rule 3: the TTC guard braked.
+    ///
+    /// ```
+    /// assert_eq!(firmware::envelope::Interventions::TTC_GUARD.bits(), 8);
+    /// ```
     pub const TTC_GUARD: Self = Self(0x08);
 
     /// The raw bits.

@@ -12,7 +12,13 @@
 //! - [`envelope`]: the safety envelope applied after the policy.
 //! - [`controller`]: the 10 Hz sans-IO state machine tying it all together.
 //! - [`slcan`]: the Lawicel ASCII protocol used over the ECU's UART.
+//!
+//! `unsafe` is denied crate-wide; the only exception, `policy::kernel::dsp`
+//! (the SMLAD inline assembly), opts out with `#[allow(unsafe_code)]` on its
+//! module declaration, so the compiler enforces "unsafe only in the DSP
+//! kernel".
 #![no_std]
+#![deny(unsafe_code)]
 #![forbid(unsafe_op_in_unsafe_fn)]
 #![deny(missing_docs)]
 

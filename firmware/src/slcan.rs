@@ -61,19 +61,46 @@ use heapless::Vec;
 use crate::wire::CanFrame;
 
 /// Line terminator of every command and reply (carriage return).
+///
+/// ```
+/// assert_eq!(firmware::slcan::CR, b'\r');
+/// ```
 pub const CR: u8 = b'\r';
 /// Reply byte for a refused or malformed command (the bell character).
+///
+/// ```
+/// assert_eq!(firmware::slcan::BELL, 0x07);
+/// ```
 pub const BELL: u8 = 0x07;
 /// Default line capacity: enough for the longest line of the protocol
 /// (`T` + 8 id digits + dlc + 16 data digits + 4 timestamp digits = 30).
+///
+/// ```
+/// assert!(firmware::slcan::MAX_LINE >= 1 + 8 + 1 + 16 + 4);
+/// ```
 pub const MAX_LINE: usize = 32;
 /// Longest line [`encode`] can produce: `t` + 3 + 1 + 16 digits + `\r` = 22.
+///
+/// ```
+/// use embedded_can::{Frame, StandardId};
+/// use firmware::{slcan, wire::CanFrame};
+/// let f = CanFrame::new(StandardId::MAX, &[0xff; 8]).unwrap();
+/// assert_eq!(slcan::encode(&f).unwrap().len(), slcan::MAX_FRAME_LINE);
+/// ```
 pub const MAX_FRAME_LINE: usize = 22;
 /// Longest reply the [`Device`] produces (`Vhhss\r` is 6 bytes).
+///
+/// ```
+/// assert!(firmware::slcan::MAX_REPLY >= b"V1001\r".len());
+/// ```
 pub const MAX_REPLY: usize = 8;
 
 /// Status flag of the `F` reply: a line was lost (overlong or malformed)
 /// since the last `F` command (Lawicel bit 3, "data overrun").
+///
+/// ```
+/// assert_eq!(firmware::slcan::FLAG_DATA_OVERRUN, 0x08);
+/// ```
 pub const FLAG_DATA_OVERRUN: u8 = 1 << 3;
 
 /// CAN bitrate selected by the `S0`…`S8` commands (Lawicel table).
@@ -107,6 +134,12 @@ pub enum Bitrate {
 
 impl Bitrate {
     /// The bitrate of the ASCII digit after `S`, `None` outside `0`…`8`.
+    ///
+    /// ```
+    /// use firmware::slcan::Bitrate;
+    /// assert_eq!(Bitrate::from_code(b'8'), Some(Bitrate::B1M));
+    /// assert_eq!(Bitrate::from_code(b'9'), None);
+    /// ```
     pub fn from_code(code: u8) -> Option<Self> {
         Some(match code {
             b'0' => Self::B10k,
@@ -143,6 +176,10 @@ impl Bitrate {
     }
 
     /// Bits per second.
+    ///
+    /// ```
+    /// assert_eq!(firmware::slcan::Bitrate::B10k.bits_per_second(), 10_000);
+    /// ```
     pub fn bits_per_second(self) -> u32 {
         match self {
             Self::B10k => 10_000,
@@ -159,6 +196,13 @@ impl Bitrate {
 }
 
 /// One parsed SLCAN line.
+///
+/// ```
+/// use firmware::slcan::{parse_line, Bitrate, Command};
+/// use firmware::wire::CanFrame;
+/// assert_eq!(parse_line::<CanFrame>(b"S4"), Ok(Command::SetBitrate(Bitrate::B125k)));
+/// assert_eq!(parse_line::<CanFrame>(b""), Ok(Command::Empty));
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Command<F> {
     /// An empty line (`\r` alone).
@@ -182,6 +226,14 @@ pub enum Command<F> {
 }
 
 /// Why a line was refused. Every error is answered with [`BELL`].
+///
+/// ```
+/// use firmware::slcan::{parse_line, Error};
+/// use firmware::wire::CanFrame;
+/// assert_eq!(parse_line::<CanFrame>(b"t12391122"), Err(Error::BadDlc));
+/// assert_eq!(parse_line::<CanFrame>(b"t12G0"), Err(Error::BadHex));
+/// assert_eq!(parse_line::<CanFrame>(b"X"), Err(Error::UnknownCommand(b'X')));
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Error {
     /// The line was longer than the parser's capacity; it was discarded.
@@ -227,6 +279,11 @@ pub struct Parser<const N: usize = MAX_LINE> {
 
 impl<const N: usize> Parser<N> {
     /// An empty parser.
+    ///
+    /// ```
+    /// let p = firmware::slcan::Parser::<32>::new();
+    /// assert!(!p.is_mid_line());
+    /// ```
     pub const fn new() -> Self {
         Self {
             line: Vec::new(),
@@ -236,6 +293,19 @@ impl<const N: usize> Parser<N> {
 
     /// Feed one byte; at the end of a line (`\r`) returns the parsed command
     /// or the reason it was refused, otherwise `None`.
+    ///
+    /// ```
+    /// use firmware::slcan::{Command, Error, Parser};
+    /// use firmware::wire::CanFrame;
+    /// let mut p = Parser::<4>::new();
+    /// assert_eq!(p.push::<CanFrame>(b'V'), None);
+    /// assert_eq!(p.push::<CanFrame>(b'\r'), Some(Ok(Command::Version)));
+    /// // A line longer than the 4-byte buffer is dropped and reported once.
+    /// for &b in b"t1230" {
+    ///     assert_eq!(p.push::<CanFrame>(b), None);
+    /// }
+    /// assert_eq!(p.push::<CanFrame>(b'\r'), Some(Err(Error::LineTooLong)));
+    /// ```
     pub fn push<F: Frame>(&mut self, byte: u8) -> Option<Result<Command<F>, Error>> {
         match byte {
             b'\n' => None,
@@ -260,6 +330,16 @@ impl<const N: usize> Parser<N> {
     }
 
     /// True while bytes of an unfinished line are held.
+    ///
+    /// ```
+    /// use firmware::slcan::Parser;
+    /// use firmware::wire::CanFrame;
+    /// let mut p = Parser::<32>::new();
+    /// p.push::<CanFrame>(b'O');
+    /// assert!(p.is_mid_line());
+    /// p.push::<CanFrame>(b'\r');
+    /// assert!(!p.is_mid_line());
+    /// ```
     pub fn is_mid_line(&self) -> bool {
         self.overflow || !self.line.is_empty()
     }
@@ -352,6 +432,23 @@ fn hex_digit(n: u8) -> u8 {
 }
 
 /// Why a frame cannot be sent as a `t` line.
+///
+/// ```
+/// use embedded_can::{ExtendedId, Frame};
+/// use firmware::slcan::{encode, EncodeError, Parser};
+/// // A minimal extended-id frame type: SLCAN here sends standard frames only.
+/// struct Ext;
+/// impl Frame for Ext {
+///     fn new(_: impl Into<embedded_can::Id>, _: &[u8]) -> Option<Self> { Some(Ext) }
+///     fn new_remote(_: impl Into<embedded_can::Id>, _: usize) -> Option<Self> { None }
+///     fn is_extended(&self) -> bool { true }
+///     fn is_remote_frame(&self) -> bool { false }
+///     fn id(&self) -> embedded_can::Id { ExtendedId::MAX.into() }
+///     fn dlc(&self) -> usize { 0 }
+///     fn data(&self) -> &[u8] { &[] }
+/// }
+/// assert_eq!(encode(&Ext), Err(EncodeError::Unsupported));
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EncodeError {
     /// Only standard (11-bit) data frames are sent.
@@ -402,6 +499,14 @@ pub fn encode<F: Frame>(frame: &F) -> Result<Vec<u8, MAX_FRAME_LINE>, EncodeErro
 }
 
 /// Identity the device reports to `V`, `v` and `N`.
+///
+/// ```
+/// use firmware::slcan::{Device, DeviceConfig};
+/// use firmware::wire::CanFrame;
+/// let mut dev = Device::<32>::new(DeviceConfig { hw_version: 12, sw_version: 3, serial: *b"AB12" });
+/// let reply = b"V\r".iter().filter_map(|&b| dev.push::<CanFrame>(b)).last().unwrap().reply;
+/// assert_eq!(&reply[..], b"V1203\r");
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct DeviceConfig {
     /// Hardware version, two decimal digits in the `V` reply (0…99).
@@ -427,6 +532,16 @@ impl Default for DeviceConfig {
 pub type Reply = Vec<u8, MAX_REPLY>;
 
 /// What one complete line produced.
+///
+/// ```
+/// use firmware::slcan::{Device, Output};
+/// use firmware::wire::CanFrame;
+/// let mut dev = Device::<32>::default();
+/// let outs: Vec<Output<CanFrame>> = b"O\rt1000\r".iter().filter_map(|&b| dev.push(b)).collect();
+/// assert_eq!(outs.len(), 2);
+/// assert_eq!((&outs[0].reply[..], outs[0].frame.is_none()), (&b"\r"[..], true));
+/// assert_eq!(outs[1].frame.map(|f| f.raw_id()), Some(0x100));
+/// ```
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Output<F> {
     /// Bytes to write back (`\r`, `\x07` or an identity line).
@@ -436,6 +551,16 @@ pub struct Output<F> {
 }
 
 /// Counters of refused lines.
+///
+/// ```
+/// use firmware::slcan::{Device, DeviceStats};
+/// use firmware::wire::CanFrame;
+/// let mut dev = Device::<8>::default();
+/// for &b in b"O\rt1000\rt12345678\rQ\r" {
+///     dev.push::<CanFrame>(b);
+/// }
+/// assert_eq!(dev.stats(), DeviceStats { errors: 2, overlong: 1, frames: 1 });
+/// ```
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct DeviceStats {
     /// Lines answered with [`BELL`].
@@ -469,6 +594,12 @@ pub struct Device<const N: usize = MAX_LINE> {
 
 impl<const N: usize> Device<N> {
     /// A closed device with the given identity.
+    ///
+    /// ```
+    /// use firmware::slcan::{Device, DeviceConfig};
+    /// let dev = Device::<32>::new(DeviceConfig::default());
+    /// assert!(!dev.is_open() && dev.bitrate().is_none());
+    /// ```
     pub fn new(config: DeviceConfig) -> Self {
         Self {
             parser: Parser::new(),
@@ -481,22 +612,57 @@ impl<const N: usize> Device<N> {
     }
 
     /// True while the channel is open (frames flow both ways).
+    ///
+    /// ```
+    /// use firmware::slcan::Device;
+    /// use firmware::wire::CanFrame;
+    /// let mut dev = Device::<32>::default();
+    /// b"O\r".iter().for_each(|&b| { dev.push::<CanFrame>(b); });
+    /// assert!(dev.is_open());
+    /// b"C\r".iter().for_each(|&b| { dev.push::<CanFrame>(b); });
+    /// assert!(!dev.is_open());
+    /// ```
     pub fn is_open(&self) -> bool {
         self.open
     }
 
     /// The bitrate last set with `S`, if any.
+    ///
+    /// ```
+    /// use firmware::slcan::{Bitrate, Device};
+    /// use firmware::wire::CanFrame;
+    /// let mut dev = Device::<32>::default();
+    /// b"S6\r".iter().for_each(|&b| { dev.push::<CanFrame>(b); });
+    /// assert_eq!(dev.bitrate(), Some(Bitrate::B500k));
+    /// ```
     pub fn bitrate(&self) -> Option<Bitrate> {
         self.bitrate
     }
 
     /// Counters of refused and accepted lines.
+    ///
+    /// ```
+    /// use firmware::slcan::Device;
+    /// use firmware::wire::CanFrame;
+    /// let mut dev = Device::<32>::default();
+    /// b"t1000\r".iter().for_each(|&b| { dev.push::<CanFrame>(b); }); // closed: refused
+    /// assert_eq!((dev.stats().errors, dev.stats().frames), (1, 0));
+    /// ```
     pub fn stats(&self) -> DeviceStats {
         self.stats
     }
 
     /// Feed one byte from the host; at the end of a line returns the reply
     /// and any frame received.
+    ///
+    /// ```
+    /// use firmware::slcan::Device;
+    /// use firmware::wire::CanFrame;
+    /// let mut dev = Device::<32>::default();
+    /// assert!(dev.push::<CanFrame>(b'N').is_none()); // mid-line
+    /// let out = dev.push::<CanFrame>(b'\r').unwrap();
+    /// assert_eq!(&out.reply[..], b"NHW01\r");
+    /// ```
     pub fn push<F: Frame>(&mut self, byte: u8) -> Option<Output<F>> {
         let parsed = self.parser.push::<F>(byte)?;
         let mut reply = Reply::new();

@@ -32,6 +32,8 @@ struct DbcMessage {
     data_id: Option<u32>,
     values: BTreeMap<String, BTreeMap<i64, String>>,
     comment: bool,
+    /// `CM_ SG_` comments by signal name.
+    signal_comments: BTreeMap<String, String>,
 }
 
 #[derive(Debug, Default)]
@@ -145,6 +147,20 @@ fn parse_dbc(text: &str) -> Dbc {
                 .unwrap_or_else(|| panic!("headway.dbc line {line}: VAL_ for unknown message {id}"))
                 .values
                 .insert(signal.to_owned(), table);
+        } else if let Some(rest) = l.strip_prefix("CM_ SG_ ") {
+            // CM_ SG_ 256 Faults "text";
+            let (id, rest) = split(rest, ' ', line);
+            let (signal, rest) = split(rest, ' ', line);
+            let id: u32 = num(id, line, "message ID");
+            let text = rest
+                .strip_prefix('"')
+                .and_then(|r| r.strip_suffix("\";"))
+                .unwrap_or_else(|| panic!("headway.dbc line {line}: CM_ SG_ text not \"...\";"));
+            dbc.messages
+                .get_mut(&id)
+                .unwrap_or_else(|| panic!("headway.dbc line {line}: CM_ for unknown message {id}"))
+                .signal_comments
+                .insert(signal.to_owned(), text.to_owned());
         } else if let Some(rest) = l.strip_prefix("CM_ BO_ ") {
             let (id, _) = split(rest, ' ', line);
             let id: u32 = num(id, line, "message ID");
@@ -280,4 +296,86 @@ fn the_parser_sees_a_changed_signal() {
     let dbc = parse_dbc(&changed);
     let gap = &dbc.messages[&0x110].signals[0].1;
     assert!(!close(gap.factor, 0.01));
+}
+
+/// The `bit N NAME:` items of a signal comment, in order.
+fn comment_bits(text: &str) -> Vec<(u32, String)> {
+    let mut out = Vec::new();
+    let mut rest = text;
+    while let Some(at) = rest.find("bit ") {
+        let after = &rest[at + 4..];
+        rest = after;
+        let Some((n, after)) = after.split_once(' ') else {
+            break;
+        };
+        let Ok(n) = n.parse::<u32>() else {
+            continue; // "bits 0-3" and prose
+        };
+        let Some((name, _)) = after.split_once(':') else {
+            panic!("Faults comment: `bit {n}` without `NAME:`");
+        };
+        out.push((n, name.to_owned()));
+    }
+    out
+}
+
+#[test]
+fn faults_comment_lists_every_rust_bit() {
+    use firmware::controller::Faults;
+    use firmware::envelope::Interventions;
+    let dbc = load();
+    let cmd = &dbc.messages[&u32::from(MessageKind::AccelCommand.id())];
+    let text = cmd
+        .signal_comments
+        .get("Faults")
+        .expect("CM_ SG_ 256 Faults missing");
+    let dbc_bits = comment_bits(text);
+    let rust_bits: Vec<(u32, String)> = Faults::NAMED
+        .iter()
+        .map(|(f, name)| (f.bits().trailing_zeros(), (*name).to_owned()))
+        .collect();
+    assert_eq!(dbc_bits, rust_bits, "Faults comment vs Faults::NAMED");
+    // The table itself holds every constant under its own name.
+    let by_name = |n: &str| {
+        Faults::NAMED
+            .iter()
+            .find(|(_, name)| *name == n)
+            .map(|(f, _)| *f)
+            .unwrap_or_else(|| panic!("{n} not in Faults::NAMED"))
+    };
+    for (name, f) in [
+        (
+            "CLAMP_HIGH",
+            Faults::from_interventions(Interventions::CLAMP_HIGH),
+        ),
+        (
+            "CLAMP_LOW",
+            Faults::from_interventions(Interventions::CLAMP_LOW),
+        ),
+        ("JERK", Faults::from_interventions(Interventions::JERK)),
+        (
+            "TTC_GUARD",
+            Faults::from_interventions(Interventions::TTC_GUARD),
+        ),
+        ("RADAR_LOST", Faults::RADAR_LOST),
+        ("EGO_LOST", Faults::EGO_LOST),
+        ("POLICY_ERROR", Faults::POLICY_ERROR),
+        ("BLOB_INVALID", Faults::BLOB_INVALID),
+        ("CONFIG_INVALID", Faults::CONFIG_INVALID),
+    ] {
+        assert_eq!(by_name(name), f, "{name}");
+        assert_eq!(f.bits().count_ones(), 1, "{name} is one bit");
+    }
+    // Every bit fits the 16-bit signal.
+    assert!(rust_bits.iter().all(|(n, _)| *n < 16));
+}
+
+#[test]
+fn comment_bits_parses_and_rejects() {
+    assert_eq!(
+        comment_bits("bits 0-3 are x. bit 0 A: a; bit 2 B_C: b"),
+        vec![(0, "A".to_owned()), (2, "B_C".to_owned())]
+    );
+    assert!(comment_bits("no bits here").is_empty());
+    assert!(std::panic::catch_unwind(|| comment_bits("bit 1 NONAME")).is_err());
 }

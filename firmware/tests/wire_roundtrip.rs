@@ -84,16 +84,18 @@ fn any_message() -> impl Strategy<Value = (Message, Vec<(Signal, i64)>)> {
         ];
         (Message::AccelCommand(repr), raws)
     });
-    let status = (any::<u32>(), 0u16..4096, any::<u8>()).prop_map(|(p, c, e)| {
+    let status = (any::<u32>(), 0u16..64, 0u8..64, any::<u8>()).prop_map(|(p, c, e, i)| {
         let repr = EcuStatusRepr {
             policy_id: p,
             cycle_count: c,
             rx_errors: e,
+            interventions: i,
         };
         let raws = vec![
             (ecu_status::POLICY_ID, i64::from(p)),
             (ecu_status::CYCLE_COUNT, i64::from(c)),
             (ecu_status::RX_ERRORS, i64::from(e)),
+            (ecu_status::INTERVENTIONS, i64::from(i)),
         ];
         (Message::EcuStatus(repr), raws)
     });

@@ -70,11 +70,12 @@ fn known_cases() -> Vec<Case> {
             faults,
         })
     };
-    let status = |policy_id, cycle_count, rx_errors| {
+    let status = |policy_id, cycle_count, rx_errors, interventions| {
         Message::EcuStatus(EcuStatusRepr {
             policy_id,
             cycle_count,
             rx_errors,
+            interventions,
         })
     };
     vec![
@@ -175,20 +176,33 @@ fn known_cases() -> Vec<Case> {
             &[("Mode", "fault")],
         ),
         case(
-            status(0xdead_beef, 4095, 255),
+            status(0xdead_beef, 63, 63, 255),
             8,
             &[
                 ("PolicyId", 3_735_928_559.0),
-                ("CycleCount", 4095.0),
-                ("RxErrors", 255.0),
+                ("CycleCount", 63.0),
+                ("RxErrors", 63.0),
+                ("Interventions", 255.0),
                 ("Counter", 8.0),
             ],
             &[],
         ),
         case(
-            status(1, 4096 + 10, 0),
+            status(1, 64 + 10, 0, 1),
             10,
-            &[("PolicyId", 1.0), ("CycleCount", 10.0), ("RxErrors", 0.0)],
+            &[
+                ("PolicyId", 1.0),
+                ("CycleCount", 10.0),
+                ("RxErrors", 0.0),
+                ("Interventions", 1.0),
+            ],
+            &[],
+        ),
+        // The counts saturate at their signal's maximum on emit.
+        case(
+            status(2, 0, 200, 0),
+            11,
+            &[("RxErrors", 63.0), ("Interventions", 0.0)],
             &[],
         ),
     ]
@@ -275,12 +289,14 @@ fn sweep_cases(n: usize) -> Vec<Case> {
             }
             _ => {
                 let p = (next() & 0xffff_ffff) as u32;
-                let c = (next() & 0x0fff) as u16;
-                let e = (next() & 0xff) as u8;
+                let c = (next() & 0x3f) as u16;
+                let e = (next() & 0x3f) as u8;
+                let i = (next() & 0xff) as u8;
                 let msg = Message::EcuStatus(EcuStatusRepr {
                     policy_id: p,
                     cycle_count: c,
                     rx_errors: e,
+                    interventions: i,
                 });
                 case(
                     msg,
@@ -289,6 +305,7 @@ fn sweep_cases(n: usize) -> Vec<Case> {
                         ("PolicyId", f64::from(p)),
                         ("CycleCount", f64::from(c)),
                         ("RxErrors", f64::from(e)),
+                        ("Interventions", f64::from(i)),
                     ],
                     &[],
                 )

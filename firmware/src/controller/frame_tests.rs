@@ -429,7 +429,8 @@ fn ecu_status_at_its_period_with_id_cycles_and_rx_errors() {
         EcuStatusRepr {
             policy_id: 0xabcd,
             cycle_count: 0,
-            rx_errors: 0
+            rx_errors: 0,
+            interventions: 0,
         }
     );
     assert_eq!(
@@ -437,7 +438,8 @@ fn ecu_status_at_its_period_with_id_cycles_and_rx_errors() {
         EcuStatusRepr {
             policy_id: 0xabcd,
             cycle_count: 10,
-            rx_errors: 1
+            rx_errors: 1,
+            interventions: 0,
         }
     );
     assert_eq!(status[2].1.cycle_count, 20);
@@ -482,8 +484,8 @@ fn status_counters_wrap_and_saturate() {
         let Ok(Message::EcuStatus(s)) = Message::parse(&frames[1]) else {
             panic!()
         };
-        assert_eq!(s.rx_errors, 255);
-        assert_eq!(u64::from(s.cycle_count), k % 4_096);
+        assert_eq!(s.rx_errors, 63);
+        assert_eq!(u64::from(s.cycle_count), k % 64);
         let counter = Frame::new_unchecked(frames[1].data()).counter();
         assert_eq!(u64::from(counter), k % 16);
         if let Some(prev) = last_counter {
@@ -543,6 +545,7 @@ fn frames_for_other_nodes_change_nothing() {
         policy_id: 1,
         cycle_count: 0,
         rx_errors: 0,
+        interventions: 0,
     })
     .emit(0);
     bus.deliver(&mut c, &status);
@@ -677,4 +680,70 @@ fn same_inputs_same_bytes() {
     let mut buf2 = AlignedBuf([0u8; 8192]);
     let n2 = other.build_blob(&mut buf2.0).unwrap();
     assert_ne!(a, closed_loop(&buf2.0[..n2], 150));
+}
+
+/// The `EcuStatus` of one cycle's frames (`status_period_cycles` = 1).
+fn status_of(cmd: &Cmd) -> EcuStatusRepr {
+    match cmd.all.get(1).map(Message::parse) {
+        Some(Ok(Message::EcuStatus(s))) => s,
+        other => panic!("no EcuStatus: {other:?}"),
+    }
+}
+
+#[test]
+fn ecu_status_counts_every_intervention() {
+    let cfg = ControllerConfig {
+        status_period_cycles: 1,
+        ..Default::default()
+    };
+    // A policy asking for 9 m/s²: above a_max (clamp) and, from 0, past the
+    // jerk limit for the first cycles.
+    let mut c = Controller::with_policy(
+        cfg,
+        Spy {
+            a: 9_000,
+            seen: StdVec::new(),
+        },
+        1,
+    );
+    let mut bus = Bus::new();
+    let mut prev = 0u8;
+    for k in 0..300u32 {
+        let cmd = bus.good(&mut c);
+        assert_eq!(cmd.mode(), Mode::Active, "cycle {k}");
+        let s = status_of(&cmd);
+        let faults = cmd.faults().bits();
+        assert_ne!(faults & u16::from(Interventions::CLAMP_HIGH.bits()), 0);
+        // Sent = the controller's total, saturating at 255.
+        let total = c.interventions().total();
+        assert_eq!(u32::from(s.interventions), total.min(255), "cycle {k}");
+        // Every cycle intervened at least once (the clamp): the count grows
+        // until it saturates, and never wraps.
+        if prev < 255 {
+            assert!(
+                s.interventions > prev,
+                "cycle {k}: {} <= {prev}",
+                s.interventions
+            );
+        } else {
+            assert_eq!(s.interventions, 255);
+        }
+        prev = s.interventions;
+    }
+    assert_eq!(prev, 255);
+    assert!(c.interventions().total() > 255);
+
+    // A policy inside every limit: the count stays at 0.
+    let mut c = Controller::with_policy(
+        cfg,
+        Spy {
+            a: 100,
+            seen: StdVec::new(),
+        },
+        1,
+    );
+    let mut bus = Bus::new();
+    for _ in 0..20 {
+        assert_eq!(status_of(&bus.good(&mut c)).interventions, 0);
+    }
 }

@@ -18,6 +18,10 @@ use crate::wire::{
 };
 
 /// Most frames one [`Controller::poll`] returns: `AccelCommand` and `EcuStatus`.
+///
+/// ```
+/// assert_eq!(firmware::controller::MAX_TX_FRAMES, 2);
+/// ```
 pub const MAX_TX_FRAMES: usize = 2;
 
 /// The frames of one cycle, in send order (`AccelCommand` first).
@@ -231,8 +235,12 @@ impl<P: AccelPolicy> Controller<P> {
         if self.cycles.checked_rem(period) == Some(0) {
             let status = Message::EcuStatus(EcuStatusRepr {
                 policy_id: self.policy_id,
-                cycle_count: (self.cycles & 0x0fff) as u16,
+                // Only the low bits of the cycle go on the wire (wraps);
+                // the two counts saturate (emit saturates further to the
+                // signal's maximum).
+                cycle_count: (self.cycles & 0xffff) as u16,
                 rx_errors: u8::try_from(self.rx_errors()).unwrap_or(u8::MAX),
+                interventions: u8::try_from(self.interventions().total()).unwrap_or(u8::MAX),
             });
             let _ = frames.push(status.emit(self.status_counter));
             self.status_counter = next_counter(self.status_counter);
@@ -289,7 +297,7 @@ impl<P: AccelPolicy> Controller<P> {
         self.blob_error
     }
 
-    /// Cycles run so far (`CycleCount` sends the low 12 bits).
+    /// Cycles run so far (`CycleCount` sends the low 6 bits).
     ///
     /// ```
     /// use firmware::controller::{Controller, ControllerConfig, PolicyState};
@@ -301,7 +309,7 @@ impl<P: AccelPolicy> Controller<P> {
         self.cycles
     }
 
-    /// Receive errors of every E2E receiver, summed (`RxErrors` saturates at 255).
+    /// Receive errors of every E2E receiver, summed (`RxErrors` saturates at 63).
     ///
     /// ```
     /// use firmware::controller::{Controller, ControllerConfig, PolicyState};
@@ -312,7 +320,8 @@ impl<P: AccelPolicy> Controller<P> {
         self.bank.total_errors()
     }
 
-    /// The envelope's intervention counters, per rule.
+    /// The envelope's intervention counters, per rule (`EcuStatus.Interventions`
+    /// sends their total, saturating at 255).
     ///
     /// ```
     /// use firmware::controller::{Controller, ControllerConfig, PolicyState};

@@ -108,18 +108,78 @@ pub struct Faults(u16);
 
 impl Faults {
     /// Nothing to report.
+    ///
+    /// ```
+    /// assert_eq!(firmware::controller::Faults::NONE.bits(), 0);
+    /// ```
     pub const NONE: Self = Self(0);
     /// No fresh, valid `RadarTarget` this cycle (silent, stale, bad CRC or
     /// counter, or `TargetStatus = sensor_fault`).
+    ///
+    /// ```
+    /// assert_eq!(firmware::controller::Faults::RADAR_LOST.bits(), 1 << 4);
+    /// ```
     pub const RADAR_LOST: Self = Self(0x0010);
     /// No fresh, valid `EgoMotion` this cycle.
+    ///
+    /// ```
+    /// assert_eq!(firmware::controller::Faults::EGO_LOST.bits(), 1 << 5);
+    /// ```
     pub const EGO_LOST: Self = Self(0x0020);
     /// The policy's forward pass failed this cycle.
+    ///
+    /// ```
+    /// assert_eq!(firmware::controller::Faults::POLICY_ERROR.bits(), 1 << 6);
+    /// ```
     pub const POLICY_ERROR: Self = Self(0x0040);
     /// The policy blob failed its checks (mode Fault).
+    ///
+    /// ```
+    /// assert_eq!(firmware::controller::Faults::BLOB_INVALID.bits(), 1 << 7);
+    /// ```
     pub const BLOB_INVALID: Self = Self(0x0080);
     /// The configuration failed [`EnvelopeConfig::validate`] (mode Fault).
+    ///
+    /// ```
+    /// assert_eq!(firmware::controller::Faults::CONFIG_INVALID.bits(), 1 << 8);
+    /// ```
     pub const CONFIG_INVALID: Self = Self(0x0100);
+
+    /// Every defined bit with the name the `Faults` comment of `headway.dbc`
+    /// gives it (`bit N NAME: ...`), in bit order: the envelope's
+    /// [`Interventions`] of this cycle (bits 0-3), then the controller's own
+    /// faults. Bits not listed are reserved and sent as 0. A test parses the
+    /// DBC comment and checks it against this table.
+    ///
+    /// ```
+    /// use firmware::controller::Faults;
+    /// let mut all = 0u16;
+    /// for (i, (f, _)) in Faults::NAMED.iter().enumerate() {
+    ///     assert_eq!(f.bits(), 1 << i); // one bit each, no gaps
+    ///     all |= f.bits();
+    /// }
+    /// assert_eq!(all, 0x01ff);
+    /// ```
+    pub const NAMED: [(Self, &'static str); 9] = [
+        (
+            Self::from_interventions(Interventions::CLAMP_HIGH),
+            "CLAMP_HIGH",
+        ),
+        (
+            Self::from_interventions(Interventions::CLAMP_LOW),
+            "CLAMP_LOW",
+        ),
+        (Self::from_interventions(Interventions::JERK), "JERK"),
+        (
+            Self::from_interventions(Interventions::TTC_GUARD),
+            "TTC_GUARD",
+        ),
+        (Self::RADAR_LOST, "RADAR_LOST"),
+        (Self::EGO_LOST, "EGO_LOST"),
+        (Self::POLICY_ERROR, "POLICY_ERROR"),
+        (Self::BLOB_INVALID, "BLOB_INVALID"),
+        (Self::CONFIG_INVALID, "CONFIG_INVALID"),
+    ];
 
     /// Faults from raw bits.
     ///

@@ -112,6 +112,11 @@ pub const MAX_INPUTS: usize = 16;
 /// Layer list capacity on the wire (a blob with more layers than
 /// [`MAX_LAYERS`] but at most this many decodes and is refused with
 /// [`BlobError::TooManyLayers`]).
+///
+/// ```
+/// use firmware::policy::{blob::WIRE_MAX_LAYERS, MAX_LAYERS};
+/// assert!(WIRE_MAX_LAYERS > MAX_LAYERS);
+/// ```
 pub const WIRE_MAX_LAYERS: usize = 16;
 
 /// Rows of the weight matrix are padded to a multiple of this many `i16`.
@@ -123,32 +128,71 @@ pub const WIRE_MAX_LAYERS: usize = 16;
 pub const ROW_PAD: usize = 8;
 
 /// Largest shift (fractional bits) allowed for weights and activations.
+///
+/// ```
+/// assert_eq!(firmware::policy::blob::MAX_SHIFT, 15); // Q0.15 at most
+/// ```
 pub const MAX_SHIFT: u8 = 15;
 
 /// Largest requantisation shift `weight_shift + in_shift - out_shift`.
+///
+/// ```
+/// use firmware::policy::blob::{MAX_REQUANT_SHIFT, MAX_SHIFT};
+/// assert!(MAX_REQUANT_SHIFT <= 2 * MAX_SHIFT);
+/// ```
 pub const MAX_REQUANT_SHIFT: u8 = 30;
 
 /// Fractional bits of the tanh argument `z` (the last layer's `out_shift`):
 /// Q3.12, so `z ∈ [-8, 8)`.
+///
+/// ```
+/// assert_eq!(1i32 << firmware::policy::blob::Z_SHIFT, 4096); // z = 1.0
+/// ```
 pub const Z_SHIFT: u8 = 12;
 
 /// Largest magnitude of an activation; `i16::MIN` is never produced, so the
 /// activation range is symmetric.
+///
+/// ```
+/// assert_eq!(-firmware::policy::blob::ACT_MAX, i16::MIN + 1);
+/// ```
 pub const ACT_MAX: i16 = i16::MAX;
 
 /// Largest magnitude of an output range bound, milli-m/s² (±20 m/s²).
+///
+/// ```
+/// assert_eq!(firmware::policy::blob::OUTPUT_LIMIT_MILLI, 20_000);
+/// ```
 pub const OUTPUT_LIMIT_MILLI: i32 = 20_000;
 
 /// Alignment (bytes) of the parameter section.
+///
+/// ```
+/// assert_eq!(firmware::policy::blob::PARAMS_ALIGN, core::mem::align_of::<u32>());
+/// ```
 pub const PARAMS_ALIGN: usize = 4;
 
 /// Bytes before the postcard header: magic and version.
+///
+/// ```
+/// use firmware::policy::{blob::PREAMBLE_LEN, MAGIC};
+/// assert_eq!(PREAMBLE_LEN, MAGIC.len() + 2); // magic, then the u16 version
+/// ```
 pub const PREAMBLE_LEN: usize = 6;
 
 /// Bytes of the trailing CRC.
+///
+/// ```
+/// assert_eq!(firmware::policy::blob::CRC_LEN, 4);
+/// ```
 pub const CRC_LEN: usize = 4;
 
 /// The CRC used over the blob (CRC-32/ISO-HDLC, as zlib and PNG).
+///
+/// ```
+/// // The CRC-32 check value of the catalogue.
+/// assert_eq!(firmware::policy::blob::BLOB_CRC.checksum(b"123456789"), 0xcbf4_3926);
+/// ```
 pub const BLOB_CRC: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
 
 /// `n` rounded up to a multiple of [`ROW_PAD`]: the row stride in `i16`.

@@ -12,10 +12,22 @@ use serde::{Deserialize, Serialize};
 
 /// Default fractional bits of the quantised network input (Q3.12: normalised
 /// inputs in `[-8, 8)`).
+///
+/// ```
+/// assert_eq!(firmware::policy::builder::DEFAULT_INPUT_SHIFT, 12);
+/// ```
 pub const DEFAULT_INPUT_SHIFT: u8 = 12;
 /// Default fractional bits of weights (Q4.11: `|w| < 16`, `Σ|w| ≤ 32` per row).
+///
+/// ```
+/// assert_eq!(firmware::policy::builder::DEFAULT_WEIGHT_SHIFT, 11);
+/// ```
 pub const DEFAULT_WEIGHT_SHIFT: u8 = 11;
 /// Default fractional bits of hidden activations (Q5.10: `[0, 32)`).
+///
+/// ```
+/// assert_eq!(firmware::policy::builder::DEFAULT_HIDDEN_SHIFT, 10);
+/// ```
 pub const DEFAULT_HIDDEN_SHIFT: u8 = 10;
 
 /// Everything about a blob except its parameters: normalisation, shapes,

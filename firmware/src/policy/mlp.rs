@@ -83,6 +83,11 @@ impl PolicyOutput {
 }
 
 /// Segments of the tanh table over `z ∈ [0, 8]`.
+///
+/// ```
+/// use firmware::policy::mlp::{TANH_SEGMENTS, TANH_TABLE};
+/// assert_eq!(TANH_TABLE.len(), TANH_SEGMENTS + 1);
+/// ```
 pub const TANH_SEGMENTS: usize = 512;
 /// Q12 units per table segment (`8 · 4096 / 512`).
 const TANH_STEP_Q12: i32 = 64;
@@ -112,6 +117,13 @@ const fn const_exp_neg(x: f64) -> f64 {
 
 /// `tanh(z)` in Q15 at the table's knots `z = 8 k / 512`, computed at
 /// compile time as `(1 - e^{-2z}) / (1 + e^{-2z})` and rounded to nearest.
+///
+/// ```
+/// use firmware::policy::mlp::TANH_TABLE;
+/// assert_eq!(TANH_TABLE[0], 0);
+/// assert!(TANH_TABLE.windows(2).all(|w| w[0] <= w[1])); // monotone
+/// assert!(TANH_TABLE[512] > 32_700); // tanh(8) ≈ 1
+/// ```
 pub const TANH_TABLE: [i16; TANH_SEGMENTS + 1] = {
     let mut t = [0i16; TANH_SEGMENTS + 1];
     let mut k = 0;

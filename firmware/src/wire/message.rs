@@ -124,7 +124,7 @@ impl MessageKind {
     /// ```
     /// use firmware::wire::MessageKind;
     /// let names: Vec<_> = MessageKind::EcuStatus.signals().iter().map(|s| s.name).collect();
-    /// assert_eq!(names, ["PolicyId", "CycleCount", "RxErrors", "Counter", "Crc"]);
+    /// assert_eq!(names, ["PolicyId", "CycleCount", "RxErrors", "Interventions", "Counter", "Crc"]);
     /// ```
     pub const fn signals(self) -> &'static [Signal] {
         match self {
@@ -162,7 +162,7 @@ impl Message {
     ///
     /// ```
     /// use firmware::wire::{EcuStatusRepr, Message, MessageKind};
-    /// let msg = Message::EcuStatus(EcuStatusRepr { policy_id: 0, cycle_count: 0, rx_errors: 0 });
+    /// let msg = Message::EcuStatus(EcuStatusRepr { policy_id: 0, cycle_count: 0, rx_errors: 0, interventions: 0 });
     /// assert_eq!(msg.kind(), MessageKind::EcuStatus);
     /// ```
     pub const fn kind(&self) -> MessageKind {
@@ -236,7 +236,7 @@ impl Message {
     ///
     /// ```
     /// use firmware::wire::{EcuStatusRepr, Message};
-    /// let frame = Message::EcuStatus(EcuStatusRepr { policy_id: 7, cycle_count: 1, rx_errors: 0 }).emit(0);
+    /// let frame = Message::EcuStatus(EcuStatusRepr { policy_id: 7, cycle_count: 1, rx_errors: 0, interventions: 0 }).emit(0);
     /// assert_eq!((frame.raw_id(), frame.data().len()), (0x600, 8));
     /// ```
     pub fn emit(&self, counter: u8) -> CanFrame {

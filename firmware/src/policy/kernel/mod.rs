@@ -44,7 +44,10 @@
 //! addresses (the blob's weight rows and the forward pass's scratch buffers
 //! do); it stays correct, only slower, otherwise.
 
+// The one module allowed `unsafe` (inline SMLAD assembly; each block has a
+// `// SAFETY:` line); the crate root denies it everywhere else.
 #[cfg(headway_dsp)]
+#[allow(unsafe_code)]
 pub mod dsp;
 pub mod model;
 pub mod portable;

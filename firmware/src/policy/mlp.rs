@@ -229,6 +229,31 @@ pub fn requantise(acc: i32, r: u8, floor: i16) -> i16 {
     v.clamp(i32::from(floor), i32::from(ACT_MAX)) as i16
 }
 
+/// `outs[j] = requantise(accs[j] + bias j, r, floor)` with the biases as
+/// i32 little-endian bytes, over the rows all three hold.
+#[inline(always)]
+fn bias_requantise(accs: &[i32], biases: &[u8], outs: &mut [i16], r: u8, floor: i16) {
+    for ((&acc, b), slot) in accs.iter().zip(biases.chunks_exact(4)).zip(outs) {
+        let bias = match *b {
+            [b0, b1, b2, b3] => i32::from_le_bytes([b0, b1, b2, b3]),
+            _ => 0,
+        };
+        *slot = requantise(acc.wrapping_add(bias), r, floor);
+    }
+}
+
+/// [`bias_requantise`] with the ReLU floor 0, out of line: in its own small
+/// function the loop keeps every value in a register (inlined into the
+/// forward pass it spilled three per row).
+#[inline(never)]
+fn bias_requantise_relu(accs: &[i32], biases: &[u8], outs: &mut [i16], r: u8) {
+    bias_requantise(accs, biases, outs, r, 0);
+}
+
+/// Rows per kernel call of the forward pass (even, so the DSP kernel's row
+/// pairs never straddle two calls).
+const ROW_CHUNK: usize = 64;
+
 /// A 4-byte aligned activation buffer (the DSP kernel's `LDM` needs it).
 #[repr(C, align(4))]
 struct Acts([i16; MAX_WIDTH]);
@@ -273,20 +298,22 @@ impl<'a> Policy<'a> {
                 got: input.len(),
             });
         }
-        let mut q = [0i16; MAX_WIDTH];
+        // Quantised straight into the first activation buffer (no copy).
+        let mut a = Acts([0; MAX_WIDTH]);
         for (i, ((&x, norm), slot)) in input
             .iter()
             .zip(h.norm.iter())
-            .zip(q.iter_mut())
+            .zip(a.0.iter_mut())
             .enumerate()
         {
             let xn = norm.apply(x);
             if !x.is_finite() || !xn.is_finite() {
                 return Err(ForwardError::NonFinite { input: i });
             }
+            // `quantise_input` already saturates to ±ACT_MAX.
             *slot = quantise_input(xn, h.input_shift);
         }
-        Ok(self.forward_quantised(kernel, q.get(..expected).unwrap_or(&[])))
+        Ok(self.run_layers(kernel, &mut a))
     }
 
     /// Runs the integer network on already quantised inputs (Q`input_shift`,
@@ -302,36 +329,59 @@ impl<'a> Policy<'a> {
     /// ```
     pub fn forward_quantised(&self, kernel: Kernel, input_q: &[i16]) -> PolicyOutput {
         let mut a = Acts([0; MAX_WIDTH]);
-        let mut b = Acts([0; MAX_WIDTH]);
         for (dst, &src) in
             a.0.iter_mut()
                 .zip(input_q.iter().take(usize::from(self.header().n_inputs)))
         {
             *dst = src.clamp(-ACT_MAX, ACT_MAX);
         }
-        let (mut cur, mut next) = (&mut a, &mut b);
-        let mut accs = [0i32; MAX_WIDTH];
+        self.run_layers(kernel, &mut a)
+    }
+
+    /// Every layer and the tanh head; `a` holds the clamped quantised inputs,
+    /// zero beyond them (the first layer's row padding), and is used as
+    /// scratch.
+    fn run_layers(&self, kernel: Kernel, a: &mut Acts) -> PolicyOutput {
+        let mut b = Acts([0; MAX_WIDTH]);
+        let (mut cur, mut next) = (a, &mut b);
+        // Accumulators for ROW_CHUNK rows at a time: a small buffer instead
+        // of MAX_WIDTH words (zeroing 1 KiB per inference cost more than the
+        // extra kernel calls of wide layers).
+        let mut accs = [0i32; ROW_CHUNK];
         let layers = self.layers();
         let last = layers.len().saturating_sub(1);
         let mut z: i16 = 0;
         for (l, layer) in layers.iter().enumerate() {
             let st = stride(layer.n_in);
             let xs = cur.0.get(..st).unwrap_or(&[]);
+            let row_bytes = st.saturating_mul(2);
             let n_out = usize::from(layer.spec.n_out);
             let floor = if l == last { -ACT_MAX } else { 0 };
             let r = layer.requant_shift;
-            let accs = accs.get_mut(..n_out).unwrap_or(&mut []);
-            kernel.dot_rows(layer.weights, xs, accs);
-            for ((&acc, b), slot) in accs
-                .iter()
-                .zip(layer.biases.chunks_exact(4))
-                .zip(next.0.iter_mut())
+            let outs = next.0.get_mut(..n_out).unwrap_or(&mut []);
+            for (c, (outs, biases)) in outs
+                .chunks_mut(ROW_CHUNK)
+                .zip(layer.biases.chunks(4 * ROW_CHUNK))
+                .enumerate()
             {
-                let bias = match *b {
-                    [b0, b1, b2, b3] => i32::from_le_bytes([b0, b1, b2, b3]),
-                    _ => 0,
-                };
-                *slot = requantise(acc.wrapping_add(bias), r, floor);
+                // Rows c·ROW_CHUNK.. of the matrix; the offset is a multiple
+                // of 4 bytes, so aligned weights stay aligned, and a row cut
+                // short (or missing) is cut the same way as in one call.
+                let w = layer
+                    .weights
+                    .get(c.saturating_mul(ROW_CHUNK).saturating_mul(row_bytes)..)
+                    .unwrap_or(&[]);
+                let accs = accs.get_mut(..outs.len()).unwrap_or(&mut []);
+                kernel.dot_rows(w, xs, accs);
+                // Two copies of the loop, one with the ReLU floor as a
+                // constant: its clamp to [0, ACT_MAX] then compiles to one
+                // USAT per row instead of two compares and selects (same
+                // function, so bit-identical).
+                if floor == 0 {
+                    bias_requantise_relu(accs, biases, outs, r);
+                } else {
+                    bias_requantise(accs, biases, outs, r, floor);
+                }
             }
             if l == last {
                 z = next.0.first().copied().unwrap_or(0);

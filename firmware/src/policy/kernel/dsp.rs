@@ -18,9 +18,11 @@
 //! rows per pass share every activation load, 0.75 instructions per MAC in
 //! the inner loop. Measured under QEMU (mps2-an386, one instruction per
 //! translation block, whole `Policy::forward_with` including normalisation
-//! and the tanh head): 65 487 instructions for 4-256-256-1 (0.98 per MAC) and
-//! 8 679 for 4-64-64-1 (1.97 per MAC, where per-row overhead weighs more);
-//! the portable kernel takes 400 712 and 35 551.
+//! and the tanh head; `cargo xtask bench-firmware`): 62 258 instructions for
+//! 4-256-256-1 (0.93 per MAC) and 7 448 for 4-64-64-1 (1.69 per MAC, where
+//! per-row and per-layer overhead weighs more: about 9 instructions per row
+//! in this kernel's pair loop, 8 per row for bias and requantisation, about
+//! 180 per layer); the portable kernel takes 380 844 and 33 308.
 
 use core::arch::asm;
 
@@ -230,8 +232,20 @@ fn row_pairs(w: &[u8], x: &[i16], pairs: usize, out: &mut [i32]) {
 /// enough, as in the forward pass): two rows at a time sharing each
 /// activation load, 0.75 instructions per MAC in the inner loop.
 ///
+/// This module exists only on thumbv7em, where doctests cannot run, and
+/// rustdoc collects doctests on the host, where it is compiled out; so the
+/// example below is not compile-checked. What checks it instead: the
+/// `kernel-check` binary (`firmware/ecu/src/bin/kernel-check.rs`) runs the
+/// whole forward pass of a 4-64-64-1 blob (whose matrix-vector products are
+/// this function) with `Kernel::Dsp` and `Kernel::Portable` on 200 states on
+/// the target and counts any difference, and `tests/tests/qemu_ecu.rs`
+/// (`portable_and_dsp_kernels_agree_on_the_target`) boots it under QEMU and
+/// compares its checksum with the host's; on the host, the run doctests of
+/// [`super::model::dot_rows`] and `Kernel::Dsp` exercise this kernel's
+/// semantic model.
+///
 /// ```ignore
-/// // thumbv7em only (run by the ECU's QEMU test):
+/// // thumbv7em only (checked by kernel-check under QEMU, see above):
 /// use firmware::policy::kernel::{dsp, portable};
 /// let w = [1u8, 0, 2, 0, 3, 0, 4, 0];
 /// let (mut a, mut b) = ([0i32; 2], [0i32; 2]);
@@ -265,8 +279,13 @@ pub fn dot_rows(w: &[u8], x: &[i16], out: &mut [i32]) {
 /// bytes, over `n = min(w.len() / 2, x.len())` terms; bit-identical to
 /// [`super::portable::dot`] for every input.
 ///
+/// Not compile-checked for the reason given at [`dot_rows`]; `kernel-check`
+/// runs `dsp::dot` against `portable::dot` on the target over every length
+/// 0..=300 at every alignment (QEMU test
+/// `portable_and_dsp_kernels_agree_on_the_target`).
+///
 /// ```ignore
-/// // thumbv7em only (run by the ECU's QEMU test):
+/// // thumbv7em only (checked by kernel-check under QEMU):
 /// use firmware::policy::kernel::{dsp, portable};
 /// let w = [1u8, 0, 2, 0, 3, 0];
 /// assert_eq!(dsp::dot(&w, &[4, 5, 6]), portable::dot(&w, &[4, 5, 6]));

@@ -18,11 +18,11 @@
 //! rows per pass share every activation load, 0.75 instructions per MAC in
 //! the inner loop. Measured under QEMU (mps2-an386, one instruction per
 //! translation block, whole `Policy::forward_with` including normalisation
-//! and the tanh head; `cargo xtask bench-firmware`): 62 258 instructions for
-//! 4-256-256-1 (0.93 per MAC) and 7 448 for 4-64-64-1 (1.69 per MAC, where
-//! per-row and per-layer overhead weighs more: about 9 instructions per row
-//! in this kernel's pair loop, 8 per row for bias and requantisation, about
-//! 180 per layer); the portable kernel takes 380 844 and 33 308.
+//! and the tanh head; `cargo xtask bench-firmware`): 61 776 instructions for
+//! 4-256-256-1 (0.92 per MAC) and 7 326 for 4-64-64-1 (1.66 per MAC, where
+//! per-row and per-layer overhead weighs more: 8 instructions per row in this
+//! kernel's pair loop, about 8 per row for bias and requantisation, about
+//! 180 per layer); the portable kernel takes 381 844 and 33 558.
 
 use core::arch::asm;
 
@@ -120,7 +120,8 @@ fn blocks8(w: &[u8], x: &[i16], blocks: usize, acc: i32) -> i32 {
 ///
 /// Inner loop per 16 terms of two rows: `LDM` of x, `LDM` of row A, 4 SMLAD,
 /// `LDM` of row B, 4 SMLAD, twice, then `SUBS`/`BNE`: 24 instructions per 32
-/// MACs (0.75 per MAC).
+/// MACs (0.75 per MAC); 16 more per pair of rows (set-up, store, pointer
+/// updates).
 #[inline(always)]
 fn row_pairs(w: &[u8], x: &[i16], pairs: usize, out: &mut [i32]) {
     let n = x.len();
@@ -137,6 +138,9 @@ fn row_pairs(w: &[u8], x: &[i16], pairs: usize, out: &mut [i32]) {
         return;
     }
     let pw_b = w.get(row_bytes..).unwrap_or(&[]).as_ptr();
+    // One past the last word written; `pairs >= 1` here, so the loop's
+    // `out == out_end` test ends it after exactly `pairs` passes.
+    let out_end = out.as_mut_ptr().wrapping_add(pairs.saturating_mul(2));
     // SAFETY: checked just above: `w` and `x` are 4-byte aligned (LDM), every
     // row is a whole number of 16-byte blocks (n multiple of 8, so the next row
     // stays aligned), `w` holds the 2·pairs rows the loop reads, `x` the n
@@ -148,7 +152,8 @@ fn row_pairs(w: &[u8], x: &[i16], pairs: usize, out: &mut [i32]) {
         asm!(
             "push {{r6, r7}}",
             // Context: [sp] x base, [sp+4] 8-term blocks per row, [sp+8] out
-            // pointer, [sp+12] pairs left, [sp+16] row bytes.
+            // pointer, [sp+12] end of out (after the last pair), [sp+16] row
+            // bytes.
             "push {{r2, r3, r4, r5, r10}}",
             "1:",
             "ldr r12, [sp]",
@@ -168,8 +173,9 @@ fn row_pairs(w: &[u8], x: &[i16], pairs: usize, out: &mut [i32]) {
             "smlad r11, r3, r7, r11",
             "smlad r11, r4, r8, r11",
             "smlad r11, r5, r9, r11",
+            // Z is still that of `lsrs` (LDM and SMLAD leave N, Z, C alone):
+            // no 16-term iteration when blocks / 2 == 0.
             "2:",
-            "cmp lr, #0",
             "beq 4f",
             "3:",
             "ldm r12!, {{r6, r7, r8, r9}}",
@@ -205,8 +211,7 @@ fn row_pairs(w: &[u8], x: &[i16], pairs: usize, out: &mut [i32]) {
             "mov r0, r1",
             "add r1, r1, r3",
             "ldr r3, [sp, #12]",
-            "subs r3, r3, #1",
-            "str r3, [sp, #12]",
+            "cmp r2, r3",
             "bne 1b",
             "add sp, sp, #20",
             "pop {{r6, r7}}",
@@ -215,7 +220,7 @@ fn row_pairs(w: &[u8], x: &[i16], pairs: usize, out: &mut [i32]) {
             inout("r2") x.as_ptr() => _,
             inout("r3") n / 8 => _,
             inout("r4") out.as_mut_ptr() => _,
-            inout("r5") pairs => _,
+            inout("r5") out_end => _,
             inout("r10") row_bytes => _,
             out("r8") _, out("r9") _, out("r11") _, out("r12") _, out("lr") _,
         );

@@ -3,11 +3,15 @@
 
 Usage: decode_frames.py DBC FRAMES
        decode_frames.py --encode DBC SPEC_JSON
+       decode_frames.py --comments DBC
 
 --encode: SPEC_JSON is a list of {"name": MESSAGE, "counter": N,
 "signals": {SIGNAL: physical value, ...}} without Counter and Crc; each is
 encoded by cantools (strict ranges), the Counter set and the Crc computed
 here, and printed as one `ID#HEXDATA` line (the reverse direction).
+
+--comments: prints {MESSAGE: {SIGNAL: comment or null}} as cantools reads
+the DBC's CM_ SG_ lines (what a cantools or SavvyCAN user sees).
 
 FRAMES has one frame per line: `ID#HEXDATA` (candump style, ID in hex).
 Output (stdout): a JSON list, one object per frame:
@@ -61,9 +65,18 @@ def encode(dbc_path: str, spec_path: str) -> int:
     return 0
 
 
+def comments(dbc_path: str) -> int:
+    db = cantools.database.load_file(dbc_path, strict=True)
+    out = {m.name: {s.name: s.comment for s in m.signals} for m in db.messages}
+    print(json.dumps(out))
+    return 0
+
+
 def main() -> int:
     if len(sys.argv) == 4 and sys.argv[1] == "--encode":
         return encode(sys.argv[2], sys.argv[3])
+    if len(sys.argv) == 3 and sys.argv[1] == "--comments":
+        return comments(sys.argv[2])
     if len(sys.argv) != 3:
         print(__doc__, file=sys.stderr)
         return 1

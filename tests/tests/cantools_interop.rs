@@ -471,3 +471,32 @@ fn firmware_accepts_and_parses_what_cantools_encodes() {
         assert_eq!(bank.total_errors(), 0);
     }
 }
+
+#[test]
+fn cantools_reads_every_faults_bit_and_the_interventions_count() {
+    use firmware::controller::Faults;
+    let dbc = Path::new(env!("CARGO_MANIFEST_DIR")).join("../firmware/headway.dbc");
+    let Some(out) = run_script(&[Path::new("--comments"), &dbc]) else {
+        return;
+    };
+    let all: Value = serde_json::from_slice(&out).expect("--comments prints JSON");
+    let faults = all["AccelCommand"]["Faults"]
+        .as_str()
+        .expect("cantools sees a Faults comment");
+    // Every defined bit, under the Rust name, in bit order.
+    let mut at = 0;
+    for (f, name) in Faults::NAMED {
+        let item = format!("bit {} {name}:", f.bits().trailing_zeros());
+        let pos = faults[at..]
+            .find(&item)
+            .unwrap_or_else(|| panic!("cantools' Faults comment lacks {item:?}: {faults}"));
+        at += pos + item.len();
+    }
+    let interventions = all["EcuStatus"]["Interventions"]
+        .as_str()
+        .expect("cantools sees an Interventions comment");
+    assert!(
+        interventions.contains("saturating at 255"),
+        "{interventions}"
+    );
+}

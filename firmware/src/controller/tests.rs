@@ -667,7 +667,7 @@ mod properties {
                     }
                     Mode::Fallback => {
                         prop_assert!(prev == Mode::Active || prev == Mode::Fallback);
-                        prop_assert!(!(ego && !engage));
+                        prop_assert!(!ego || engage);
                         prop_assert_eq!(out.raw_milli, -2_000);
                         if prev == Mode::Active {
                             prop_assert!(!good || !ok);

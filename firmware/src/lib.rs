@@ -14,7 +14,13 @@
 //! - [`slcan`]: the Lawicel ASCII protocol used over the ECU's UART.
 //! - [`ecu_loop`]: the sans-IO main loop (SLCAN bytes + time in, bytes out)
 //!   shared by the bare-metal ECU and the native ECU process.
+//!
+//! `unsafe` is denied crate-wide; the only exception, `policy::kernel::dsp`
+//! (the SMLAD inline assembly), opts out with `#[allow(unsafe_code)]` on its
+//! module declaration, so the compiler enforces "unsafe only in the DSP
+//! kernel".
 #![no_std]
+#![deny(unsafe_code)]
 #![forbid(unsafe_op_in_unsafe_fn)]
 #![deny(missing_docs)]
 

@@ -18,9 +18,11 @@
 //! rows per pass share every activation load, 0.75 instructions per MAC in
 //! the inner loop. Measured under QEMU (mps2-an386, one instruction per
 //! translation block, whole `Policy::forward_with` including normalisation
-//! and the tanh head): 65 487 instructions for 4-256-256-1 (0.98 per MAC) and
-//! 8 679 for 4-64-64-1 (1.97 per MAC, where per-row overhead weighs more);
-//! the portable kernel takes 400 712 and 35 551.
+//! and the tanh head; `cargo xtask bench-firmware`): 61 776 instructions for
+//! 4-256-256-1 (0.92 per MAC) and 7 326 for 4-64-64-1 (1.66 per MAC, where
+//! per-row and per-layer overhead weighs more: 8 instructions per row in this
+//! kernel's pair loop, about 8 per row for bias and requantisation, about
+//! 180 per layer); the portable kernel takes 381 844 and 33 558.
 
 use core::arch::asm;
 
@@ -118,7 +120,8 @@ fn blocks8(w: &[u8], x: &[i16], blocks: usize, acc: i32) -> i32 {
 ///
 /// Inner loop per 16 terms of two rows: `LDM` of x, `LDM` of row A, 4 SMLAD,
 /// `LDM` of row B, 4 SMLAD, twice, then `SUBS`/`BNE`: 24 instructions per 32
-/// MACs (0.75 per MAC).
+/// MACs (0.75 per MAC); 16 more per pair of rows (set-up, store, pointer
+/// updates).
 #[inline(always)]
 fn row_pairs(w: &[u8], x: &[i16], pairs: usize, out: &mut [i32]) {
     let n = x.len();
@@ -135,6 +138,9 @@ fn row_pairs(w: &[u8], x: &[i16], pairs: usize, out: &mut [i32]) {
         return;
     }
     let pw_b = w.get(row_bytes..).unwrap_or(&[]).as_ptr();
+    // One past the last word written; `pairs >= 1` here, so the loop's
+    // `out == out_end` test ends it after exactly `pairs` passes.
+    let out_end = out.as_mut_ptr().wrapping_add(pairs.saturating_mul(2));
     // SAFETY: checked just above: `w` and `x` are 4-byte aligned (LDM), every
     // row is a whole number of 16-byte blocks (n multiple of 8, so the next row
     // stays aligned), `w` holds the 2·pairs rows the loop reads, `x` the n
@@ -146,7 +152,8 @@ fn row_pairs(w: &[u8], x: &[i16], pairs: usize, out: &mut [i32]) {
         asm!(
             "push {{r6, r7}}",
             // Context: [sp] x base, [sp+4] 8-term blocks per row, [sp+8] out
-            // pointer, [sp+12] pairs left, [sp+16] row bytes.
+            // pointer, [sp+12] end of out (after the last pair), [sp+16] row
+            // bytes.
             "push {{r2, r3, r4, r5, r10}}",
             "1:",
             "ldr r12, [sp]",
@@ -166,8 +173,9 @@ fn row_pairs(w: &[u8], x: &[i16], pairs: usize, out: &mut [i32]) {
             "smlad r11, r3, r7, r11",
             "smlad r11, r4, r8, r11",
             "smlad r11, r5, r9, r11",
+            // Z is still that of `lsrs` (LDM and SMLAD leave N, Z, C alone):
+            // no 16-term iteration when blocks / 2 == 0.
             "2:",
-            "cmp lr, #0",
             "beq 4f",
             "3:",
             "ldm r12!, {{r6, r7, r8, r9}}",
@@ -203,8 +211,7 @@ fn row_pairs(w: &[u8], x: &[i16], pairs: usize, out: &mut [i32]) {
             "mov r0, r1",
             "add r1, r1, r3",
             "ldr r3, [sp, #12]",
-            "subs r3, r3, #1",
-            "str r3, [sp, #12]",
+            "cmp r2, r3",
             "bne 1b",
             "add sp, sp, #20",
             "pop {{r6, r7}}",
@@ -213,7 +220,7 @@ fn row_pairs(w: &[u8], x: &[i16], pairs: usize, out: &mut [i32]) {
             inout("r2") x.as_ptr() => _,
             inout("r3") n / 8 => _,
             inout("r4") out.as_mut_ptr() => _,
-            inout("r5") pairs => _,
+            inout("r5") out_end => _,
             inout("r10") row_bytes => _,
             out("r8") _, out("r9") _, out("r11") _, out("r12") _, out("lr") _,
         );
@@ -230,8 +237,20 @@ fn row_pairs(w: &[u8], x: &[i16], pairs: usize, out: &mut [i32]) {
 /// enough, as in the forward pass): two rows at a time sharing each
 /// activation load, 0.75 instructions per MAC in the inner loop.
 ///
+/// This module exists only on thumbv7em, where doctests cannot run, and
+/// rustdoc collects doctests on the host, where it is compiled out; so the
+/// example below is not compile-checked. What checks it instead: the
+/// `kernel-check` binary (`firmware/ecu/src/bin/kernel-check.rs`) runs the
+/// whole forward pass of a 4-64-64-1 blob (whose matrix-vector products are
+/// this function) with `Kernel::Dsp` and `Kernel::Portable` on 200 states on
+/// the target and counts any difference, and `tests/tests/qemu_ecu.rs`
+/// (`portable_and_dsp_kernels_agree_on_the_target`) boots it under QEMU and
+/// compares its checksum with the host's; on the host, the run doctests of
+/// [`super::model::dot_rows`] and `Kernel::Dsp` exercise this kernel's
+/// semantic model.
+///
 /// ```ignore
-/// // thumbv7em only (run by the ECU's QEMU test):
+/// // thumbv7em only (checked by kernel-check under QEMU, see above):
 /// use firmware::policy::kernel::{dsp, portable};
 /// let w = [1u8, 0, 2, 0, 3, 0, 4, 0];
 /// let (mut a, mut b) = ([0i32; 2], [0i32; 2]);
@@ -265,8 +284,13 @@ pub fn dot_rows(w: &[u8], x: &[i16], out: &mut [i32]) {
 /// bytes, over `n = min(w.len() / 2, x.len())` terms; bit-identical to
 /// [`super::portable::dot`] for every input.
 ///
+/// Not compile-checked for the reason given at [`dot_rows`]; `kernel-check`
+/// runs `dsp::dot` against `portable::dot` on the target over every length
+/// 0..=300 at every alignment (QEMU test
+/// `portable_and_dsp_kernels_agree_on_the_target`).
+///
 /// ```ignore
-/// // thumbv7em only (run by the ECU's QEMU test):
+/// // thumbv7em only (checked by kernel-check under QEMU):
 /// use firmware::policy::kernel::{dsp, portable};
 /// let w = [1u8, 0, 2, 0, 3, 0];
 /// assert_eq!(dsp::dot(&w, &[4, 5, 6]), portable::dot(&w, &[4, 5, 6]));

@@ -25,13 +25,18 @@ pub struct Env {
 
 /// The workspace root (parent of `xtask/`).
 pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap_or(Path::new(".")).to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap_or(Path::new("."))
+        .to_path_buf()
 }
 
 /// Run a command, inheriting stdio; error if it fails.
 pub fn run(cmd: &mut Command) -> Result<(), String> {
     eprintln!("xtask: $ {cmd:?}");
-    let status = cmd.status().map_err(|e| format!("cannot start {cmd:?}: {e}"))?;
+    let status = cmd
+        .status()
+        .map_err(|e| format!("cannot start {cmd:?}: {e}"))?;
     if status.success() {
         Ok(())
     } else {
@@ -47,7 +52,9 @@ pub fn have(prog: &str) -> bool {
 /// Find `prog` on PATH.
 pub fn which(prog: &str) -> Option<PathBuf> {
     let path = std::env::var_os("PATH")?;
-    std::env::split_paths(&path).map(|d| d.join(prog)).find(|p| p.is_file())
+    std::env::split_paths(&path)
+        .map(|d| d.join(prog))
+        .find(|p| p.is_file())
 }
 
 /// The rustup target for the ECU.
@@ -64,13 +71,18 @@ pub fn rust_target() -> Result<(), String> {
 
 /// Debian packages (as root with apt-get; otherwise say what to install).
 pub fn apt() -> Result<(), String> {
-    let missing: Vec<&str> =
-        APT_PACKAGES.iter().filter(|(bin, _)| !have(bin)).map(|(_, pkg)| *pkg).collect();
+    let missing: Vec<&str> = APT_PACKAGES
+        .iter()
+        .filter(|(bin, _)| !have(bin))
+        .map(|(_, pkg)| *pkg)
+        .collect();
     if missing.is_empty() {
         return Ok(());
     }
     if !have("apt-get") {
-        return Err(format!("missing programs; install the packages {missing:?}"));
+        return Err(format!(
+            "missing programs; install the packages {missing:?}"
+        ));
     }
     run(Command::new("apt-get").arg("update").arg("-q"))?;
     run(Command::new("apt-get")
@@ -85,7 +97,8 @@ pub fn python_venv() -> Result<PathBuf, String> {
     let python = venv.join("bin/python");
     let stamp = venv.join(".headway-packages");
     let wanted = PYTHON_PACKAGES.join("\n");
-    if python.is_file() && std::fs::read_to_string(&stamp).ok().as_deref() == Some(wanted.as_str()) {
+    if python.is_file() && std::fs::read_to_string(&stamp).ok().as_deref() == Some(wanted.as_str())
+    {
         return Ok(python);
     }
     let sys_python = which("python3").ok_or("python3 not found")?;
@@ -99,9 +112,18 @@ pub fn python_venv() -> Result<PathBuf, String> {
 
 /// Nightly toolchain and cargo-fuzz (fuzzing only; the product builds on stable).
 pub fn fuzz_tools() -> Result<(), String> {
-    let out = Command::new("rustup").args(["toolchain", "list"]).output().map_err(|e| e.to_string())?;
+    let out = Command::new("rustup")
+        .args(["toolchain", "list"])
+        .output()
+        .map_err(|e| e.to_string())?;
     if !String::from_utf8_lossy(&out.stdout).contains("nightly") {
-        run(Command::new("rustup").args(["toolchain", "install", "nightly", "--profile", "minimal"]))?;
+        run(Command::new("rustup").args([
+            "toolchain",
+            "install",
+            "nightly",
+            "--profile",
+            "minimal",
+        ]))?;
     }
     let ok = Command::new("cargo")
         .args(["+nightly", "fuzz", "--version"])

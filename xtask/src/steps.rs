@@ -11,7 +11,9 @@ pub fn build_ecu() -> Result<PathBuf, String> {
     if !ecu.join("Cargo.toml").is_file() {
         return Err("firmware/ecu/Cargo.toml is missing".into());
     }
-    run(Command::new("cargo").current_dir(&ecu).args(["build", "--release"]))?;
+    run(Command::new("cargo")
+        .current_dir(&ecu)
+        .args(["build", "--release"]))?;
     Ok(ecu.join("target/thumbv7em-none-eabihf/release/headway-ecu"))
 }
 
@@ -52,7 +54,8 @@ pub fn test(_args: &[String]) -> Result<(), String> {
         ("HEADWAY_ECU_ELF", ecu),
     ];
     let mut cmd = Command::new("cargo");
-    cmd.current_dir(root()).args(["test", "--workspace", "--release"]);
+    cmd.current_dir(root())
+        .args(["test", "--workspace", "--release"]);
     for (k, v) in &envs {
         cmd.env(k, v);
     }

@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 
 use clap::Parser;
 use host::cli::{Cli, Command};
+use host::leaders::cf_pairs::{read_folder, TeryzhConfig};
 use host::leaders::dataset::merge_pairs;
 use host::leaders::events::{read_events, write_events};
-use host::leaders::teryzh::{read_folder, TeryzhConfig};
 use host::leaders::Event;
 
 /// The real data folder, or `None` (with the reason printed) when it is
@@ -123,7 +123,7 @@ fn real_teryzh_pairs() {
     );
     // Read as metres, the feet files are refused, naming a file.
     let metres = TeryzhConfig {
-        units: host::leaders::teryzh::LengthUnit::Metres,
+        units: host::leaders::cf_pairs::LengthUnit::Metres,
         ..TeryzhConfig::default()
     };
     let m = format!(

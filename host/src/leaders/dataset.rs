@@ -1,6 +1,6 @@
 //! `headway data build`: the training and validation leaders (spec §4).
 //!
-//! 1. Load every TeRyZh candidate (feet → SI, [`super::teryzh`]).
+//! 1. Load every TeRyZh candidate (feet → SI, [`super::cf_pairs`]).
 //! 2. Merge overlapping (or touching) intervals of the same
 //!    (period, follower, leader) into distinct events ([`merge_pairs`]); the
 //!    rows the files share must agree.
@@ -25,8 +25,8 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::cf_pairs::{read_folder, TeryzhConfig, TeryzhPair};
 use super::events::{read_events_with, EventsConfig};
-use super::teryzh::{read_folder, TeryzhConfig, TeryzhPair};
 use super::Event;
 
 /// Thresholds of the duplicate test (shared/data/README.md).
@@ -665,7 +665,7 @@ pub fn build(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::leaders::teryzh::PairName;
+    use crate::leaders::cf_pairs::PairName;
     use rand::Rng;
 
     fn pair(f: u32, l: u32, run: u32, first_frame: i64, v: &[f64]) -> TeryzhPair {

@@ -1,17 +1,17 @@
 //! Leaders: who the platoon or the agent follows (spec section 4).
 //!
 //! - [`events`]: the test-set events format (`event,step,t_s,gap_m,...`), read and written;
-//! - [`teryzh`]: the TeRyZh leader/follower pairs (feet) converted to SI;
+//! - [`cf_pairs`]: the TeRyZh leader/follower pairs (feet) converted to SI;
 //! - [`raw_ngsim`]: the official raw NGSIM trajectory files (US DOT columns, feet) and event extraction;
 //! - [`dataset`]: `headway data build`: merge, de-duplicate against the test set, split;
 //! - [`ou`]: the seeded Ornstein-Uhlenbeck leader used for fundamental diagrams.
 
 pub mod cells;
+pub mod cf_pairs;
 pub mod dataset;
 pub mod events;
 pub mod ou;
 pub mod raw_ngsim;
-pub mod teryzh;
 
 use serde::{Deserialize, Serialize};
 

@@ -55,7 +55,7 @@ impl LengthUnit {
     /// Metres per unit.
     ///
     /// ```
-    /// assert_eq!(host::leaders::teryzh::LengthUnit::Feet.to_metres(), 0.3048);
+    /// assert_eq!(host::leaders::cf_pairs::LengthUnit::Feet.to_metres(), 0.3048);
     /// ```
     pub fn to_metres(self) -> f64 {
         match self {
@@ -103,8 +103,8 @@ impl Default for Plausibility {
 /// Settings of the pair reader.
 ///
 /// ```
-/// let c = host::leaders::teryzh::TeryzhConfig::default();
-/// assert_eq!(c.units, host::leaders::teryzh::LengthUnit::Feet);
+/// let c = host::leaders::cf_pairs::TeryzhConfig::default();
+/// assert_eq!(c.units, host::leaders::cf_pairs::LengthUnit::Feet);
 /// assert_eq!(c.dt_s, 0.1);
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -137,7 +137,7 @@ impl Default for TeryzhConfig {
 /// What a pair file's name says.
 ///
 /// ```
-/// let n = host::leaders::teryzh::PairName::parse(
+/// let n = host::leaders::cf_pairs::PairName::parse(
 ///     "ngsim_final_I80_trajectories-0400pm-0415pm_runfinal_I80_trajectories-0400pm-0415pm_f1032_l1025_00046.csv",
 /// ).unwrap();
 /// assert_eq!((n.period.as_str(), n.follower_id, n.leader_id, n.run), ("0400pm-0415pm", 1032, 1025, 46));
@@ -296,7 +296,7 @@ fn num(rec: &csv::ByteRecord, i: usize, name: &str, line: u64) -> Result<f64> {
 /// let p = dir.path().join("x_0500pm-0515pm_f7_l5_00001.csv");
 /// std::fs::write(&p, "t,x_follower,v_follower,a_follower,x_leader,v_leader,a_leader,leader_length,spacing,dv\n\
 ///     10.0,100,30,0,150,40,0,15,35,-10\n10.1,103,30,0,154,40,0,15,36,-10\n").unwrap();
-/// let pair = host::leaders::teryzh::read_pair(&p, &Default::default()).unwrap();
+/// let pair = host::leaders::cf_pairs::read_pair(&p, &Default::default()).unwrap();
 /// assert_eq!(pair.name.follower_id, 7);
 /// assert!((pair.gap_m[0] - 35.0 * 0.3048).abs() < 1e-12);
 /// assert!((pair.relative_speed_mps[0] - 10.0 * 0.3048).abs() < 1e-12);

@@ -276,18 +276,9 @@ pub fn config_json(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clap::Parser;
-
-    #[derive(Debug, Parser)]
-    struct T {
-        #[command(flatten)]
-        a: Args,
-    }
 
     fn parse(extra: &[&str]) -> std::result::Result<Args, clap::Error> {
-        let mut v = vec!["t"];
-        v.extend_from_slice(extra);
-        T::try_parse_from(v).map(|t| t.a)
+        crate::cli::parse_flags(extra)
     }
 
     fn events() -> Vec<Event> {

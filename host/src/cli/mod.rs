@@ -55,6 +55,17 @@ impl DataArg {
     }
 }
 
+/// Parse one subcommand's flags alone (for the subcommands' tests): `extra`
+/// are the arguments after the program name.
+#[cfg(test)]
+pub(crate) fn parse_flags<A: clap::Args + clap::FromArgMatches>(
+    extra: &[&str],
+) -> Result<A, clap::Error> {
+    let cmd = A::augment_args(clap::Command::new("t"));
+    let m = cmd.try_get_matches_from(std::iter::once("t").chain(extra.iter().copied()))?;
+    A::from_arg_matches(&m)
+}
+
 /// Parse the process arguments and run; errors print their whole chain.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();

@@ -149,7 +149,7 @@ pub fn read_raw(path: &Path, cfg: &RawNgsimConfig) -> Result<Vec<RawRow>> {
             );
         }
         let get = |k: usize| -> Result<f64> {
-            super::cells::finite(&fields[index[k]], &name, line, COLUMNS[NEEDED[k]])
+            super::cells::finite(fields[index[k]], &name, line, COLUMNS[NEEDED[k]])
         };
         let int = |k: usize| -> Result<f64> {
             let v = get(k)?;

@@ -196,13 +196,26 @@ pub fn with_embedded_blob<R>(f: impl FnOnce(&[u8]) -> R) -> R {
     f(&buf.0[..bytes.len()])
 }
 
-/// Frames that were late for their cycle: a receive between two cycles
-/// other than right after the previous one, counted by windows.
+/// Cycles whose inputs were late: a cycle that did not see exactly the two
+/// frames the host sent for it (after the previous cycle) arrive first.
+/// A lockstep ECU never has one; a loaded QEMU can run a cycle before the
+/// frames arrive (`Cycle, Cycle, ...`) or between them.
 pub fn late_cycles(events: &[Event]) -> usize {
-    events
-        .windows(3)
-        .filter(|w| matches!(w, [Event::Cycle(_), Event::Received(_), Event::Cycle(_)]))
-        .count()
+    let frames_per_cycle = scenario(0).len();
+    let mut late = 0;
+    let mut received = 0;
+    for e in events {
+        match e {
+            Event::Received(_) => received += 1,
+            Event::Cycle(_) => {
+                if received != frames_per_cycle {
+                    late += 1;
+                }
+                received = 0;
+            }
+        }
+    }
+    late
 }
 
 /// The modes and distinct commands of `AccelCommand` frames (panics on a
@@ -336,4 +349,20 @@ pub fn check_python_can_slcan(python: &std::path::Path, port: u16) {
         commands.windows(2).all(|w| w[1] == (w[0] + 1) % 16),
         "alive counter steps by one per cycle: {commands:?}"
     );
+}
+
+#[cfg(test)]
+mod late_cycles_tests {
+    use super::*;
+
+    #[test]
+    fn counts_cycles_that_ran_before_their_two_frames() {
+        let f = CanFrame::try_new(0x110, &[0; 8]).unwrap();
+        let (r, c) = (Event::Received(f), Event::Cycle(f));
+        assert_eq!(late_cycles(&[r, r, c, r, r, c]), 0);
+        // A cycle before its frames, then both arrive before the next one.
+        assert_eq!(late_cycles(&[r, r, c, c, r, r, r, r, c]), 2);
+        // One frame before the cycle, one after.
+        assert_eq!(late_cycles(&[r, r, c, r, c, r, r, r, c]), 2);
+    }
 }

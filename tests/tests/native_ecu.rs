@@ -57,7 +57,7 @@ fn wall_clock_closed_loop_matches_the_in_process_controller() {
     with_embedded_blob(|blob| {
         // As on QEMU: a host stall over ~150 ms can change an E2E freshness
         // verdict, so a run with a stall over 250 ms is repeated.
-        for attempt in 1..=3 {
+        for attempt in 1..=5 {
             let (_ecu, mut link) = start(ClockMode::Wall);
             let (got, want, longest, late) = run_once(&mut link, blob);
             eprintln!("attempt {attempt}: longest gap {longest:?}, {late} late");
@@ -72,7 +72,7 @@ fn wall_clock_closed_loop_matches_the_in_process_controller() {
                 "native ECU and in-process controller differ at {first:?} without a stall"
             );
         }
-        panic!("three runs with stalls over 250 ms: the machine is too loaded to compare");
+        panic!("five runs with stalls over 250 ms: the machine is too loaded to compare");
     });
 }
 
@@ -167,7 +167,7 @@ fn native_and_qemu_ecus_send_identical_commands_for_identical_inputs() {
         // QEMU runs the scenario (checked against the in-process replay);
         // then the native ECU runs it in lockstep, starting in the same phase
         // of the alive counter, and its frames must equal QEMU's exactly.
-        for attempt in 1..=3 {
+        for attempt in 1..=5 {
             let mut q = QemuEcu::start(&qemu, &elf).expect("start QEMU");
             let (q_sync, q_events, q_longest) = closed_loop_run(q.link().unwrap());
             let (q_got, q_want) = replay(blob, q_sync, &q_events);
@@ -198,7 +198,7 @@ fn native_and_qemu_ecus_send_identical_commands_for_identical_inputs() {
             assert_eq!(n_events, q_events, "native and QEMU ECUs: identical bytes");
             return;
         }
-        panic!("three QEMU runs with stalls or late frames: the machine is too loaded to compare");
+        panic!("five QEMU runs with stalls or late frames: the machine is too loaded to compare");
     });
 }
 

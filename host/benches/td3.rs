@@ -1,5 +1,6 @@
 //! TD3 speed (issue 4): one update at batch 256 with actor 64-64 and
-//! 256-256 (critics 256-256), and environment steps per second.
+//! 256-256 (critics 256-256, and the 64-64 critics of the default config),
+//! and environment steps per second.
 //!
 //! The machine is shared, so besides criterion's wall-clock figures this
 //! prints the thread's CPU time per update (from
@@ -57,13 +58,41 @@ fn learner(actor: Vec<usize>, critic: Vec<usize>, parallel: bool) -> Td3 {
 fn bench_update(c: &mut Criterion) {
     let mut g = c.benchmark_group("td3_update_batch256");
     let cases = [
-        ("actor64-64_critic256-256_1thread", vec![64, 64], false),
-        ("actor64-64_critic256-256_2threads", vec![64, 64], true),
-        ("actor256-256_critic256-256_1thread", vec![256, 256], false),
-        ("actor256-256_critic256-256_2threads", vec![256, 256], true),
+        // The shipped default (critics 64-64, chosen by measurement: see
+        // configs/td3.toml) and the TD3 paper's 256-256 reference.
+        (
+            "actor64-64_critic64-64_1thread",
+            vec![64, 64],
+            vec![64, 64],
+            false,
+        ),
+        (
+            "actor64-64_critic256-256_1thread",
+            vec![64, 64],
+            vec![256, 256],
+            false,
+        ),
+        (
+            "actor64-64_critic256-256_2threads",
+            vec![64, 64],
+            vec![256, 256],
+            true,
+        ),
+        (
+            "actor256-256_critic256-256_1thread",
+            vec![256, 256],
+            vec![256, 256],
+            false,
+        ),
+        (
+            "actor256-256_critic256-256_2threads",
+            vec![256, 256],
+            vec![256, 256],
+            true,
+        ),
     ];
-    for (name, actor, parallel) in cases {
-        let mut t = learner(actor, vec![256, 256], parallel);
+    for (name, actor, critic, parallel) in cases {
+        let mut t = learner(actor, critic, parallel);
         // CPU time over a fixed number of updates (the machine is shared):
         // this thread's, and the whole process's (both critic threads).
         let n = 300;

@@ -8,11 +8,21 @@ use serde::{Deserialize, Serialize};
 
 use crate::fuel::vtcpfm::{fuel_rate, VtCpfmParams};
 
-/// Weights and constants of the reward (spec §2). `Default` is the spec's set.
+/// The exponent of the jerk term as the paper prints it (spec §2: ¼).
+///
+/// ```
+/// assert_eq!(host::reward::PRINTED_JERK_EXPONENT, 0.25);
+/// ```
+pub const PRINTED_JERK_EXPONENT: f64 = 0.25;
+
+/// Weights and constants of the reward (spec §2). `Default` is the spec's
+/// set with one departure, the jerk exponent (see [`Self::jerk_exponent`]);
+/// [`RewardConfig::as_printed`] is the reward exactly as printed.
 ///
 /// ```
 /// let c = host::reward::RewardConfig::default();
-/// assert_eq!((c.collision_penalty, c.ttc_threshold_s, c.jerk_exponent), (-50.0, 4.0, 0.25));
+/// assert_eq!((c.collision_penalty, c.ttc_threshold_s, c.jerk_exponent), (-50.0, 4.0, 1.0));
+/// assert_eq!(host::reward::RewardConfig::as_printed().jerk_exponent, 0.25);
 /// assert_eq!(host::reward::jerk_normaliser(&c), 60.0);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -40,7 +50,13 @@ pub struct RewardConfig {
     pub eff_min_gap_m: f64,
     /// v_lim, m/s (25).
     pub speed_limit_mps: f64,
-    /// Exponent of the jerk term (¼ as printed).
+    /// Exponent of the jerk term: 1 [choice]; the paper prints ¼
+    /// ([`PRINTED_JERK_EXPONENT`]). Under the ¼ power any jerk at all costs
+    /// most of the penalty (|j| = 0.1 m/s³ already costs 0.20 of the 1.0 that
+    /// |j| = 60 costs), so the term barely separates smooth control from
+    /// chattering: trained with it, validation mean |jerk| climbed from
+    /// 0.3 to 1.2-2.2 m/s³ within 450 episodes; with exponent 1 it stayed
+    /// at 0.26 (policies/td3-i80/README.md).
     pub jerk_exponent: f64,
     /// a_min of the action range, m/s² (-4).
     pub accel_min_mps2: f64,
@@ -52,6 +68,22 @@ pub struct RewardConfig {
     pub fuel_exponent: f64,
     /// The fuel model behind f_Fuel (spec §3).
     pub fuel: VtCpfmParams,
+}
+
+impl RewardConfig {
+    /// The reward exactly as the paper prints it (spec §2), the ¼-power jerk
+    /// term included.
+    ///
+    /// ```
+    /// let p = host::reward::RewardConfig::as_printed();
+    /// assert_eq!(p, host::reward::RewardConfig { jerk_exponent: 0.25, ..Default::default() });
+    /// ```
+    pub fn as_printed() -> Self {
+        Self {
+            jerk_exponent: PRINTED_JERK_EXPONENT,
+            ..Self::default()
+        }
+    }
 }
 
 impl Default for RewardConfig {
@@ -68,7 +100,7 @@ impl Default for RewardConfig {
             eff_sigma: 1.0,
             eff_min_gap_m: 2.0,
             speed_limit_mps: 25.0,
-            jerk_exponent: 0.25,
+            jerk_exponent: 1.0,
             accel_min_mps2: -4.0,
             accel_max_mps2: 2.0,
             dt_s: 0.1,

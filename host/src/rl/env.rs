@@ -421,9 +421,10 @@ mod tests {
         assert!((s.obs.rel_speed_mps - 2.35).abs() < 1e-12);
         assert!((s.obs.gap_m - 20.235).abs() < 1e-12);
         assert!((s.accel_mps2 - 1.5).abs() < 1e-12);
-        // Jerk from the initial acceleration 0: 15 m/s³, f = -(15/60)^¼.
+        // Jerk from the initial acceleration 0: 15 m/s³, f = -(15/60)^1
+        // (the default exponent 1, a [choice]).
         assert!((s.jerk_mps3 - 15.0).abs() < 1e-9);
-        assert!((s.reward.f_jerk + 0.25f64.powf(0.25)).abs() < 1e-9);
+        assert!((s.reward.f_jerk + 0.25).abs() < 1e-9);
         // Not closing in: TTC term 0. Efficiency at S* = 2 + 10.15·1.5 = 17.225.
         assert_eq!(s.reward.f_ttc, 0.0);
         let l = (20.235f64 / 17.225).ln();

@@ -4,9 +4,12 @@
 
 pub mod data;
 pub mod fd;
+pub mod eval;
 pub mod fuel;
+pub mod policy_file;
 pub mod reproduce;
 pub mod simulate;
+pub mod sweep;
 pub mod train;
 
 use std::path::PathBuf;
@@ -38,6 +41,10 @@ pub enum Command {
     Reproduce(reproduce::Args),
     /// Train the TD3 car-following policy on the NGSIM training events.
     Train(train::Args),
+    /// Run a policy (actor.json, .hwp or idm) over events: collisions, gaps, TTC, jerk.
+    Eval(eval::Args),
+    /// Reproduce's experiments as jobs for a cluster: plan, run a shard, merge.
+    Sweep(sweep::Args),
 }
 
 /// The `--data DIR` flag shared by commands that read NGSIM data.
@@ -76,6 +83,8 @@ pub fn main() -> ExitCode {
         Command::Fuel(a) => fuel::run(a),
         Command::Reproduce(a) => reproduce::run(a),
         Command::Train(a) => train::run(a),
+        Command::Eval(a) => eval::run(a),
+        Command::Sweep(a) => sweep::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -4,9 +4,11 @@
 //! - [`nn`]: dense layers, ReLU, tanh head, MSE, forward and backward on `matrixmultiply`;
 //! - [`adam`]: the Adam optimiser;
 //! - [`env`]: the car-following environment (state, update, reward, episodes);
+//! - [`model`]: a policy as a batched [`crate::models::CarFollowingModel`];
 //! - [`td3`]: the policy (normalisation, MLP, output map), TD3 learner, checkpoints, evaluation.
 
 pub mod adam;
 pub mod env;
+pub mod model;
 pub mod nn;
 pub mod td3;

@@ -1,0 +1,294 @@
+//! `--policy PATH`: one loader for every kind of policy the commands run.
+//!
+//! | `PATH` | model |
+//! |---|---|
+//! | `idm` | the IDM of spec §5 (`--idm-set` picks the parameters) |
+//! | `*.json` | an `actor.json` of `headway train`: the float policy ([`PolicyModel`]) |
+//! | `*.hwp` | a policy blob: the firmware controller, fixed point, envelope on ([`FirmwareModel`]) |
+//! | `*.onnx` | not yet: an error (ONNX loading arrives with `policy_export`) |
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{bail, Context, Result};
+use serde::Serialize;
+
+use super::simulate::IdmSet;
+use crate::models::firmware::{FirmwareConfig, FirmwareModel};
+use crate::models::idm::Idm;
+use crate::models::CarFollowingModel;
+use crate::rl::model::PolicyModel;
+use crate::rl::td3::Policy;
+
+/// A policy blob held at a 4-byte aligned address (the firmware loader
+/// reads blobs in place and needs that alignment).
+///
+/// ```
+/// let b = host::cli::policy_file::AlignedBlob::new(&[1, 2, 3]);
+/// assert_eq!(b.bytes(), &[1, 2, 3]);
+/// assert_eq!(b.bytes().as_ptr() as usize % 4, 0);
+/// ```
+#[derive(Debug, Clone)]
+pub struct AlignedBlob {
+    buf: Vec<u8>,
+    start: usize,
+    len: usize,
+}
+
+impl AlignedBlob {
+    /// Copy `bytes` to an aligned address.
+    pub fn new(bytes: &[u8]) -> Self {
+        let mut buf = vec![0u8; bytes.len() + 3];
+        let start = buf.as_ptr().align_offset(4).min(3);
+        buf[start..start + bytes.len()].copy_from_slice(bytes);
+        Self {
+            buf,
+            start,
+            len: bytes.len(),
+        }
+    }
+
+    /// The blob.
+    pub fn bytes(&self) -> &[u8] {
+        &self.buf[self.start..self.start + self.len]
+    }
+}
+
+/// A loaded `--policy`.
+#[derive(Debug, Clone)]
+pub enum PolicyFile {
+    /// The human-driver model.
+    Idm(IdmSet),
+    /// A float policy from an `actor.json`.
+    Float {
+        /// Where it was read from.
+        path: PathBuf,
+        /// The policy.
+        policy: Arc<Policy>,
+    },
+    /// A `.hwp` blob run by the firmware controller.
+    Firmware {
+        /// Where it was read from.
+        path: PathBuf,
+        /// The blob.
+        blob: Arc<AlignedBlob>,
+        /// The replay settings.
+        config: FirmwareConfig,
+    },
+}
+
+/// What a policy is, for the JSON outputs.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct PolicyInfo {
+    /// `idm`, `td3` or `firmware`.
+    pub kind: String,
+    /// The file (absent for IDM).
+    pub path: Option<String>,
+    /// Parameters: the IDM set, the network sizes, or the blob's `PolicyId`.
+    pub detail: serde_json::Value,
+}
+
+/// `actor.json` as `headway train` writes it (only the policy is needed).
+#[derive(serde::Deserialize)]
+struct ActorFile {
+    policy: Policy,
+}
+
+/// Load `spec`: `idm`, or a path ending in `.json`, `.hwp` or `.onnx`.
+/// `idm_set` applies to `idm`. Errors name the file and what is wrong.
+///
+/// ```
+/// use host::cli::{policy_file::{load, PolicyFile}, simulate::IdmSet};
+/// assert!(matches!(load("idm", IdmSet::Spec).unwrap(), PolicyFile::Idm(IdmSet::Spec)));
+/// let e = load("actor.onnx", IdmSet::Spec).unwrap_err();
+/// assert!(format!("{e:#}").contains("ONNX loading arrives with policy_export"));
+/// assert!(format!("{:#}", load("policy.txt", IdmSet::Spec).unwrap_err()).contains("policy.txt"));
+/// ```
+pub fn load(spec: &str, idm_set: IdmSet) -> Result<PolicyFile> {
+    if spec == "idm" {
+        return Ok(PolicyFile::Idm(idm_set));
+    }
+    let path = Path::new(spec);
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("json") => load_actor(path),
+        Some("hwp") => load_blob(path),
+        // Wired by the lead once policy_export is merged.
+        Some("onnx") => bail!(
+            "--policy {}: ONNX loading arrives with policy_export (use the actor.json or the .hwp for now)",
+            path.display()
+        ),
+        _ => bail!(
+            "--policy {}: expected `idm`, an actor.json, a .hwp blob or an .onnx actor",
+            path.display()
+        ),
+    }
+}
+
+/// Read an `actor.json` (the file of `headway train`, or a bare [`Policy`]).
+pub fn load_actor(path: &Path) -> Result<PolicyFile> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let policy = match serde_json::from_str::<ActorFile>(&text) {
+        Ok(a) => a.policy,
+        Err(e) => serde_json::from_str::<Policy>(&text).map_err(|_| {
+            anyhow::anyhow!(
+                "{}: not an actor.json (line {}, column {}): {e}",
+                path.display(),
+                e.line(),
+                e.column()
+            )
+        })?,
+    };
+    policy
+        .validate()
+        .with_context(|| format!("{}: invalid policy", path.display()))?;
+    Ok(PolicyFile::Float {
+        path: path.to_path_buf(),
+        policy: Arc::new(policy),
+    })
+}
+
+/// Read a `.hwp` blob and check it loads in the firmware.
+pub fn load_blob(path: &Path) -> Result<PolicyFile> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let blob = AlignedBlob::new(&bytes);
+    let config = FirmwareConfig::default();
+    FirmwareModel::new(blob.bytes(), config).with_context(|| format!("{}", path.display()))?;
+    Ok(PolicyFile::Firmware {
+        path: path.to_path_buf(),
+        blob: Arc::new(blob),
+        config,
+    })
+}
+
+impl PolicyFile {
+    /// A fresh model (one per run; runs in parallel each build their own).
+    pub fn model(&self) -> Result<Box<dyn CarFollowingModel + '_>> {
+        Ok(match self {
+            PolicyFile::Idm(set) => Box::new(Idm::new(set.params()).context("IDM parameters")?),
+            PolicyFile::Float { policy, .. } => Box::new(PolicyModel::new(policy.clone())),
+            PolicyFile::Firmware { blob, config, .. } => {
+                Box::new(FirmwareModel::new(blob.bytes(), *config)?)
+            }
+        })
+    }
+
+    /// Short name: `idm`, `td3` or `firmware`.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            PolicyFile::Idm(_) => "idm",
+            PolicyFile::Float { .. } => "td3",
+            PolicyFile::Firmware { .. } => "firmware",
+        }
+    }
+
+    /// Provenance for the JSON outputs.
+    pub fn info(&self) -> PolicyInfo {
+        match self {
+            PolicyFile::Idm(set) => PolicyInfo {
+                kind: "idm".into(),
+                path: None,
+                detail: serde_json::json!({ "idm_set": set, "idm": set.params() }),
+            },
+            PolicyFile::Float { path, policy } => PolicyInfo {
+                kind: "td3".into(),
+                path: Some(path.display().to_string()),
+                detail: serde_json::json!({
+                    "sizes": policy.net.sizes,
+                    "obs_offset": policy.obs_offset,
+                    "obs_scale": policy.obs_scale,
+                    "action_centre": policy.action_centre,
+                    "action_half_range": policy.action_half_range,
+                }),
+            },
+            PolicyFile::Firmware { path, blob, config } => {
+                let id = FirmwareModel::new(blob.bytes(), *config)
+                    .map(|m| m.policy_id())
+                    .unwrap_or(0);
+                PolicyInfo {
+                    kind: "firmware".into(),
+                    path: Some(path.display().to_string()),
+                    detail: serde_json::json!({
+                        "policy_id": format!("{id:08x}"),
+                        "bytes": blob.bytes().len(),
+                        "replay": config,
+                    }),
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::models::BatchInputs;
+    use crate::rl::model::dev_blob;
+    use crate::rl::td3::Td3Config;
+    use rand::SeedableRng;
+
+    fn policy() -> Policy {
+        Policy::new(
+            &Td3Config::default(),
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(5),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn loads_each_kind_and_names_bad_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = policy();
+        let actor = dir.path().join("actor.json");
+        std::fs::write(
+            &actor,
+            serde_json::to_string(&serde_json::json!({ "run": {}, "policy": p })).unwrap(),
+        )
+        .unwrap();
+        let hwp = dir.path().join("policy.hwp");
+        std::fs::write(&hwp, dev_blob(&p).unwrap()).unwrap();
+
+        let f = load(actor.to_str().unwrap(), IdmSet::Spec).unwrap();
+        assert_eq!(f.kind(), "td3");
+        let h = load(hwp.to_str().unwrap(), IdmSet::Spec).unwrap();
+        assert_eq!(h.kind(), "firmware");
+        assert_eq!(h.info().detail["bytes"], dev_blob(&p).unwrap().len());
+
+        // Float and firmware give close commands on the same state once
+        // the envelope's jerk limit has let the command ramp from 0.
+        let input = BatchInputs {
+            speed_mps: &[15.0, 8.0],
+            rel_speed_mps: &[-1.0, 0.5],
+            gap_m: &[30.0, 12.0],
+            time_gap_s: &[1.5, 1.0],
+        };
+        let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
+        f.model().unwrap().accelerations(&input, &mut a);
+        let mut fw = h.model().unwrap();
+        fw.accelerations(&input, &mut b);
+        assert!(b.iter().all(|x| x.abs() <= 0.5 + 1e-6), "jerk-limited first cycle: {b:?}");
+        for _ in 0..20 {
+            fw.accelerations(&input, &mut b);
+        }
+        for j in 0..2 {
+            assert!((a[j] - b[j]).abs() < 0.05, "{a:?} vs {b:?}");
+        }
+
+        let bad = dir.path().join("bad.hwp");
+        std::fs::write(&bad, b"not a blob").unwrap();
+        let e = format!("{:#}", load(bad.to_str().unwrap(), IdmSet::Spec).unwrap_err());
+        assert!(e.contains("bad.hwp") && e.contains("refuses"), "{e}");
+        let bad_json = dir.path().join("bad.json");
+        std::fs::write(&bad_json, "{\n \"policy\": 3 }").unwrap();
+        let e = format!(
+            "{:#}",
+            load(bad_json.to_str().unwrap(), IdmSet::Spec).unwrap_err()
+        );
+        assert!(e.contains("bad.json") && e.contains("line 2"), "{e}");
+        let e = format!("{:#}", load("missing.json", IdmSet::Spec).unwrap_err());
+        assert!(e.contains("missing.json"), "{e}");
+    }
+}

@@ -116,6 +116,16 @@ pub struct Report {
     pub figures: Vec<String>,
 }
 
+/// Decimals shown for a value in `unit` (flows whole, densities to 0.1,
+/// percentages and small physical quantities to 0.01).
+fn digits(unit: &str) -> usize {
+    match unit {
+        "veh/h" | "vehicles" | "events" => 0,
+        "veh/km" => 1,
+        _ => 2,
+    }
+}
+
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {
     v.map_or("–".into(), |x| format!("{x:.digits$}"))
 }
@@ -148,17 +158,18 @@ impl Report {
         );
         s.push_str("|---|---|---|---|---|---|---|\n");
         for r in &self.rows {
+            let d = digits(&r.unit);
             let ci = r
                 .ci95
-                .map_or("–".into(), |[a, b]| format!("[{a:.0}, {b:.0}]"));
+                .map_or("–".into(), |[a, b]| format!("[{a:.d$}, {b:.d$}]"));
             s.push_str(&format!(
                 "| {} | {} | {} | {} | {} | {} | {} |\n",
                 r.name,
                 r.unit,
-                fmt_opt(r.paper, 0),
-                fmt_opt(r.mean, 0),
+                fmt_opt(r.paper, d),
+                fmt_opt(r.mean, d),
                 ci,
-                fmt_opt(r.diff, 0),
+                fmt_opt(r.diff, d),
                 r.note.as_deref().unwrap_or("")
             ));
         }

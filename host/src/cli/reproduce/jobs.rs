@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use super::super::eval::{self, EvalConfig, EvalSummary};
 use super::super::policy_file::{self, PolicyFile};
 use super::plan::{policy_path, Driver, FuelVariant, Job, JobKind, Layout, Plan, Scenario, Shard};
-use crate::fd::estimate;
+use crate::fd::{estimate, FdError};
 use crate::fuel::{BinTable, VtCpfmParams};
 use crate::leaders::events::read_events;
 use crate::leaders::ou;
@@ -29,10 +29,13 @@ pub struct FdRun {
     pub scenario: String,
     /// Seed of the run.
     pub seed: u64,
-    /// Capacity (the largest mean flow of a target speed), veh/h.
-    pub capacity_veh_h: f64,
+    /// Capacity (the largest mean flow of a target speed), veh/h; `None`
+    /// when no target speed gave an FD point (see `fd_note`).
+    pub capacity_veh_h: Option<f64>,
     /// Optimal density (the density at capacity), veh/km.
-    pub optimal_density_veh_km: f64,
+    pub optimal_density_veh_km: Option<f64>,
+    /// Why the FD has no point, when it has none.
+    pub fd_note: Option<String>,
     /// FD points `(target speed km/h, density veh/km, flow veh/h)`.
     pub points: Vec<(f64, f64, f64)>,
     /// Followers that collided (gap ≤ 0 at some sample).
@@ -162,15 +165,24 @@ fn run_fd(
         .iter_mut()
         .map(|m| m.as_mut() as &mut dyn CarFollowingModel)
         .collect();
+    let mut fd_note = None;
     let sim = simulate(&platoon, &leader.leader, &mut refs)
         .with_context(|| format!("platoon {}, seed {seed}", s.key))?;
-    let fd = estimate(&sim.trajectories, &h.fd, seed)
-        .with_context(|| format!("FD of {}, seed {seed}", s.key))?;
+    let fd = match estimate(&sim.trajectories, &h.fd, seed) {
+        Ok(fd) => Some(fd),
+        // A platoon can leave no parallelogram inside its window (too few
+        // vehicles, or a policy that drives them apart): a result, not an error.
+        Err(e @ FdError::NoPoints(_)) => {
+            fd_note = Some(format!("{e}"));
+            None
+        }
+        Err(e) => return Err(e).with_context(|| format!("FD of {}, seed {seed}", s.key)),
+    };
     let mut figs = Vec::new();
-    if figures {
+    if let (true, Some(fd)) = (figures, &fd) {
         let sub = format!("runs/{}-seed{seed}", s.key);
         let rep = OutDir::create(out.join(&sub))?;
-        for f in super::super::fd::write_plots(&rep, &sim.trajectories, &fd, &s.name)? {
+        for f in super::super::fd::write_plots(&rep, &sim.trajectories, fd, &s.name)? {
             if let Some(n) = f.file_name() {
                 figs.push(format!("{sub}/{}", n.to_string_lossy()));
             }
@@ -190,13 +202,15 @@ fn run_fd(
     Ok(FdRun {
         scenario: s.key.clone(),
         seed,
-        capacity_veh_h: fd.capacity_veh_h,
-        optimal_density_veh_km: fd.optimal_density_veh_km,
-        points: fd
-            .points
-            .iter()
-            .map(|q| (q.speed_kmh, q.density_veh_km, q.flow_veh_h))
-            .collect(),
+        capacity_veh_h: fd.as_ref().map(|f| f.capacity_veh_h),
+        optimal_density_veh_km: fd.as_ref().map(|f| f.optimal_density_veh_km),
+        fd_note,
+        points: fd.as_ref().map_or_else(Vec::new, |f| {
+            f.points
+                .iter()
+                .map(|q| (q.speed_kmh, q.density_veh_km, q.flow_veh_h))
+                .collect()
+        }),
         collisions: sim.collisions.len(),
         min_gap_m,
         figures: figs,

@@ -68,14 +68,24 @@ impl<'a> Runs<'a> {
         self.by_key.get(key).map_or(&[], |v| v.as_slice())
     }
 
+    /// Capacities of the seeds that have an FD point.
     fn caps(&self, key: &str) -> Vec<f64> {
-        self.runs(key).iter().map(|r| r.capacity_veh_h).collect()
+        self.runs(key).iter().filter_map(|r| r.capacity_veh_h).collect()
     }
 
     fn dens(&self, key: &str) -> Vec<f64> {
         self.runs(key)
             .iter()
-            .map(|r| r.optimal_density_veh_km)
+            .filter_map(|r| r.optimal_density_veh_km)
+            .collect()
+    }
+
+    /// Seeds of `key` whose FD has no point.
+    fn empty_seeds(&self, key: &str) -> Vec<u64> {
+        self.runs(key)
+            .iter()
+            .filter(|r| r.capacity_veh_h.is_none())
+            .map(|r| r.seed)
             .collect()
     }
 
@@ -91,12 +101,20 @@ impl<'a> Runs<'a> {
         format!("{needs} in {} (see Skipped)", self.header.policy_dir)
     }
 
-    /// A row over seeds of `key`, or a missing row saying why.
+    /// A row over seeds of `key`, or a missing row saying why; seeds
+    /// without an FD point are named in the note.
     fn row(&self, name: &str, unit: &str, paper: Option<f64>, key: &str, v: Vec<f64>) -> Row {
+        let empty = self.empty_seeds(key);
+        let note = (!empty.is_empty()).then(|| {
+            format!("no FD point (no parallelogram inside the platoon) for seed(s) {empty:?}")
+        });
         if v.is_empty() {
-            Row::missing(name, unit, paper, &self.why_missing(key))
+            let why = note.unwrap_or_else(|| self.why_missing(key));
+            Row::missing(name, unit, paper, &why)
         } else {
-            Row::measured(name, unit, paper, &v)
+            let mut r = Row::measured(name, unit, paper, &v);
+            r.note = note;
+            r
         }
     }
 
@@ -106,9 +124,9 @@ impl<'a> Runs<'a> {
         self.runs(key)
             .iter()
             .filter_map(|r| {
-                b.iter()
-                    .find(|x| x.seed == r.seed)
-                    .map(|x| 100.0 * (r.capacity_veh_h / x.capacity_veh_h - 1.0))
+                let c = r.capacity_veh_h?;
+                let base = b.iter().find(|x| x.seed == r.seed)?.capacity_veh_h?;
+                (base > 0.0).then(|| 100.0 * (c / base - 1.0))
             })
             .collect()
     }

@@ -29,10 +29,17 @@ pub struct PlanArgs {
     /// Seeds per scenario (seeds 1..=N; each its own OU leader and platoon draw).
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=1000))]
     pub seeds: u64,
-    /// Quick protocol for tests: 2 seeds, 50 followers, 120 of the test events
+    /// Quick protocol for tests: 2 seeds, 30 followers, 120 of the test events
     /// (the OU leader keeps its 900 s: every speed level must be visited).
     #[arg(long)]
     pub quick: bool,
+    /// Followers per platoon instead of the protocol's (100, quick 30): for tests and small machines.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(2..=10_000))]
+    pub followers: Option<u64>,
+    /// Plan only the jobs whose id contains one of these comma-separated words
+    /// (e.g. `T1.5,fuel-idm`); the report marks the rest as not run.
+    #[arg(long, value_name = "WORD,...", value_delimiter = ',')]
+    pub only: Vec<String>,
     /// Folder of the policy: `actor.json` (float TD3) and `policy.hwp` (firmware);
     /// a missing folder or file skips the parts that need it.
     #[arg(long = "policy-dir", value_name = "DIR", default_value = DEFAULT_POLICY_DIR)]
@@ -75,7 +82,7 @@ impl Protocol {
     /// ```
     pub fn new(seeds: u64, quick: bool) -> Self {
         let (seeds, followers, fuel_events) = if quick {
-            (2, 50, Some(120))
+            (2, 30, Some(120))
         } else {
             (seeds, 100, None)
         };
@@ -386,7 +393,10 @@ impl Plan {
     /// The plan for `args`: looks for the policy files and the data, plans
     /// what can run and records what cannot.
     pub fn from_args(args: &PlanArgs) -> Result<Self> {
-        let protocol = Protocol::new(args.seeds, args.quick);
+        let mut protocol = Protocol::new(args.seeds, args.quick);
+        if let Some(n) = args.followers {
+            protocol.followers = n as usize;
+        }
         let mut skipped = Vec::new();
         let actor = args.policy_dir.join("actor.json");
         let blob = args.policy_dir.join("policy.hwp");
@@ -484,7 +494,27 @@ impl Plan {
             jobs: jobs.len(),
             protocol,
         };
-        Ok(Self { header, jobs })
+        Ok(Self { header, jobs }.only(&args.only))
+    }
+
+    /// Keep the jobs whose id contains one of `words` (all when empty),
+    /// renumbered, and record the filter under `skipped`.
+    pub fn only(mut self, words: &[String]) -> Self {
+        if words.is_empty() {
+            return self;
+        }
+        let before = self.jobs.len();
+        self.jobs.retain(|j| words.iter().any(|w| j.id.contains(w.as_str())));
+        for (i, j) in self.jobs.iter_mut().enumerate() {
+            j.index = i;
+        }
+        self.header.jobs = self.jobs.len();
+        self.header.skipped.push(format!(
+            "{} of {before} jobs: not matching --only {}",
+            before - self.jobs.len(),
+            words.join(",")
+        ));
+        self
     }
 
     /// Write `plan.json` and `plan.jsonl` into `out`.

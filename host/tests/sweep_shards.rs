@@ -100,7 +100,15 @@ fn three_shards_merge_to_the_unsharded_report() {
         .find(|r| r["name"] == "RL 0 % (all IDM): capacity")
         .unwrap();
     assert_eq!(cap["paper"], 1596.0);
-    assert!(cap["values"].as_array().unwrap().len() + 1 >= 2 || cap["note"].is_string());
+    // Either measured, or honestly noted (a 20-vehicle platoon can leave no
+    // parallelogram inside its window).
+    assert!(
+        cap["mean"].as_f64().is_some_and(|m| m > 0.0)
+            || cap["note"]
+                .as_str()
+                .is_some_and(|n| n.contains("no FD point")),
+        "{cap}"
+    );
     let rl = rows
         .iter()
         .find(|r| r["name"] == "RL 100 % (T = 1.5): capacity")
@@ -141,7 +149,10 @@ fn without_a_policy_the_idm_parts_run_and_the_report_says_what_was_skipped() {
     ]);
     let r = report(&out);
     let skipped = r["skipped"].to_string();
-    assert!(skipped.contains("actor.json") && skipped.contains("policy.hwp"), "{skipped}");
+    assert!(
+        skipped.contains("actor.json") && skipped.contains("policy.hwp"),
+        "{skipped}"
+    );
     let rows = r["rows"].as_array().unwrap();
     let rl = rows
         .iter()

@@ -3,7 +3,9 @@
 //! - `cargo xtask test`: install what is missing (rustup target, Debian
 //!   packages, the Python virtual environment under `target/venv`, the
 //!   nightly toolchain and cargo-fuzz), then run every test: the workspace
-//!   tests, the ECU cross build, QEMU and interop tests, bounded fuzzing.
+//!   tests (the sharded-sweep test among them), the ECU cross build, QEMU
+//!   and interop tests, `headway reproduce --quick` with the shipped policy
+//!   (`policies/td3-i80`; without it the IDM parts), bounded fuzzing.
 //! - `cargo xtask setup`: only the installation part.
 //! - `cargo xtask ecu`: cross-build the ECU binary (release).
 //! - `cargo xtask fuzz [SECONDS]`: bounded run of every fuzz target.

@@ -44,6 +44,44 @@ pub fn fuzz(_env: &Env, secs: u64) -> Result<(), String> {
     Ok(())
 }
 
+/// `headway reproduce --quick` with the shipped policy (release build, as
+/// the tests): every experiment end to end on the quick protocol. Without
+/// `policies/td3-i80` or the NGSIM data it runs what it can and its report
+/// lists what was skipped; any error fails the step, and so does a missing
+/// `report.json`.
+pub fn reproduce_quick() -> Result<(), String> {
+    let out = root().join("target/xtask-reproduce-quick");
+    run(Command::new("cargo")
+        .current_dir(root())
+        .args([
+            "run",
+            "--release",
+            "--quiet",
+            "-p",
+            "host",
+            "--bin",
+            "headway",
+            "--",
+            "reproduce",
+            "--quick",
+            "--policy-dir",
+            "policies/td3-i80",
+            "--out",
+        ])
+        .arg(&out))?;
+    if !out.join("report.json").is_file() {
+        return Err(format!(
+            "reproduce --quick wrote no {}/report.json",
+            out.display()
+        ));
+    }
+    eprintln!(
+        "xtask: reproduce --quick report in {}",
+        out.join("report.md").display()
+    );
+    Ok(())
+}
+
 /// `cargo xtask test`: set-up, then every test.
 pub fn test(_args: &[String]) -> Result<(), String> {
     let env = setup::all()?;
@@ -60,6 +98,7 @@ pub fn test(_args: &[String]) -> Result<(), String> {
         cmd.env(k, v);
     }
     run(&mut cmd)?;
+    reproduce_quick()?;
     fuzz(&env, 15)?;
     eprintln!("xtask: all tests passed");
     Ok(())

@@ -289,7 +289,10 @@ mod tests {
     #[test]
     fn collisions_are_counted_and_idm_is_safe() {
         let stop: Vec<f64> = (0..200).map(|i| (15.0 - 0.2 * i as f64).max(0.0)).collect();
-        let events = vec![event("a", 20.0, 15.0, stop), event("b", 30.0, 10.0, vec![10.0; 100])];
+        let events = vec![
+            event("a", 20.0, 15.0, stop),
+            event("b", 30.0, 10.0, vec![10.0; 100]),
+        ];
         let info = PolicyInfo {
             kind: "x".into(),
             path: None,
@@ -348,6 +351,14 @@ mod tests {
         }
         assert_eq!(j["events"], 1);
         assert_eq!(j["time_gap_s"], 2.0);
-        assert!(crate::cli::parse_flags::<Args>(&["--policy", "idm", "--time-gap", "-1", "--out", "x"]).is_err());
+        assert!(crate::cli::parse_flags::<Args>(&[
+            "--policy",
+            "idm",
+            "--time-gap",
+            "-1",
+            "--out",
+            "x"
+        ])
+        .is_err());
     }
 }

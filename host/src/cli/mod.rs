@@ -3,8 +3,8 @@
 //! at fault.
 
 pub mod data;
-pub mod fd;
 pub mod eval;
+pub mod fd;
 pub mod fuel;
 pub mod policy_file;
 pub mod reproduce;

@@ -269,7 +269,10 @@ mod tests {
         f.model().unwrap().accelerations(&input, &mut a);
         let mut fw = h.model().unwrap();
         fw.accelerations(&input, &mut b);
-        assert!(b.iter().all(|x| x.abs() <= 0.5 + 1e-6), "jerk-limited first cycle: {b:?}");
+        assert!(
+            b.iter().all(|x| x.abs() <= 0.5 + 1e-6),
+            "jerk-limited first cycle: {b:?}"
+        );
         for _ in 0..20 {
             fw.accelerations(&input, &mut b);
         }
@@ -279,7 +282,10 @@ mod tests {
 
         let bad = dir.path().join("bad.hwp");
         std::fs::write(&bad, b"not a blob").unwrap();
-        let e = format!("{:#}", load(bad.to_str().unwrap(), IdmSet::Spec).unwrap_err());
+        let e = format!(
+            "{:#}",
+            load(bad.to_str().unwrap(), IdmSet::Spec).unwrap_err()
+        );
         assert!(e.contains("bad.hwp") && e.contains("refuses"), "{e}");
         let bad_json = dir.path().join("bad.json");
         std::fs::write(&bad_json, "{\n \"policy\": 3 }").unwrap();

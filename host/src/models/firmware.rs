@@ -148,7 +148,7 @@ impl CarFollowingModel for FirmwareModel<'_> {
         }
         let now = self.cycle.saturating_mul(self.config.cycle_ms);
         let counter = (self.cycle % 16) as u8;
-        for j in 0..n {
+        for (j, o) in out.iter_mut().enumerate().take(n) {
             let radar = Message::RadarTarget(RadarTargetRepr {
                 gap: Some(input.gap_m[j] as f32),
                 rel_speed: input.rel_speed_mps[j] as f32,
@@ -187,7 +187,7 @@ impl CarFollowingModel for FirmwareModel<'_> {
                 }
             };
             self.last_cmd[j] = a;
-            out[j] = f64::from(a);
+            *o = f64::from(a);
         }
         self.cycle += 1;
     }

@@ -113,8 +113,8 @@ pub fn dev_blob(policy: &Policy) -> Result<Vec<u8>> {
         min_milli: (lo * 1000.0).round() as i32,
         max_milli: (hi * 1000.0).round() as i32,
     };
-    let mut spec = BlobSpec::new(&norm, &hidden, output)
-        .map_err(|e| anyhow::anyhow!("blob spec: {e:?}"))?;
+    let mut spec =
+        BlobSpec::new(&norm, &hidden, output).map_err(|e| anyhow::anyhow!("blob spec: {e:?}"))?;
     // Host layout W[i · n_out + j] (n_in × n_out); the blob wants n_out × n_in.
     let mut mats = Vec::new();
     let mut off = 0;
@@ -178,7 +178,11 @@ mod tests {
         m.accelerations(&input, &mut out);
         for j in 0..n {
             let one = p.act(&[v[j], dv[j], s[j], t[j]]);
-            assert!((out[j] - one).abs() < 1e-5, "vehicle {j}: {} vs {one}", out[j]);
+            assert!(
+                (out[j] - one).abs() < 1e-5,
+                "vehicle {j}: {} vs {one}",
+                out[j]
+            );
             assert!((-4.0..=2.0).contains(&out[j]));
         }
         // Varying the batch size reuses the buffers correctly.

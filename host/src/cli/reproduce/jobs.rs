@@ -94,12 +94,17 @@ impl Policies {
     /// Load what `plan` uses.
     pub fn load(plan: &Plan) -> Result<Self> {
         let h = &plan.header;
-        let get = |d: Driver, want: &Option<super::super::policy_file::PolicyInfo>| -> Result<Option<PolicyFile>> {
+        let get = |d: Driver,
+                   want: &Option<super::super::policy_file::PolicyInfo>|
+         -> Result<Option<PolicyFile>> {
             let Some(want) = want else { return Ok(None) };
             let Some(path) = policy_path(h, d)? else {
                 return Ok(None);
             };
-            let f = policy_file::load(&path.display().to_string(), super::super::simulate::IdmSet::Spec)?;
+            let f = policy_file::load(
+                &path.display().to_string(),
+                super::super::simulate::IdmSet::Spec,
+            )?;
             ensure!(
                 &f.info() == want,
                 "{} differs from the policy the plan was made with (re-run `headway sweep plan`)",
@@ -228,7 +233,7 @@ fn run_fuel(plan: &Plan, pol: &Policies, v: &FuelVariant) -> Result<FuelRun> {
     }
     let fuel = VtCpfmParams {
         units: v.units,
-        ..h.fuel.clone()
+        ..h.fuel
     };
     fuel.validate()?;
     let file = match v.driver {
@@ -292,10 +297,8 @@ pub fn run_shard(plan: &Plan, shard: Shard, out: &OutDir) -> Result<Vec<JobResul
     mine.sort_by(|a, b| b.cost(p).total_cmp(&a.cost(p)).then(a.index.cmp(&b.index)));
     let bar = ProgressBar::new(mine.len() as u64);
     bar.set_style(
-        ProgressStyle::with_template(
-            "reproduce {bar:30} {pos}/{len} runs [{elapsed}<{eta}] {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template("reproduce {bar:30} {pos}/{len} runs [{elapsed}<{eta}] {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let mut results: Vec<JobResult> = mine
         .par_iter()

@@ -70,7 +70,10 @@ impl<'a> Runs<'a> {
 
     /// Capacities of the seeds that have an FD point.
     fn caps(&self, key: &str) -> Vec<f64> {
-        self.runs(key).iter().filter_map(|r| r.capacity_veh_h).collect()
+        self.runs(key)
+            .iter()
+            .filter_map(|r| r.capacity_veh_h)
+            .collect()
     }
 
     fn dens(&self, key: &str) -> Vec<f64> {
@@ -176,7 +179,12 @@ fn evidence(labels: &[String], vals: &[Option<f64>], unit: &str) -> String {
     labels
         .iter()
         .zip(vals)
-        .map(|(l, v)| format!("{l}: {}", v.map_or("–".into(), |v| format!("{v:.0} {unit}"))))
+        .map(|(l, v)| {
+            format!(
+                "{l}: {}",
+                v.map_or("–".into(), |v| format!("{v:.0} {unit}"))
+            )
+        })
         .collect::<Vec<_>>()
         .join(", ")
 }
@@ -243,7 +251,10 @@ fn fd_rows(r: &Runs<'_>, rows: &mut Vec<Row>) {
         for &t in &h.protocol.time_gaps_s {
             let key = single_key(d, t);
             rows.push(r.row(
-                &format!("{} T = {t:.1} s: capacity (figure only in the paper)", d.label()),
+                &format!(
+                    "{} T = {t:.1} s: capacity (figure only in the paper)",
+                    d.label()
+                ),
                 "veh/h",
                 None,
                 &key,
@@ -420,7 +431,12 @@ fn trends(r: &Runs<'_>) -> Vec<Trend> {
     let (l, v): (Vec<String>, Vec<Option<f64>>) = p
         .mixtures
         .iter()
-        .map(|m| (mix_key(m).trim_start_matches("td3-mix-").to_string(), r.mean_cap(&mix_key(m))))
+        .map(|m| {
+            (
+                mix_key(m).trim_start_matches("td3-mix-").to_string(),
+                r.mean_cap(&mix_key(m)),
+            )
+        })
         .unzip();
     out.push(Trend::checked(
         "T-mixture ordering as the paper's: 60/20/20 > 20/60/20 > 34/33/33 > 20/20/60 (shares of T = 1.0/1.5/2.0 s)",
@@ -503,14 +519,21 @@ fn fd_figure(
         return Ok(Vec::new());
     }
     let spec = ChartSpec::new(
-        &format!("{title} (mean FD point per target speed over {} seeds)", r.header.protocol.seeds.len()),
+        &format!(
+            "{title} (mean FD point per target speed over {} seeds)",
+            r.header.protocol.seeds.len()
+        ),
         "density (veh/km)",
         "flow (veh/h)",
     );
     Ok(names(flow_density_diagram(out, stem, &spec, &s)?))
 }
 
-fn bin_series(name: &str, t: &BinTable, f: impl Fn(&crate::fuel::bins::Bin) -> Option<f64>) -> Series {
+fn bin_series(
+    name: &str,
+    t: &BinTable,
+    f: impl Fn(&crate::fuel::bins::Bin) -> Option<f64>,
+) -> Series {
     let pts = t
         .bins
         .iter()
@@ -540,7 +563,13 @@ fn figures(out: &OutDir, r: &Runs<'_>, results: &[JobResult]) -> Result<Vec<Stri
             single.push((single_key(d, t), format!("{}, T = {t:.1} s", d.label())));
         }
     }
-    figs.extend(fd_figure(out, r, "fd_time_gaps", "Flow-density, single T", &single)?);
+    figs.extend(fd_figure(
+        out,
+        r,
+        "fd_time_gaps",
+        "Flow-density, single T",
+        &single,
+    )?);
     let mixes: Vec<(String, String)> = p
         .mixtures
         .iter()
@@ -549,12 +578,23 @@ fn figures(out: &OutDir, r: &Runs<'_>, results: &[JobResult]) -> Result<Vec<Stri
             (mix_key(m), format!("RL, {}", parts.join(" / ")))
         })
         .collect();
-    figs.extend(fd_figure(out, r, "fd_mixtures", "Flow-density, T mixtures (all RL)", &mixes)?);
+    figs.extend(fd_figure(
+        out,
+        r,
+        "fd_mixtures",
+        "Flow-density, T mixtures (all RL)",
+        &mixes,
+    )?);
     let t = p.penetration_time_gap_s;
     let mut pens: Vec<(String, String)> = p
         .penetrations
         .iter()
-        .map(|&pc| (penetration_key(pc, t), format!("RL {pc:.0} %, IDM the rest")))
+        .map(|&pc| {
+            (
+                penetration_key(pc, t),
+                format!("RL {pc:.0} %, IDM the rest"),
+            )
+        })
         .collect();
     pens.push((single_key(Driver::Firmware, t), "RL firmware 100 %".into()));
     figs.extend(fd_figure(
@@ -587,9 +627,7 @@ fn figures(out: &OutDir, r: &Runs<'_>, results: &[JobResult]) -> Result<Vec<Stri
         figs.extend(names(xy_chart(out, "fuel_efficiency", &spec, &eff)?));
         let mut share: Vec<Series> = fuel
             .iter()
-            .map(|(n, f)| {
-                bin_series(n, &f.table, |b| b.share_accel_nonneg.map(|s| 100.0 * s))
-            })
+            .map(|(n, f)| bin_series(n, &f.table, |b| b.share_accel_nonneg.map(|s| 100.0 * s)))
             .collect();
         share.push(bin_series("NGSIM followers", &first.ngsim, |b| {
             b.share_accel_nonneg.map(|s| 100.0 * s)
@@ -610,8 +648,8 @@ fn figures(out: &OutDir, r: &Runs<'_>, results: &[JobResult]) -> Result<Vec<Stri
 /// The training curve of the policy (the paper's figure: normalised rolling
 /// reward over 100 episodes) from its `curve.csv`.
 fn training_curve(out: &OutDir, path: &Path) -> Result<Vec<String>> {
-    let mut rd = csv::Reader::from_path(path)
-        .with_context(|| format!("cannot read {}", path.display()))?;
+    let mut rd =
+        csv::Reader::from_path(path).with_context(|| format!("cannot read {}", path.display()))?;
     let mut pts = Vec::new();
     for (i, rec) in rd.deserialize().enumerate() {
         let row: super::super::train::CurveRow =
@@ -630,7 +668,12 @@ fn training_curve(out: &OutDir, path: &Path) -> Result<Vec<String>> {
             "normalised rolling reward (-)",
         )
     };
-    Ok(names(xy_chart(out, "training_curve", &spec, &[Series::line("TD3", curve)])?))
+    Ok(names(xy_chart(
+        out,
+        "training_curve",
+        &spec,
+        &[Series::line("TD3", curve)],
+    )?))
 }
 
 /// Merge the results of the plan in `dir` into `report.md`, `report.json`,
@@ -659,7 +702,10 @@ pub fn merge(dir: &Path) -> Result<Merged> {
     out.write_json("fuel.json", &r.fuel)?;
     out.write_bytes("report.md", report.to_markdown().as_bytes())?;
     out.write_json("report.json", &report)?;
-    let jobs: Vec<(String, f64)> = results.iter().map(|x| (x.job.id.clone(), x.wall_s)).collect();
+    let jobs: Vec<(String, f64)> = results
+        .iter()
+        .map(|x| (x.job.id.clone(), x.wall_s))
+        .collect();
     let timing = Timing {
         sum_job_wall_s: jobs.iter().map(|j| j.1).sum(),
         jobs,

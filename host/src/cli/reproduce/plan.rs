@@ -229,7 +229,10 @@ pub fn scenarios(p: &Protocol) -> Vec<Scenario> {
         }
     }
     for m in &p.mixtures {
-        let parts: Vec<String> = m.iter().map(|(t, p)| format!("{t:.1} s {p:.0} %")).collect();
+        let parts: Vec<String> = m
+            .iter()
+            .map(|(t, p)| format!("{t:.1} s {p:.0} %"))
+            .collect();
         s.push(Scenario {
             key: mix_key(m),
             name: format!("RL T mix {}", parts.join(" / ")),
@@ -291,9 +294,24 @@ pub fn fuel_variants(t: f64) -> Vec<FuelVariant> {
         v("idm-si", Driver::Idm, IdmSet::Spec, Units::Si),
         v("td3-si", Driver::Td3, IdmSet::Spec, Units::Si),
         v("firmware-si", Driver::Firmware, IdmSet::Spec, Units::Si),
-        v("idm-seed-literal", Driver::Idm, IdmSet::Spec, Units::SeedLiteral),
-        v("td3-seed-literal", Driver::Td3, IdmSet::Spec, Units::SeedLiteral),
-        v("idm-treiber2000-si", Driver::Idm, IdmSet::Treiber2000, Units::Si),
+        v(
+            "idm-seed-literal",
+            Driver::Idm,
+            IdmSet::Spec,
+            Units::SeedLiteral,
+        ),
+        v(
+            "td3-seed-literal",
+            Driver::Td3,
+            IdmSet::Spec,
+            Units::SeedLiteral,
+        ),
+        v(
+            "idm-treiber2000-si",
+            Driver::Idm,
+            IdmSet::Treiber2000,
+            Units::Si,
+        ),
     ]
 }
 
@@ -338,8 +356,7 @@ impl Job {
         };
         match &self.kind {
             JobKind::Fd { scenario, .. } => {
-                2.0 + scenario.drivers().into_iter().map(w).fold(0.0, f64::max)
-                    * p.followers as f64
+                2.0 + scenario.drivers().into_iter().map(w).fold(0.0, f64::max) * p.followers as f64
                     / 100.0
             }
             JobKind::Fuel { variant } => 0.5 * w(variant.driver),
@@ -387,7 +404,8 @@ pub struct Plan {
     pub jobs: Vec<Job>,
 }
 
-const HOW_TO_GET_DATA: &str = "set HEADWAY_DATA or --data to a folder holding ngsim-i80/ (see shared/data/README.md)";
+const HOW_TO_GET_DATA: &str =
+    "set HEADWAY_DATA or --data to a folder holding ngsim-i80/ (see shared/data/README.md)";
 
 impl Plan {
     /// The plan for `args`: looks for the policy files and the data, plans
@@ -504,7 +522,8 @@ impl Plan {
             return self;
         }
         let before = self.jobs.len();
-        self.jobs.retain(|j| words.iter().any(|w| j.id.contains(w.as_str())));
+        self.jobs
+            .retain(|j| words.iter().any(|w| j.id.contains(w.as_str())));
         for (i, j) in self.jobs.iter_mut().enumerate() {
             j.index = i;
         }
@@ -542,8 +561,8 @@ impl Plan {
         let header: PlanHeader = serde_json::from_str(&text)
             .with_context(|| format!("{}: not a plan header", hp.display()))?;
         let jp = dir.join("plan.jsonl");
-        let text =
-            std::fs::read_to_string(&jp).with_context(|| format!("cannot read {}", jp.display()))?;
+        let text = std::fs::read_to_string(&jp)
+            .with_context(|| format!("cannot read {}", jp.display()))?;
         let mut jobs = Vec::new();
         for (i, line) in text.lines().enumerate() {
             if line.trim().is_empty() {

@@ -192,3 +192,87 @@ impl CarFollowingModel for FirmwareModel<'_> {
         self.cycle += 1;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use firmware::policy::{AlignedBuf, BlobBuilder, BlobSpec, LayerParams};
+
+    fn blob(buf: &mut AlignedBuf<[u8; 512]>) -> usize {
+        let spec = BlobSpec::spec_default(&[2]).unwrap();
+        let (w1, b1) = (
+            [0.5f32, -0.25, 0.0, 0.125, 0.25, 0.5, -0.5, 0.0],
+            [0.0f32, 0.1],
+        );
+        let (w2, b2) = ([0.75f32, -0.5], [0.05f32]);
+        let layers = [
+            LayerParams {
+                weights: &w1,
+                biases: &b1,
+            },
+            LayerParams {
+                weights: &w2,
+                biases: &b2,
+            },
+        ];
+        BlobBuilder::new(&spec).build(&layers, &mut buf.0).unwrap()
+    }
+
+    #[test]
+    fn controllers_engage_ramp_under_the_jerk_limit_and_match_the_blob() {
+        let mut buf = AlignedBuf([0u8; 512]);
+        let n = blob(&mut buf);
+        let b = &buf.0[..n];
+        let mut m = FirmwareModel::new(b, FirmwareConfig::default()).unwrap();
+        let input = BatchInputs {
+            speed_mps: &[15.0, 5.0, 20.0],
+            rel_speed_mps: &[0.0, 1.0, -2.0],
+            gap_m: &[30.0, 10.0, 40.0],
+            time_gap_s: &[1.5, 1.0, 2.0],
+        };
+        let mut out = [0.0; 3];
+        let mut prev = [0.0; 3];
+        for _ in 0..40 {
+            m.accelerations(&input, &mut out);
+            for j in 0..3 {
+                // Envelope jerk limit: at most 0.5 m/s² change per 100 ms cycle.
+                assert!((out[j] - prev[j]).abs() <= 0.5 + 1e-3, "{out:?} {prev:?}");
+            }
+            prev = out;
+        }
+        let s = m.stats();
+        assert_eq!((s.cycles, s.not_active, s.rx_errors), (120, 0, 0));
+        // Settled: the controller's command is the blob's own forward pass.
+        let p = firmware::policy::Policy::load(b).unwrap();
+        for j in 0..3 {
+            let x = [
+                input.speed_mps[j] as f32,
+                input.rel_speed_mps[j] as f32,
+                input.gap_m[j] as f32,
+                input.time_gap_s[j] as f32,
+            ];
+            let want = f64::from(p.forward(&x).unwrap().accel_milli) / 1000.0;
+            assert!(
+                (out[j] - want).abs() < 2e-3,
+                "vehicle {j}: {} vs {want}",
+                out[j]
+            );
+        }
+        // A new batch size is a new run: fresh controllers.
+        let one = BatchInputs {
+            speed_mps: &[15.0],
+            rel_speed_mps: &[0.0],
+            gap_m: &[30.0],
+            time_gap_s: &[1.5],
+        };
+        let mut o = [0.0];
+        m.accelerations(&one, &mut o);
+        assert!(o[0].abs() <= 0.5 + 1e-3);
+    }
+
+    #[test]
+    fn a_refused_blob_is_an_error() {
+        let e = FirmwareModel::new(b"not a blob", FirmwareConfig::default()).unwrap_err();
+        assert!(format!("{e:#}").contains("refuses"));
+    }
+}

@@ -244,7 +244,7 @@ mod tests {
         assert_eq!((s.cycles, s.not_active, s.rx_errors), (120, 0, 0));
         // Settled: the controller's command is the blob's own forward pass.
         let p = firmware::policy::Policy::load(b).unwrap();
-        for j in 0..3 {
+        for (j, &got) in out.iter().enumerate() {
             let x = [
                 input.speed_mps[j] as f32,
                 input.rel_speed_mps[j] as f32,

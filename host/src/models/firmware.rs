@@ -252,11 +252,7 @@ mod tests {
                 input.time_gap_s[j] as f32,
             ];
             let want = f64::from(p.forward(&x).unwrap().accel_milli) / 1000.0;
-            assert!(
-                (out[j] - want).abs() < 2e-3,
-                "vehicle {j}: {} vs {want}",
-                out[j]
-            );
+            assert!((got - want).abs() < 2e-3, "vehicle {j}: {got} vs {want}");
         }
         // A new batch size is a new run: fresh controllers.
         let one = BatchInputs {

@@ -1,13 +1,20 @@
-//! `hil-sim`: hardware-in-the-loop runner (issue 5). For now only `ecu`, the
-//! native ECU process; see the `hil_sim` library docs.
+//! `hil-sim`: hardware-in-the-loop for the headway firmware (issue 5); see
+//! `hil_sim/README.md`.
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
+use std::time::Duration;
 
-use anyhow::{Context, Result};
-use clap::{Parser, Subcommand};
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand};
+use hil_sim::bus::socketcand::server::{BusServer, ServerConfig};
 use hil_sim::ecu::native::{check_blob, serve, Blob, ClockMode, NativeEcuConfig};
+use hil_sim::ecu::on_bus::{run_on_bus, BusClock, EcuControl, OnBusConfig};
+use hil_sim::ecu::qemu::QemuConfig;
+use hil_sim::sim::faults::FaultSpec;
+use hil_sim::sim::run::LoopMode;
+use hil_sim::sim::session::{EcuKind, SessionConfig};
 
 /// Hardware-in-the-loop for the headway firmware.
 #[derive(Debug, Parser)]
@@ -19,53 +26,282 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Cmd {
-    /// Run the native ECU: the firmware's controller and SLCAN code in this
-    /// process, serving SLCAN over TCP like the QEMU ECU's UART (one client
-    /// at a time; python-can: `can.Bus(interface="slcan",
-    /// channel="socket://ADDR")`). Runs until killed.
+    /// CAN buses.
+    Bus {
+        #[command(subcommand)]
+        command: BusCmd,
+    },
+    /// Run the native ECU (the firmware's controller in this process) until
+    /// killed: as an SLCAN server over TCP (`--slcan-listen`, like the QEMU
+    /// ECU's UART) or as a node on a bus (`--bus URL`).
     Ecu {
-        /// Address to serve SLCAN on, e.g. 127.0.0.1:7777 (port 0: any free
-        /// port, printed at start).
-        #[arg(long, value_name = "ADDR")]
-        slcan_listen: SocketAddr,
-        /// Policy blob (.hwp) to run instead of the embedded one (the target
-        /// ECU's firmware/ecu/policy/synthetic-4-64-64-1.hwp). A blob that
-        /// fails the boot check is an error.
+        /// Serve SLCAN on this address, e.g. 127.0.0.1:7777 (port 0: any
+        /// free port, printed at start).
+        #[arg(long, value_name = "ADDR", conflicts_with = "bus", required_unless_present = "bus")]
+        slcan_listen: Option<SocketAddr>,
+        /// Attach to this bus: socketcand://HOST:PORT[/CH], socket://HOST:PORT,
+        /// slcan:/dev/DEV[@BAUD] or socketcan:IFACE.
+        #[arg(long, value_name = "URL")]
+        bus: Option<String>,
+        /// Policy blob (.hwp) instead of the embedded synthetic-4-64-64-1.hwp;
+        /// a blob that fails the boot check is an error.
         #[arg(long, value_name = "FILE")]
         blob: Option<PathBuf>,
-        /// Cycle clock: `wall` (10 Hz from a monotonic clock) or `lockstep`
-        /// (a cycle as soon as each cycle's RadarTarget and EgoMotion
-        /// arrived, on virtual time).
+        /// With --slcan-listen: `wall` or `lockstep` (see the library docs).
         #[arg(long, value_enum, default_value_t = ClockMode::Wall)]
         clock: ClockMode,
+        /// With --bus: `lockstep` (cycle per complete input set, virtual
+        /// time), `triggered` (same, wall time) or `timer` (free 10 Hz).
+        #[arg(long, value_enum, default_value_t = BusClock::Timer)]
+        bus_clock: BusClock,
     },
+    /// Closed loop over NGSIM events: writes DIR/hil.json, steps.csv, bus.log.
+    Run(RunArgs),
+    /// Fault-injection matrix over a fixed sample of events: DIR/faults.json.
+    Faults(FaultArgs),
+    /// Throughput and latency figures (lockstep cycles/s, realtime latency).
+    Bench(BenchArgs),
+}
+
+#[derive(Debug, Subcommand)]
+enum BusCmd {
+    /// A socketcand-compatible virtual CAN bus (python-can:
+    /// `can.Bus(interface="socketcand", host=..., port=..., channel="vcan0")`).
+    /// Runs until killed.
+    Serve {
+        /// Listen address (loopback unless told otherwise).
+        #[arg(long, default_value = "127.0.0.1:29536")]
+        listen: String,
+        /// Most clients at once.
+        #[arg(long, default_value_t = ServerConfig::default().max_clients)]
+        max_clients: usize,
+        /// Frames queued per client before frames to it are dropped.
+        #[arg(long, default_value_t = ServerConfig::default().queue_frames)]
+        queue_frames: usize,
+    },
+}
+
+#[derive(Debug, Args)]
+struct Common {
+    /// Events CSV (default: the 403 test events under $HEADWAY_DATA).
+    #[arg(long, value_name = "FILE")]
+    events: Option<PathBuf>,
+    /// Policy blob (.hwp) instead of the embedded one.
+    #[arg(long, value_name = "FILE")]
+    blob: Option<PathBuf>,
+    /// qemu-system-arm (default $HEADWAY_QEMU, else on PATH).
+    #[arg(long, value_name = "FILE")]
+    qemu: Option<PathBuf>,
+    /// ECU ELF (default $HEADWAY_ECU_ELF, else the `cargo xtask ecu` output).
+    #[arg(long, value_name = "FILE")]
+    elf: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct RunArgs {
+    #[command(flatten)]
+    common: Common,
+    /// ECU runner.
+    #[arg(long, value_enum)]
+    ecu: EcuKind,
+    /// Desired time gap T sent in EgoMotion, s.
+    #[arg(long, default_value_t = 1.5)]
+    time_gap: f64,
+    /// Lockstep (deterministic) or realtime (10 Hz wall clock).
+    #[arg(long, value_enum, default_value_t = LoopMode::Lockstep)]
+    mode: LoopMode,
+    /// Output folder.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Only the first N events.
+    #[arg(long)]
+    limit: Option<usize>,
+    /// Parallel sessions, each with its own bus and ECU (a QEMU ECU runs at
+    /// its 10 Hz board clock, so all 403 events need many).
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
+    /// Bus listen address (port 0: any; printed), for loggers to join.
+    #[arg(long, default_value = "127.0.0.1:0")]
+    bus_listen: String,
+    /// Wait for this many more bus clients (e.g. a python-can logger) before the first cycle.
+    #[arg(long, default_value_t = 0)]
+    wait_clients: usize,
+}
+
+#[derive(Debug, Args)]
+struct FaultArgs {
+    #[command(flatten)]
+    common: Common,
+    /// ECU runner (native: the reset fault needs it).
+    #[arg(long, value_enum, default_value_t = EcuKind::Native)]
+    ecu: EcuKind,
+    /// Output folder.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Events in the fixed sample (every k-th test event).
+    #[arg(long, default_value_t = 8)]
+    sample: usize,
+    /// Only these faults (names, comma separated; default all).
+    #[arg(long, value_delimiter = ',')]
+    only: Vec<String>,
+    /// Desired time gap T, s.
+    #[arg(long, default_value_t = 1.5)]
+    time_gap: f64,
+}
+
+#[derive(Debug, Args)]
+struct BenchArgs {
+    #[command(flatten)]
+    common: Common,
+    /// Events for the lockstep figures (native).
+    #[arg(long, default_value_t = 40)]
+    events_native: usize,
+    /// Events for the QEMU lockstep figure (0: skip QEMU).
+    #[arg(long, default_value_t = 1)]
+    events_qemu: usize,
+    /// Length of the realtime run, s.
+    #[arg(long, default_value_t = 60.0)]
+    realtime_s: f64,
+    /// Output folder for bench.json (optional).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
 }
 
 fn main() -> Result<()> {
     match Cli::parse().command {
-        Cmd::Ecu {
-            slcan_listen,
-            blob,
-            clock,
-        } => run_ecu(slcan_listen, blob, clock),
+        Cmd::Bus { command: BusCmd::Serve { listen, max_clients, queue_frames } } => {
+            let cfg = ServerConfig { max_clients, queue_frames, log_frames: false, ..ServerConfig::default() };
+            let server = BusServer::spawn(listen.as_str(), cfg).with_context(|| format!("--listen {listen}"))?;
+            eprintln!("hil-sim bus: socketcand on {} (channel any, e.g. vcan0)", server.addr());
+            loop {
+                std::thread::sleep(Duration::from_secs(10));
+                let s = server.stats();
+                eprintln!("hil-sim bus: {} frames, {} dropped, {} errors, {} refused", s.frames, s.dropped, s.errors, s.refused);
+            }
+        }
+        Cmd::Ecu { slcan_listen, bus, blob, clock, bus_clock } => {
+            let (blob, name) = load_blob(blob.as_deref())?;
+            let id = check_blob(blob.bytes()).with_context(|| format!("--blob {name}"))?;
+            match (slcan_listen, bus) {
+                (Some(listen), _) => run_slcan_ecu(listen, &blob, &name, id, clock),
+                (None, Some(url)) => {
+                    let mut b = hil_sim::bus::open(&url).with_context(|| format!("--bus {url}"))?;
+                    eprintln!("hil-sim ecu: on {url}, blob {name} (policy id {id:#010x}), clock {bus_clock:?}");
+                    let cfg = OnBusConfig { clock: bus_clock, ..OnBusConfig::default() };
+                    run_on_bus(b.as_mut(), blob.bytes(), &cfg, &EcuControl::default())
+                }
+                (None, None) => bail!("give --slcan-listen ADDR or --bus URL"),
+            }
+        }
+        Cmd::Run(a) => cmd_run(a),
+        Cmd::Faults(a) => hil_sim::fault_matrix::run(&faults_inputs(a)?),
+        Cmd::Bench(a) => cmd_bench(a),
     }
 }
 
-fn run_ecu(listen: SocketAddr, blob: Option<PathBuf>, clock: ClockMode) -> Result<()> {
-    let (blob, name) = match &blob {
-        Some(path) => (Blob::from_file(path)?, path.display().to_string()),
+fn load_blob(path: Option<&Path>) -> Result<(Blob, String)> {
+    Ok(match path {
+        Some(p) => (Blob::from_file(p)?, p.display().to_string()),
         None => (Blob::embedded(), "embedded synthetic-4-64-64-1.hwp".into()),
-    };
-    let id = check_blob(blob.bytes()).with_context(|| format!("--blob {name}"))?;
-    let listener = std::net::TcpListener::bind(listen)
-        .with_context(|| format!("--slcan-listen {listen}: bind"))?;
+    })
+}
+
+fn run_slcan_ecu(listen: SocketAddr, blob: &Blob, name: &str, id: u32, clock: ClockMode) -> Result<()> {
+    let listener = std::net::TcpListener::bind(listen).with_context(|| format!("--slcan-listen {listen}: bind"))?;
     let addr = listener.local_addr().context("local address")?;
-    eprintln!(
-        "hil-sim ecu: SLCAN on socket://{addr}, blob {name} (policy id {id:#010x}), clock {clock:?}"
-    );
-    let config = NativeEcuConfig {
-        clock,
-        ..NativeEcuConfig::default()
-    };
+    eprintln!("hil-sim ecu: SLCAN on socket://{addr}, blob {name} (policy id {id:#010x}), clock {clock:?}");
+    let config = NativeEcuConfig { clock, ..NativeEcuConfig::default() };
     serve(listener, blob.bytes(), &config, &AtomicBool::new(false))
+}
+
+fn events_path(flag: Option<&Path>) -> Result<PathBuf> {
+    match flag {
+        Some(p) => Ok(p.to_path_buf()),
+        None => Ok(host::data_dir::resolve(None)?.join("ngsim-i80/zhu2020-test/events.csv")),
+    }
+}
+
+fn qemu_config(c: &Common) -> QemuConfig {
+    let mut q = QemuConfig::from_env(&host::data_dir::workspace_root());
+    if let Some(p) = &c.qemu {
+        q.qemu = p.clone();
+    }
+    if let Some(p) = &c.elf {
+        q.elf = p.clone();
+    }
+    q
+}
+
+fn session_config(ecu: EcuKind, mode: LoopMode, time_gap: f64, c: &Common) -> Result<SessionConfig> {
+    if !(time_gap.is_finite() && time_gap > 0.0 && time_gap <= 25.5) {
+        bail!("--time-gap {time_gap}: expected a time gap in (0, 25.5] s (EgoMotion.TimeGap)");
+    }
+    let mut cfg = SessionConfig::new(ecu);
+    cfg.run.mode = mode;
+    cfg.run.plant.time_gap_s = time_gap;
+    if ecu == EcuKind::Qemu {
+        cfg.qemu = Some(qemu_config(c));
+    }
+    Ok(cfg)
+}
+
+fn cmd_run(a: RunArgs) -> Result<()> {
+    let path = events_path(a.common.events.as_deref())?;
+    let mut events = host::leaders::events::read_events(&path)?;
+    if let Some(n) = a.limit {
+        events.truncate(n);
+    }
+    if events.is_empty() {
+        bail!("{}: no events to run", path.display());
+    }
+    let (blob, name) = load_blob(a.common.blob.as_deref())?;
+    let id = check_blob(blob.bytes()).with_context(|| format!("--blob {name}"))?;
+    let mut cfg = session_config(a.ecu, a.mode, a.time_gap, &a.common)?;
+    cfg.bus_listen = a.bus_listen.clone();
+    cfg.wait_clients = a.wait_clients;
+    let out = host::output::OutDir::create(&a.out)?;
+    let announce = |addr: SocketAddr| eprintln!("hil-sim run: bus on socketcand://{addr}/{}", "vcan0");
+    let merged = hil_sim::sim::output::run_parallel(&events, &blob, &cfg, &FaultSpec::none(), a.jobs, &announce)?;
+    let report = hil_sim::sim::output::report(&merged, &cfg, &path, &name, id)?;
+    hil_sim::sim::output::write(&out, &report, &merged, &cfg.channel)?;
+    println!(
+        "hil-sim run: {} events, {} steps, {} collisions, min gap {:.2} m, max |jerk| {:.2} m/s³, {} bound violations, \
+         {} fallback cycles, replay identical: {}, latency p50 {:.3} / p99 {:.3} / max {:.3} ms, {} deadline misses, \
+         {:.0} cycles/s ({} jobs, {:.1} s) -> {}",
+        report.metrics.events, report.metrics.steps, report.metrics.collisions, report.metrics.min_gap_m,
+        report.metrics.max_abs_jerk, report.metrics.accel_bound_violations, report.metrics.fallback_cycles,
+        report.replay_identical, report.latency_ms.p50, report.latency_ms.p99, report.latency_ms.max,
+        report.deadline_misses, report.cycles_per_s, report.jobs, report.wall_s, a.out.display()
+    );
+    Ok(())
+}
+
+fn faults_inputs(a: FaultArgs) -> Result<hil_sim::fault_matrix::FaultsInputs> {
+    let path = events_path(a.common.events.as_deref())?;
+    let (blob, name) = load_blob(a.common.blob.as_deref())?;
+    check_blob(blob.bytes()).with_context(|| format!("--blob {name}"))?;
+    let cfg = session_config(a.ecu, LoopMode::Lockstep, a.time_gap, &a.common)?;
+    Ok(hil_sim::fault_matrix::FaultsInputs {
+        events_file: path,
+        blob,
+        blob_name: name,
+        session: cfg,
+        sample: a.sample,
+        only: a.only,
+        out: a.out,
+    })
+}
+
+fn cmd_bench(a: BenchArgs) -> Result<()> {
+    let path = events_path(a.common.events.as_deref())?;
+    let events = host::leaders::events::read_events(&path)?;
+    let (blob, _) = load_blob(a.common.blob.as_deref())?;
+    let qemu = qemu_config(&a.common);
+    let b = hil_sim::bench::run(&events, &blob, &qemu, a.events_native, a.events_qemu, a.realtime_s)?;
+    println!("{}", b.text());
+    if let Some(dir) = a.out {
+        let out = host::output::OutDir::create(&dir)?;
+        out.write_json("bench.json", &b)?;
+    }
+    Ok(())
 }

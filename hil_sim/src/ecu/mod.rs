@@ -2,8 +2,11 @@
 //!
 //! - [`native`]: the firmware library in a std process behind a TCP SLCAN
 //!   server (`hil-sim ecu --slcan-listen ADDR`).
-//!
-//! The QEMU runner (the Cortex-M4F binary under `qemu-system-arm`) and
-//! attaching either to a bus (`--bus URL`) are still to come (issue 5).
+//! - [`on_bus`]: the firmware library attached to any [`crate::bus::CanBus`]
+//!   (`hil-sim ecu --bus URL`).
+//! - [`qemu`]: the Cortex-M4F ECU binary under `qemu-system-arm`, its UART0
+//!   SLCAN bridged onto a bus.
 
 pub mod native;
+pub mod on_bus;
+pub mod qemu;

@@ -1,0 +1,347 @@
+//! `hil-sim faults`: the fault matrix ([`matrix`]) over a fixed sample of
+//! test events ([`sample`]), each fault its own session against the
+//! fault-free baseline, written to `faults.json`.
+//!
+//! Expectations (issue 5), checked per fault and reported, never tuned:
+//! - [`Expectation::Tolerated`] (a single lost frame, one cycle of delay):
+//!   no collision and the commands within [`MatrixConfig::accel_tolerance_mps2`]
+//!   of the baseline's;
+//! - [`Expectation::Detected`] (faults the E2E checks must catch): the ECU
+//!   reports the input lost or leaves Active within
+//!   [`MatrixConfig::max_detection_cycles`] cycles, in every event;
+//! - always: no command outside [-4, 2] m/s², no jerk-limit violation
+//!   outside emergency braking.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use firmware::controller::Faults;
+use firmware::wire::Mode;
+use host::leaders::Event;
+use host::output::{OutDir, RunInfo};
+
+use crate::ecu::native::Blob;
+use crate::sim::faults::{FaultKind, FaultSpec, Target};
+use crate::sim::run::StepRow;
+use crate::sim::session::{run_session, SessionConfig, SessionResult};
+
+/// What a fault is expected to do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Expectation {
+    /// Within what E2E tolerates: behaviour close to the baseline, no collision.
+    Tolerated,
+    /// The E2E checks must detect it: fallback (or input lost) within the bound.
+    Detected,
+    /// Reported as measured (no pass/fail beyond the envelope bounds).
+    Measured,
+}
+
+/// The matrix's constants.
+///
+/// ```
+/// let c = hil_sim::fault_matrix::MatrixConfig::default();
+/// assert_eq!((c.start_step, c.window_steps, c.max_detection_cycles), (50, 30, 3));
+/// ```
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MatrixConfig {
+    /// Step (of each event) where windowed faults start: 5 s in [choice].
+    pub start_step: usize,
+    /// Steps in a window: 3 s [choice].
+    pub window_steps: usize,
+    /// Seed of the random faults.
+    pub seed: u64,
+    /// Detection bound, cycles after the first faulty inputs (issue 5: 3).
+    pub max_detection_cycles: usize,
+    /// Largest command difference from the baseline a tolerated fault may
+    /// cause, m/s² [choice].
+    pub accel_tolerance_mps2: f64,
+    /// Rogue identifier (higher priority than every headway message).
+    pub flood_id: u16,
+    /// Rogue frames per cycle: 450, about a saturated 500 kbit/s bus
+    /// (111-bit frames) for 100 ms [choice].
+    pub flood_frames_per_cycle: usize,
+}
+
+impl Default for MatrixConfig {
+    fn default() -> Self {
+        Self {
+            start_step: 50,
+            window_steps: 30,
+            seed: 5,
+            max_detection_cycles: 3,
+            accel_tolerance_mps2: 0.5,
+            flood_id: 0x001,
+            flood_frames_per_cycle: 450,
+        }
+    }
+}
+
+/// The matrix: every fault with its expectation.
+pub fn matrix(c: &MatrixConfig) -> Vec<(FaultSpec, Expectation)> {
+    let f = |name: &str, target, kind, duration| FaultSpec {
+        name: name.into(),
+        target,
+        kind,
+        start_step: c.start_step,
+        duration_steps: duration,
+        seed: c.seed,
+    };
+    let w = c.window_steps;
+    use Expectation::*;
+    use Target::*;
+    vec![
+        (f("drop_one_radar", Radar, FaultKind::Drop { rate: 1.0 }, 1), Tolerated),
+        (f("drop_one_ego", Ego, FaultKind::Drop { rate: 1.0 }, 1), Tolerated),
+        (f("delay_1_cycle_radar", Radar, FaultKind::Delay { cycles: 1 }, w), Tolerated),
+        (f("delay_1_cycle_both", Both, FaultKind::Delay { cycles: 1 }, w), Tolerated),
+        (f("drop_10pct_both", Both, FaultKind::Drop { rate: 0.1 }, usize::MAX), Measured),
+        (f("delay_3_cycles_radar", Radar, FaultKind::Delay { cycles: 3 }, w), Measured),
+        (f("duplicate_both", Both, FaultKind::Duplicate, w), Measured),
+        (f("crc_radar", Radar, FaultKind::CrcCorrupt, w), Detected),
+        (f("crc_ego", Ego, FaultKind::CrcCorrupt, w), Detected),
+        (f("counter_freeze_radar", Radar, FaultKind::CounterFreeze, w), Detected),
+        (f("counter_jump_radar", Radar, FaultKind::CounterJump { by: 5 }, w), Detected),
+        (f("stuck_radar", Radar, FaultKind::Stuck, w), Measured),
+        (f("out_of_range_radar", Radar, FaultKind::OutOfRange, w), Detected),
+        (f("out_of_range_ego", Ego, FaultKind::OutOfRange, w), Measured),
+        (f("silence_radar", Radar, FaultKind::Silence, w), Detected),
+        (f("silence_ego", Ego, FaultKind::Silence, w), Detected),
+        (f("ecu_reset", Both, FaultKind::EcuReset, 1), Measured),
+        (
+            f("rogue_flood", Both, FaultKind::Flood { id: c.flood_id, frames_per_cycle: c.flood_frames_per_cycle }, w),
+            Measured,
+        ),
+    ]
+}
+
+/// The fixed sample: `n` events evenly spread over `events` (first, then
+/// every `len/n`-th).
+///
+/// ```
+/// let ev: Vec<host::leaders::Event> = (0..10).map(|i| host::leaders::Event { id: i.to_string(), dt: 0.1,
+///     gap_m: vec![], follower_speed_mps: vec![], relative_speed_mps: vec![], leader_speed_mps: vec![] }).collect();
+/// let s = hil_sim::fault_matrix::sample(&ev, 3);
+/// assert_eq!(s.iter().map(|e| e.id.as_str()).collect::<Vec<_>>(), ["0", "3", "6"]);
+/// ```
+pub fn sample(events: &[Event], n: usize) -> Vec<Event> {
+    let n = n.clamp(1, events.len().max(1));
+    (0..n).filter_map(|i| events.get(i * events.len() / n).cloned()).collect()
+}
+
+/// One row of `faults.json`.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct FaultResult {
+    /// The fault.
+    pub fault: FaultSpec,
+    /// What it should do.
+    pub expectation: Expectation,
+    /// Events that ended in a collision.
+    pub collisions: usize,
+    /// Their ids.
+    pub collision_events: Vec<String>,
+    /// Commands outside [-4, 2] m/s².
+    pub accel_bound_violations: usize,
+    /// Jerk-limit violations outside emergency braking.
+    pub jerk_violations: usize,
+    /// Largest |jerk| of the commands, m/s³.
+    pub max_abs_jerk: f64,
+    /// Cycles in Fallback.
+    pub fallback_cycles: usize,
+    /// Cycles reporting RADAR_LOST or EGO_LOST.
+    pub input_lost_cycles: usize,
+    /// Largest detection latency over the events, cycles after the first
+    /// faulty inputs (0: the command answering them already reports it);
+    /// `None`: not detected in any event.
+    pub detection_latency_cycles: Option<usize>,
+    /// Events in which it was detected (of `events`).
+    pub detected_events: usize,
+    /// Events run.
+    pub events: usize,
+    /// The E2E checks reported it: an input-lost bit, or `EcuStatus.RxErrors`
+    /// above the baseline's.
+    pub e2e_reported: bool,
+    /// `EcuStatus.RxErrors` at the end.
+    pub rx_errors: Option<u8>,
+    /// Largest |command - baseline command| at the same step, m/s².
+    pub max_accel_dev_mps2: f64,
+    /// Smallest gap, m.
+    pub min_gap_m: f64,
+    /// Every command equals the in-process replay's.
+    pub replay_identical: bool,
+    /// The expectation held (and the envelope bounds).
+    pub meets_expectation: bool,
+}
+
+/// `faults.json`.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct FaultsReport {
+    /// Provenance (the matrix config, seed).
+    pub run: RunInfo,
+    /// Events of the sample.
+    pub sample_events: Vec<String>,
+    /// Per fault, the baseline first.
+    pub faults: Vec<FaultResult>,
+}
+
+/// Inputs of `hil-sim faults`.
+pub struct FaultsInputs {
+    /// Events CSV.
+    pub events_file: PathBuf,
+    /// Policy blob.
+    pub blob: Blob,
+    /// Its name.
+    pub blob_name: String,
+    /// Session (lockstep).
+    pub session: SessionConfig,
+    /// Events in the sample.
+    pub sample: usize,
+    /// Only these faults (empty: all).
+    pub only: Vec<String>,
+    /// Output folder.
+    pub out: PathBuf,
+}
+
+fn lost(row: &StepRow, target: Target) -> bool {
+    let f = Faults::from_bits(row.faults.unwrap_or(0));
+    let radar = f.contains(Faults::RADAR_LOST);
+    let ego = f.contains(Faults::EGO_LOST);
+    match target {
+        Target::Radar => radar,
+        Target::Ego => ego,
+        Target::Both => radar || ego,
+    }
+}
+
+/// Evaluate one session against the baseline.
+pub fn evaluate(
+    spec: &FaultSpec,
+    expectation: Expectation,
+    r: &SessionResult,
+    base: Option<&SessionResult>,
+    c: &MatrixConfig,
+) -> FaultResult {
+    let m = &r.metrics;
+    let mut worst: Option<usize> = None;
+    let mut detected_events = 0;
+    for (id, _, _) in &r.out.events {
+        let first = r.out.rows.iter().find(|row| {
+            &row.event == id
+                && row.step >= spec.start_step
+                && (lost(row, spec.target) || row.mode != Some(Mode::Active.raw() as u8))
+        });
+        if let Some(row) = first {
+            detected_events += 1;
+            let lat = row.step - spec.start_step;
+            worst = Some(worst.map_or(lat, |w| w.max(lat)));
+        }
+    }
+    let base_rx = base.and_then(|b| b.out.last_rx_errors).unwrap_or(0);
+    let e2e_reported = m.input_lost_cycles > 0 || r.out.last_rx_errors.unwrap_or(0) > base_rx;
+    let mut dev = 0.0f64;
+    if let Some(b) = base {
+        for row in &r.out.rows {
+            let same = b.out.rows.iter().find(|x| x.event == row.event && x.step == row.step);
+            if let (Some(a), Some(x)) = (row.accel_cmd_mps2, same.and_then(|x| x.accel_cmd_mps2)) {
+                dev = dev.max((a - x).abs());
+            }
+        }
+    }
+    let events = r.out.events.len();
+    let bounds = m.accel_bound_violations == 0 && m.jerk_violations == 0;
+    let meets = bounds
+        && match expectation {
+            Expectation::Tolerated => m.collisions == 0 && dev <= c.accel_tolerance_mps2,
+            Expectation::Detected => {
+                detected_events == events && worst.is_some_and(|w| w <= c.max_detection_cycles)
+            }
+            Expectation::Measured => true,
+        };
+    FaultResult {
+        fault: spec.clone(),
+        expectation,
+        collisions: m.collisions,
+        collision_events: m.collision_events.clone(),
+        accel_bound_violations: m.accel_bound_violations,
+        jerk_violations: m.jerk_violations,
+        max_abs_jerk: m.max_abs_jerk,
+        fallback_cycles: m.fallback_cycles,
+        input_lost_cycles: m.input_lost_cycles,
+        detection_latency_cycles: worst,
+        detected_events,
+        events,
+        e2e_reported,
+        rx_errors: r.out.last_rx_errors,
+        max_accel_dev_mps2: dev,
+        min_gap_m: m.min_gap_m,
+        replay_identical: r.replay.identical,
+        meets_expectation: meets,
+    }
+}
+
+/// Run the matrix (or the faults named in `only`) over `events`.
+pub fn run_matrix(
+    events: &[Event],
+    blob: &Blob,
+    session: &SessionConfig,
+    c: &MatrixConfig,
+    only: &[String],
+) -> Result<Vec<FaultResult>> {
+    let none = run_session(events, blob, session, &FaultSpec::none(), |_| ())?;
+    let mut out = vec![evaluate(&FaultSpec::none(), Expectation::Measured, &none, None, c)];
+    for (spec, exp) in matrix(c) {
+        if !only.is_empty() && !only.contains(&spec.name) {
+            continue;
+        }
+        let r = run_session(events, blob, session, &spec, |_| ())
+            .with_context(|| format!("fault {}", spec.name))?;
+        let res = evaluate(&spec, exp, &r, Some(&none), c);
+        eprintln!(
+            "hil-sim faults: {:<22} collisions {} bounds {} jerk {} fallback {:>4} detected {:?} e2e {} dev {:.3} meets {}",
+            spec.name, res.collisions, res.accel_bound_violations, res.jerk_violations, res.fallback_cycles,
+            res.detection_latency_cycles, res.e2e_reported, res.max_accel_dev_mps2, res.meets_expectation
+        );
+        out.push(res);
+    }
+    Ok(out)
+}
+
+/// `hil-sim faults`: run and write `faults.json`.
+pub fn run(inputs: &FaultsInputs) -> Result<()> {
+    let events = host::leaders::events::read_events(&inputs.events_file)?;
+    let sample = sample(&events, inputs.sample);
+    let c = MatrixConfig::default();
+    let known: Vec<String> = matrix(&c).into_iter().map(|(s, _)| s.name).collect();
+    for o in &inputs.only {
+        if !known.contains(o) {
+            anyhow::bail!("--only {o}: no such fault (known: {})", known.join(", "));
+        }
+    }
+    let results = run_matrix(&sample, &inputs.blob, &inputs.session, &c, &inputs.only)?;
+    let report = FaultsReport {
+        run: RunInfo::new(
+            "hil-sim faults",
+            Some(c.seed),
+            serde_json::json!({ "matrix": c, "session": inputs.session, "blob": inputs.blob_name,
+                "events_file": inputs.events_file.display().to_string() }),
+        ),
+        sample_events: sample.iter().map(|e| e.id.clone()).collect(),
+        faults: results,
+    };
+    let out = OutDir::create(&inputs.out)?;
+    let p = out.write_json("faults.json", &report)?;
+    let failing: Vec<&str> = report
+        .faults
+        .iter()
+        .filter(|f| !f.meets_expectation)
+        .map(|f| f.fault.name.as_str())
+        .collect();
+    println!(
+        "hil-sim faults: {} faults over {} events -> {}; expectation not met: {}",
+        report.faults.len() - 1,
+        report.sample_events.len(),
+        p.display(),
+        if failing.is_empty() { "none".to_string() } else { failing.join(", ") }
+    );
+    Ok(())
+}

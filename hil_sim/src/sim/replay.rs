@@ -1,0 +1,81 @@
+//! The in-process replay: the same firmware [`Controller`] fed the same
+//! frames in the same order, at the times the ECU runner stamps them
+//! (frames 1 ms after the previous cycle, one cycle per period, see
+//! [`crate::ecu::on_bus::replay_cycle_times`]), its `AccelCommand`s compared
+//! bit for bit with the ECU's.
+//!
+//! For an ECU on its own timer (QEMU) the replay first runs idle cycles
+//! until its alive counter is where the ECU's was at the synchronising
+//! command ([`super::run::LoopOutput::sync`]).
+
+use firmware::controller::{Controller, ControllerConfig};
+use firmware::wire::{CanFrame, Frame};
+
+use super::run::LoopOutput;
+
+/// How the ECU's commands compare with the replay's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct ReplayResult {
+    /// Every cycle had a command and each equals the replay's.
+    pub identical: bool,
+    /// Cycles compared.
+    pub compared: usize,
+    /// Cycles whose command differs.
+    pub mismatches: usize,
+    /// Cycles without a command from the ECU.
+    pub missing: usize,
+    /// Index of the first differing or missing cycle.
+    pub first_mismatch: Option<usize>,
+}
+
+fn counter(f: &CanFrame) -> u8 {
+    Frame::new_unchecked(f.data()).counter()
+}
+
+/// Replay `out` through a controller running `blob` with `config`.
+///
+/// ```
+/// use hil_sim::sim::{replay::replay, run::{CycleRecord, LoopOutput}};
+/// use firmware::controller::{Controller, ControllerConfig};
+/// let blob = hil_sim::ecu::native::Blob::embedded();
+/// // One idle cycle of a fresh controller at 100 ms.
+/// let cmd = Controller::new(ControllerConfig::default(), blob.bytes()).poll(100)[0];
+/// let out = LoopOutput { cycles: vec![CycleRecord { event: 0, step: None, reset_before: false,
+///     sent: vec![], command: Some(cmd), latency_ms: None }], ..Default::default() };
+/// let r = replay(blob.bytes(), ControllerConfig::default(), 100, &out);
+/// assert!(r.identical && r.compared == 1);
+/// ```
+pub fn replay(blob: &[u8], config: ControllerConfig, cycle_ms: u64, out: &LoopOutput) -> ReplayResult {
+    let mut ctrl = Controller::new(config, blob);
+    let mut now = 0u64;
+    if let Some(sync) = out.sync {
+        for _ in 0..16 {
+            now += cycle_ms;
+            let tx = ctrl.poll(now);
+            if tx.first().map(counter) == Some(counter(&sync)) {
+                break;
+            }
+        }
+    }
+    let mut r = ReplayResult::default();
+    for (i, c) in out.cycles.iter().enumerate() {
+        if c.reset_before {
+            ctrl = Controller::new(config, blob);
+            now = 0;
+        }
+        for f in &c.sent {
+            ctrl.receive(now + 1, f);
+        }
+        now += cycle_ms;
+        let want = ctrl.poll(now).first().copied();
+        r.compared += 1;
+        match c.command {
+            None => r.missing += 1,
+            Some(got) if Some(got) != want => r.mismatches += 1,
+            Some(_) => continue,
+        }
+        r.first_mismatch.get_or_insert(i);
+    }
+    r.identical = r.mismatches == 0 && r.missing == 0 && r.compared > 0;
+    r
+}

@@ -1,0 +1,204 @@
+//! One closed-loop session: a socketcand bus, an ECU on it (native or
+//! QEMU), the simulator on it, the replay and the metrics.
+//!
+//! ```no_run
+//! use hil_sim::sim::session::{run_session, EcuKind, SessionConfig};
+//! use hil_sim::sim::faults::FaultSpec;
+//! let events = host::leaders::events::read_events("events.csv".as_ref())?;
+//! let cfg = SessionConfig::new(EcuKind::Native);
+//! let r = run_session(&events[..3], &hil_sim::ecu::native::Blob::embedded(), &cfg, &FaultSpec::none(), |_| ())?;
+//! assert!(r.replay.identical);
+//! # Ok::<(), anyhow::Error>(())
+//! ```
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use host::leaders::Event;
+
+use super::faults::FaultSpec;
+use super::replay::{replay, ReplayResult};
+use super::report::{metrics, Latency, Metrics};
+use super::run::{run_loop, Hooks, LoopConfig, LoopMode, LoopOutput};
+use crate::bus::socketcand::server::{BusServer, BusStats, LoggedFrame, ServerConfig};
+use crate::bus::socketcand::Client;
+use crate::bus::CanBus;
+use crate::ecu::native::Blob;
+use crate::ecu::on_bus::{spawn_with_bus, BusClock, OnBusConfig};
+use crate::ecu::qemu::{QemuConfig, QemuEcu};
+
+/// Which ECU runner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EcuKind {
+    /// The firmware library in this process, on the bus.
+    Native,
+    /// The Cortex-M4F binary under QEMU, bridged onto the bus.
+    Qemu,
+}
+
+/// Everything a session needs besides the events and the blob.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SessionConfig {
+    /// ECU runner.
+    pub ecu: EcuKind,
+    /// The loop.
+    pub run: LoopConfig,
+    /// The native ECU (its clock is set from the loop mode).
+    pub native: OnBusConfig,
+    /// QEMU and the ECU ELF (for [`EcuKind::Qemu`]).
+    pub qemu: Option<QemuConfig>,
+    /// Where the bus listens (`127.0.0.1:0`: any free loopback port).
+    pub bus_listen: String,
+    /// Bus channel name.
+    pub channel: String,
+    /// Further bus clients (loggers) to wait for before the first cycle.
+    pub wait_clients: usize,
+    /// How long to wait for them, ms.
+    pub wait_clients_ms: u64,
+    /// The bus server's bounds.
+    pub server: ServerConfig,
+}
+
+impl SessionConfig {
+    /// Defaults for `ecu`: lockstep, loopback bus on any port.
+    pub fn new(ecu: EcuKind) -> Self {
+        Self {
+            ecu,
+            run: LoopConfig::default(),
+            native: OnBusConfig::default(),
+            qemu: None,
+            bus_listen: "127.0.0.1:0".into(),
+            channel: crate::bus::DEFAULT_CHANNEL.into(),
+            wait_clients: 0,
+            wait_clients_ms: 20_000,
+            server: ServerConfig::default(),
+        }
+    }
+}
+
+/// What a session produced.
+#[derive(Debug, Clone)]
+pub struct SessionResult {
+    /// The loop's record.
+    pub out: LoopOutput,
+    /// The replay check.
+    pub replay: ReplayResult,
+    /// Safety and behaviour figures.
+    pub metrics: Metrics,
+    /// Wall latency from the last input frame to the command.
+    pub latency: Latency,
+    /// Cycles whose command came later than one period after the inputs
+    /// (realtime: not before the next tick).
+    pub deadline_misses: usize,
+    /// Every frame on the bus.
+    pub bus_log: Vec<LoggedFrame>,
+    /// Bus counters.
+    pub bus_stats: BusStats,
+    /// Wall time of the loop, s.
+    pub wall_s: f64,
+    /// Control cycles per wall second.
+    pub cycles_per_s: f64,
+}
+
+/// Run `events` with `fault` on a fresh bus and ECU. `on_listening` gets the
+/// bus address once it listens (to start loggers).
+pub fn run_session(
+    events: &[Event],
+    blob: &Blob,
+    cfg: &SessionConfig,
+    fault: &FaultSpec,
+    on_listening: impl FnOnce(SocketAddr),
+) -> Result<SessionResult> {
+    let server = BusServer::spawn(cfg.bus_listen.as_str(), cfg.server.clone())
+        .with_context(|| format!("bus listen address {}", cfg.bus_listen))?;
+    let addr = server.addr().to_string();
+    on_listening(server.addr());
+    let patience = Duration::from_secs(5);
+    let mut run_cfg = cfg.run.clone();
+    let mut native_ecu = None;
+    let mut _qemu = None;
+    match cfg.ecu {
+        EcuKind::Native => {
+            let native = OnBusConfig {
+                clock: match cfg.run.mode {
+                    LoopMode::Lockstep => BusClock::Lockstep,
+                    LoopMode::Realtime => BusClock::Triggered,
+                },
+                announced: cfg.run.mode == LoopMode::Lockstep,
+                cycle_ms: cfg.run.cycle_ms,
+                ..cfg.native
+            };
+            let (a, ch) = (addr.clone(), cfg.channel.clone());
+            let ecu = spawn_with_bus(
+                move || Ok(Box::new(Client::connect(&a, &ch, patience)?) as Box<dyn CanBus>),
+                blob.clone(),
+                native,
+            )?;
+            native_ecu = Some(ecu);
+        }
+        EcuKind::Qemu => {
+            let q = cfg.qemu.as_ref().context("--ecu qemu needs QEMU and the ECU ELF")?;
+            if fault.kind == super::faults::FaultKind::EcuReset {
+                bail!("the QEMU runner has no reset hook; run ECU-reset faults with --ecu native");
+            }
+            _qemu = Some(QemuEcu::spawn(q, &addr, &cfg.channel)?);
+            run_cfg.sync_first = true;
+        }
+    }
+    let mut plant = Client::connect(&addr, &cfg.channel, patience)?;
+    let rogue_needed = matches!(fault.kind, super::faults::FaultKind::Flood { .. });
+    let mut rogue = if rogue_needed {
+        Some(Client::connect(&addr, &cfg.channel, patience)?)
+    } else {
+        None
+    };
+    let clients = 2 + usize::from(rogue_needed) + cfg.wait_clients;
+    server.wait_ready(clients, Duration::from_millis(cfg.wait_clients_ms.max(1)))?;
+    let control = native_ecu.as_ref().map(|e| Arc::clone(e.control()));
+    let announce = |a| {
+        if let Some(c) = &control {
+            c.announce(a);
+        }
+    };
+    let hooks = Hooks {
+        announce: (cfg.ecu == EcuKind::Native && cfg.run.mode == LoopMode::Lockstep)
+            .then_some(&announce as &dyn Fn(_)),
+        rogue: rogue.as_mut().map(|r| r as &mut dyn CanBus),
+        progress: None,
+    };
+    let start = Instant::now();
+    let out = run_loop(&mut plant, events, &run_cfg, fault, hooks)?;
+    let wall_s = start.elapsed().as_secs_f64();
+    if let Some(e) = native_ecu {
+        e.stop()?;
+    }
+    drop(_qemu);
+    // Give the bus a moment to log the last frames.
+    std::thread::sleep(Duration::from_millis(20));
+    let controller = cfg.native.controller;
+    let dt_s = cfg.run.cycle_ms as f64 / 1e3;
+    let replay = replay(blob.bytes(), controller, cfg.run.cycle_ms, &out);
+    let metrics = metrics(&out, &controller, dt_s);
+    let lat: Vec<f64> = out.cycles.iter().filter_map(|c| c.latency_ms).collect();
+    let period_ms = cfg.run.cycle_ms as f64;
+    let deadline_misses = out
+        .cycles
+        .iter()
+        .filter(|c| c.latency_ms.is_none_or(|l| l > period_ms))
+        .count();
+    let cycles = out.cycles.len();
+    Ok(SessionResult {
+        latency: Latency::of(lat),
+        deadline_misses,
+        bus_log: server.log(),
+        bus_stats: server.stats(),
+        replay,
+        metrics,
+        out,
+        wall_s,
+        cycles_per_s: cycles as f64 / wall_s.max(1e-9),
+    })
+}

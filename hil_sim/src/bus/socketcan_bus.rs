@@ -40,6 +40,16 @@ pub struct SocketCanBus {
 impl SocketCanBus {
     /// Open `iface`. On a kernel without `AF_CAN` the error says so.
     pub fn open(iface: &str) -> Result<Self> {
+        // The interface lookup runs before the socket exists, so a missing
+        // interface would hide a missing AF_CAN: probe the family first
+        // (interface index 0 binds to every CAN interface).
+        if let Err(e) = CanSocket::open_iface(0) {
+            if e.raw_os_error() == Some(EAFNOSUPPORT) {
+                return Err(anyhow::Error::new(e).context(format!(
+                    "SocketCAN {iface}: this kernel has no AF_CAN protocol family (EAFNOSUPPORT, errno 97)"
+                )));
+            }
+        }
         match CanSocket::open(iface) {
             Ok(socket) => Ok(Self { socket }),
             Err(e) if e.raw_os_error() == Some(EAFNOSUPPORT) => Err(anyhow::Error::new(e).context(

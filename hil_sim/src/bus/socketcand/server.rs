@@ -400,6 +400,11 @@ fn broadcast(frame: CanFrame, from: u64, config: &ServerConfig, shared: &Shared)
     shared.frames.fetch_add(1, Ordering::Relaxed);
     let mut clients = lock(&shared.clients);
     let channel = clients.iter().find(|c| c.id == from).and_then(|c| c.channel.clone());
+    // Logged under the clients lock and before delivery, so the log has the
+    // delivery order and holds every frame a client has seen.
+    if config.log_frames {
+        lock(&shared.log).push(LoggedFrame { time_s: t, frame });
+    }
     for c in clients.iter_mut() {
         if c.id == from {
             // Anything after rawmode proves the client read its `< ok >`.
@@ -415,10 +420,6 @@ fn broadcast(frame: CanFrame, from: u64, config: &ServerConfig, shared: &Shared)
                 shared.dropped.fetch_add(1, Ordering::Relaxed);
             }
         }
-    }
-    // Logged under the clients lock, so the log has the delivery order.
-    if config.log_frames {
-        lock(&shared.log).push(LoggedFrame { time_s: t, frame });
     }
     drop(clients);
 }

@@ -23,7 +23,7 @@
 //!   are exactly reproducible.
 //! - [`BusClock::Triggered`]: as lockstep, but stamped with wall time since
 //!   start (realtime runs: the cycle answers its inputs at once, and runs
-//!   anyway one period after the previous one).
+//!   anyway [`OnBusConfig::triggered_timeout_ms`] after the previous one).
 //! - [`BusClock::Timer`]: a free-running 10 Hz cycle on wall time, like the
 //!   board.
 //!
@@ -87,6 +87,10 @@ pub struct OnBusConfig {
     pub clock: BusClock,
     /// Lockstep/triggered: wall time a cycle waits for incomplete inputs, ms.
     pub lockstep_timeout_ms: u64,
+    /// Triggered: wall time after the last cycle when a cycle runs without
+    /// complete inputs, ms (1.5 periods: later than the simulator's next
+    /// tick, so a timer cycle never pre-empts the inputs).
+    pub triggered_timeout_ms: u64,
     /// Lockstep: cycles are announced through [`EcuControl::announce`]
     /// instead of inferred from the input set (see the module docs).
     pub announced: bool,
@@ -100,6 +104,7 @@ impl Default for OnBusConfig {
             clock: BusClock::Lockstep,
             lockstep_timeout_ms: 100,
             announced: false,
+            triggered_timeout_ms: 150,
         }
     }
 }
@@ -194,6 +199,7 @@ impl<'a> State<'a> {
 pub fn run_on_bus(bus: &mut dyn CanBus, blob: &[u8], cfg: &OnBusConfig, control: &EcuControl) -> Result<()> {
     let cycle = Duration::from_millis(cfg.cycle_ms.max(1));
     let timeout = Duration::from_millis(cfg.lockstep_timeout_ms.max(1));
+    let triggered = Duration::from_millis(cfg.triggered_timeout_ms.max(1));
     let mut st = State::new(cfg, blob);
     let announced = cfg.announced && cfg.clock == BusClock::Lockstep;
     let mut current: Option<Announce> = None;
@@ -243,7 +249,7 @@ pub fn run_on_bus(bus: &mut dyn CanBus, blob: &[u8], cfg: &OnBusConfig, control:
             BusClock::Timer => cycle.saturating_sub(st.last_wall.elapsed()),
             _ if !st.started => Duration::from_millis(20),
             BusClock::Lockstep => timeout.saturating_sub(st.last_wall.elapsed()),
-            BusClock::Triggered => cycle.saturating_sub(st.last_wall.elapsed()),
+            BusClock::Triggered => triggered.saturating_sub(st.last_wall.elapsed()),
         };
         let got = bus.recv(wait.clamp(Duration::from_micros(200), Duration::from_millis(20)))?;
         if control.reset.swap(false, Ordering::Relaxed) {
@@ -272,7 +278,7 @@ pub fn run_on_bus(bus: &mut dyn CanBus, blob: &[u8], cfg: &OnBusConfig, control:
         due |= match cfg.clock {
             BusClock::Timer => waited >= cycle,
             BusClock::Lockstep => st.started && waited >= timeout,
-            BusClock::Triggered => st.started && waited >= cycle,
+            BusClock::Triggered => st.started && waited >= triggered,
         };
         if due {
             let at = match cfg.clock {

@@ -253,6 +253,9 @@ pub fn run_loop(
                 if let Some(d) = at.checked_duration_since(Instant::now()) {
                     std::thread::sleep(d);
                 }
+                // A command that came after its deadline answers an old
+                // cycle: drop it so it is not taken for this one's.
+                while bus.recv(Duration::ZERO)?.is_some() {}
             }
             if let Some(announce) = hooks.announce {
                 let inputs = sent

@@ -91,7 +91,8 @@ pub struct SessionResult {
     /// Wall latency from the last input frame to the command.
     pub latency: Latency,
     /// Cycles whose command came later than one period after the inputs
-    /// (realtime: not before the next tick).
+    /// (1.5 periods for an ECU on its own timer, which answers with its next
+    /// cycle), or not at all (realtime: not before the next tick).
     pub deadline_misses: usize,
     /// Every frame on the bus.
     pub bus_log: Vec<LoggedFrame>,
@@ -183,7 +184,10 @@ pub fn run_session(
     let replay = replay(blob.bytes(), controller, cfg.run.cycle_ms, &out);
     let metrics = metrics(&out, &controller, dt_s);
     let lat: Vec<f64> = out.cycles.iter().filter_map(|c| c.latency_ms).collect();
-    let period_ms = cfg.run.cycle_ms as f64;
+    // An ECU on its own timer answers inputs sent right after its cycle
+    // with its next cycle, one period later (with jitter): its deadline is
+    // 1.5 periods. An announced or triggered ECU answers at once: one period.
+    let period_ms = cfg.run.cycle_ms as f64 * if run_cfg.sync_first { 1.5 } else { 1.0 };
     let deadline_misses = out
         .cycles
         .iter()

@@ -49,8 +49,16 @@ impl Bench {
         for l in &self.lines {
             s.push_str(&format!(
                 "{:<22} {:>6} {:>7} {:>8.2} {:>9.0} {:>8.3} {:>8.3} {:>8.3} {:>7} {:>7}\n",
-                l.name, l.events, l.cycles, l.wall_s, l.cycles_per_s, l.latency_ms.p50, l.latency_ms.p99,
-                l.latency_ms.max, l.deadline_misses, l.replay_identical
+                l.name,
+                l.events,
+                l.cycles,
+                l.wall_s,
+                l.cycles_per_s,
+                l.latency_ms.p50,
+                l.latency_ms.p99,
+                l.latency_ms.max,
+                l.deadline_misses,
+                l.replay_identical
             ));
         }
         for k in &self.skipped {
@@ -77,18 +85,37 @@ fn line(name: &str, events: &[Event], blob: &Blob, cfg: &SessionConfig) -> Resul
 /// Run the figures: `n_native` events in lockstep natively, `n_qemu` under
 /// QEMU (0: skip; skipped with a reason when QEMU or the ELF is missing),
 /// and events covering `realtime_s` seconds in realtime natively.
-pub fn run(events: &[Event], blob: &Blob, qemu: &QemuConfig, n_native: usize, n_qemu: usize, realtime_s: f64) -> Result<Bench> {
-    let mut b = Bench { lines: Vec::new(), skipped: Vec::new() };
+pub fn run(
+    events: &[Event],
+    blob: &Blob,
+    qemu: &QemuConfig,
+    n_native: usize,
+    n_qemu: usize,
+    realtime_s: f64,
+) -> Result<Bench> {
+    let mut b = Bench {
+        lines: Vec::new(),
+        skipped: Vec::new(),
+    };
     let native = SessionConfig::new(EcuKind::Native);
     let n = n_native.min(events.len());
-    b.lines.push(line("native lockstep", &events[..n], blob, &native)?);
+    b.lines
+        .push(line("native lockstep", &events[..n], blob, &native)?);
     if n_qemu > 0 {
         if qemu.elf.is_file() {
             let mut q = SessionConfig::new(EcuKind::Qemu);
             q.qemu = Some(qemu.clone());
-            b.lines.push(line("qemu lockstep", &events[..n_qemu.min(events.len())], blob, &q)?);
+            b.lines.push(line(
+                "qemu lockstep",
+                &events[..n_qemu.min(events.len())],
+                blob,
+                &q,
+            )?);
         } else {
-            b.skipped.push(format!("qemu lockstep: ECU ELF {} not built (cargo xtask ecu)", qemu.elf.display()));
+            b.skipped.push(format!(
+                "qemu lockstep: ECU ELF {} not built (cargo xtask ecu)",
+                qemu.elf.display()
+            ));
         }
     }
     if realtime_s > 0.0 {
@@ -104,7 +131,8 @@ pub fn run(events: &[Event], blob: &Blob, qemu: &QemuConfig, n_native: usize, n_
             cycles += e.len().saturating_sub(1) + rt.run.settle_cycles;
             take += 1;
         }
-        b.lines.push(line("native realtime", &events[..take], blob, &rt)?);
+        b.lines
+            .push(line("native realtime", &events[..take], blob, &rt)?);
     }
     Ok(b)
 }

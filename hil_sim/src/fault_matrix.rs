@@ -91,25 +91,88 @@ pub fn matrix(c: &MatrixConfig) -> Vec<(FaultSpec, Expectation)> {
     use Expectation::*;
     use Target::*;
     vec![
-        (f("drop_one_radar", Radar, FaultKind::Drop { rate: 1.0 }, 1), Tolerated),
-        (f("drop_one_ego", Ego, FaultKind::Drop { rate: 1.0 }, 1), Tolerated),
-        (f("delay_1_cycle_radar", Radar, FaultKind::Delay { cycles: 1 }, w), Tolerated),
-        (f("delay_1_cycle_both", Both, FaultKind::Delay { cycles: 1 }, w), Tolerated),
-        (f("drop_10pct_both", Both, FaultKind::Drop { rate: 0.1 }, usize::MAX), Measured),
-        (f("delay_3_cycles_radar", Radar, FaultKind::Delay { cycles: 3 }, w), Measured),
+        (
+            f("drop_one_radar", Radar, FaultKind::Drop { rate: 1.0 }, 1),
+            Tolerated,
+        ),
+        (
+            f("drop_one_ego", Ego, FaultKind::Drop { rate: 1.0 }, 1),
+            Tolerated,
+        ),
+        (
+            f(
+                "delay_1_cycle_radar",
+                Radar,
+                FaultKind::Delay { cycles: 1 },
+                w,
+            ),
+            Tolerated,
+        ),
+        (
+            f(
+                "delay_1_cycle_both",
+                Both,
+                FaultKind::Delay { cycles: 1 },
+                w,
+            ),
+            Tolerated,
+        ),
+        (
+            f(
+                "drop_10pct_both",
+                Both,
+                FaultKind::Drop { rate: 0.1 },
+                usize::MAX,
+            ),
+            Measured,
+        ),
+        (
+            f(
+                "delay_3_cycles_radar",
+                Radar,
+                FaultKind::Delay { cycles: 3 },
+                w,
+            ),
+            Measured,
+        ),
         (f("duplicate_both", Both, FaultKind::Duplicate, w), Measured),
         (f("crc_radar", Radar, FaultKind::CrcCorrupt, w), Detected),
         (f("crc_ego", Ego, FaultKind::CrcCorrupt, w), Detected),
-        (f("counter_freeze_radar", Radar, FaultKind::CounterFreeze, w), Detected),
-        (f("counter_jump_radar", Radar, FaultKind::CounterJump { by: 5 }, w), Detected),
+        (
+            f("counter_freeze_radar", Radar, FaultKind::CounterFreeze, w),
+            Detected,
+        ),
+        (
+            f(
+                "counter_jump_radar",
+                Radar,
+                FaultKind::CounterJump { by: 5 },
+                w,
+            ),
+            Detected,
+        ),
         (f("stuck_radar", Radar, FaultKind::Stuck, w), Measured),
-        (f("out_of_range_radar", Radar, FaultKind::OutOfRange, w), Detected),
-        (f("out_of_range_ego", Ego, FaultKind::OutOfRange, w), Measured),
+        (
+            f("out_of_range_radar", Radar, FaultKind::OutOfRange, w),
+            Detected,
+        ),
+        (
+            f("out_of_range_ego", Ego, FaultKind::OutOfRange, w),
+            Measured,
+        ),
         (f("silence_radar", Radar, FaultKind::Silence, w), Detected),
         (f("silence_ego", Ego, FaultKind::Silence, w), Detected),
         (f("ecu_reset", Both, FaultKind::EcuReset, 1), Measured),
         (
-            f("rogue_flood", Both, FaultKind::Flood { id: c.flood_id, frames_per_cycle: c.flood_frames_per_cycle }, w),
+            f(
+                "rogue_flood",
+                Both,
+                FaultKind::Flood {
+                    id: c.flood_id,
+                    frames_per_cycle: c.flood_frames_per_cycle,
+                },
+                w,
+            ),
             Measured,
         ),
     ]
@@ -126,7 +189,9 @@ pub fn matrix(c: &MatrixConfig) -> Vec<(FaultSpec, Expectation)> {
 /// ```
 pub fn sample(events: &[Event], n: usize) -> Vec<Event> {
     let n = n.clamp(1, events.len().max(1));
-    (0..n).filter_map(|i| events.get(i * events.len() / n).cloned()).collect()
+    (0..n)
+        .filter_map(|i| events.get(i * events.len() / n).cloned())
+        .collect()
 }
 
 /// One row of `faults.json`.
@@ -241,7 +306,11 @@ pub fn evaluate(
     let mut dev = 0.0f64;
     if let Some(b) = base {
         for row in &r.out.rows {
-            let same = b.out.rows.iter().find(|x| x.event == row.event && x.step == row.step);
+            let same = b
+                .out
+                .rows
+                .iter()
+                .find(|x| x.event == row.event && x.step == row.step);
             if let (Some(a), Some(x)) = (row.accel_cmd_mps2, same.and_then(|x| x.accel_cmd_mps2)) {
                 dev = dev.max((a - x).abs());
             }
@@ -288,7 +357,13 @@ pub fn run_matrix(
     only: &[String],
 ) -> Result<Vec<FaultResult>> {
     let none = run_session(events, blob, session, &FaultSpec::none(), |_| ())?;
-    let mut out = vec![evaluate(&FaultSpec::none(), Expectation::Measured, &none, None, c)];
+    let mut out = vec![evaluate(
+        &FaultSpec::none(),
+        Expectation::Measured,
+        &none,
+        None,
+        c,
+    )];
     for (spec, exp) in matrix(c) {
         if !only.is_empty() && !only.contains(&spec.name) {
             continue;
@@ -341,7 +416,11 @@ pub fn run(inputs: &FaultsInputs) -> Result<()> {
         report.faults.len() - 1,
         report.sample_events.len(),
         p.display(),
-        if failing.is_empty() { "none".to_string() } else { failing.join(", ") }
+        if failing.is_empty() {
+            "none".to_string()
+        } else {
+            failing.join(", ")
+        }
     );
     Ok(())
 }

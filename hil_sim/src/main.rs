@@ -37,7 +37,12 @@ enum Cmd {
     Ecu {
         /// Serve SLCAN on this address, e.g. 127.0.0.1:7777 (port 0: any
         /// free port, printed at start).
-        #[arg(long, value_name = "ADDR", conflicts_with = "bus", required_unless_present = "bus")]
+        #[arg(
+            long,
+            value_name = "ADDR",
+            conflicts_with = "bus",
+            required_unless_present = "bus"
+        )]
         slcan_listen: Option<SocketAddr>,
         /// Attach to this bus: socketcand://HOST:PORT[/CH], socket://HOST:PORT,
         /// slcan:/dev/DEV[@BAUD] or socketcan:IFACE.
@@ -169,17 +174,42 @@ struct BenchArgs {
 
 fn main() -> Result<()> {
     match Cli::parse().command {
-        Cmd::Bus { command: BusCmd::Serve { listen, max_clients, queue_frames } } => {
-            let cfg = ServerConfig { max_clients, queue_frames, log_frames: false, ..ServerConfig::default() };
-            let server = BusServer::spawn(listen.as_str(), cfg).with_context(|| format!("--listen {listen}"))?;
-            eprintln!("hil-sim bus: socketcand on {} (channel any, e.g. vcan0)", server.addr());
+        Cmd::Bus {
+            command:
+                BusCmd::Serve {
+                    listen,
+                    max_clients,
+                    queue_frames,
+                },
+        } => {
+            let cfg = ServerConfig {
+                max_clients,
+                queue_frames,
+                log_frames: false,
+                ..ServerConfig::default()
+            };
+            let server = BusServer::spawn(listen.as_str(), cfg)
+                .with_context(|| format!("--listen {listen}"))?;
+            eprintln!(
+                "hil-sim bus: socketcand on {} (channel any, e.g. vcan0)",
+                server.addr()
+            );
             loop {
                 std::thread::sleep(Duration::from_secs(10));
                 let s = server.stats();
-                eprintln!("hil-sim bus: {} frames, {} dropped, {} errors, {} refused", s.frames, s.dropped, s.errors, s.refused);
+                eprintln!(
+                    "hil-sim bus: {} frames, {} dropped, {} errors, {} refused",
+                    s.frames, s.dropped, s.errors, s.refused
+                );
             }
         }
-        Cmd::Ecu { slcan_listen, bus, blob, clock, bus_clock } => {
+        Cmd::Ecu {
+            slcan_listen,
+            bus,
+            blob,
+            clock,
+            bus_clock,
+        } => {
             let (blob, name) = load_blob(blob.as_deref())?;
             let id = check_blob(blob.bytes()).with_context(|| format!("--blob {name}"))?;
             match (slcan_listen, bus) {
@@ -187,7 +217,10 @@ fn main() -> Result<()> {
                 (None, Some(url)) => {
                     let mut b = hil_sim::bus::open(&url).with_context(|| format!("--bus {url}"))?;
                     eprintln!("hil-sim ecu: on {url}, blob {name} (policy id {id:#010x}), clock {bus_clock:?}");
-                    let cfg = OnBusConfig { clock: bus_clock, ..OnBusConfig::default() };
+                    let cfg = OnBusConfig {
+                        clock: bus_clock,
+                        ..OnBusConfig::default()
+                    };
                     run_on_bus(b.as_mut(), blob.bytes(), &cfg, &EcuControl::default())
                 }
                 (None, None) => bail!("give --slcan-listen ADDR or --bus URL"),
@@ -206,11 +239,21 @@ fn load_blob(path: Option<&Path>) -> Result<(Blob, String)> {
     })
 }
 
-fn run_slcan_ecu(listen: SocketAddr, blob: &Blob, name: &str, id: u32, clock: ClockMode) -> Result<()> {
-    let listener = std::net::TcpListener::bind(listen).with_context(|| format!("--slcan-listen {listen}: bind"))?;
+fn run_slcan_ecu(
+    listen: SocketAddr,
+    blob: &Blob,
+    name: &str,
+    id: u32,
+    clock: ClockMode,
+) -> Result<()> {
+    let listener = std::net::TcpListener::bind(listen)
+        .with_context(|| format!("--slcan-listen {listen}: bind"))?;
     let addr = listener.local_addr().context("local address")?;
     eprintln!("hil-sim ecu: SLCAN on socket://{addr}, blob {name} (policy id {id:#010x}), clock {clock:?}");
-    let config = NativeEcuConfig { clock, ..NativeEcuConfig::default() };
+    let config = NativeEcuConfig {
+        clock,
+        ..NativeEcuConfig::default()
+    };
     serve(listener, blob.bytes(), &config, &AtomicBool::new(false))
 }
 
@@ -232,7 +275,12 @@ fn qemu_config(c: &Common) -> QemuConfig {
     q
 }
 
-fn session_config(ecu: EcuKind, mode: LoopMode, time_gap: f64, c: &Common) -> Result<SessionConfig> {
+fn session_config(
+    ecu: EcuKind,
+    mode: LoopMode,
+    time_gap: f64,
+    c: &Common,
+) -> Result<SessionConfig> {
     if !(time_gap.is_finite() && time_gap > 0.0 && time_gap <= 25.5) {
         bail!("--time-gap {time_gap}: expected a time gap in (0, 25.5] s (EgoMotion.TimeGap)");
     }
@@ -260,8 +308,16 @@ fn cmd_run(a: RunArgs) -> Result<()> {
     cfg.bus_listen = a.bus_listen.clone();
     cfg.wait_clients = a.wait_clients;
     let out = host::output::OutDir::create(&a.out)?;
-    let announce = |addr: SocketAddr| eprintln!("hil-sim run: bus on socketcand://{addr}/{}", "vcan0");
-    let merged = hil_sim::sim::output::run_parallel(&events, &blob, &cfg, &FaultSpec::none(), a.jobs, &announce)?;
+    let announce =
+        |addr: SocketAddr| eprintln!("hil-sim run: bus on socketcand://{addr}/{}", "vcan0");
+    let merged = hil_sim::sim::output::run_parallel(
+        &events,
+        &blob,
+        &cfg,
+        &FaultSpec::none(),
+        a.jobs,
+        &announce,
+    )?;
     let report = hil_sim::sim::output::report(&merged, &cfg, &path, &name, id)?;
     hil_sim::sim::output::write(&out, &report, &merged, &cfg.channel)?;
     println!(
@@ -297,7 +353,14 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
     let events = host::leaders::events::read_events(&path)?;
     let (blob, _) = load_blob(a.common.blob.as_deref())?;
     let qemu = qemu_config(&a.common);
-    let b = hil_sim::bench::run(&events, &blob, &qemu, a.events_native, a.events_qemu, a.realtime_s)?;
+    let b = hil_sim::bench::run(
+        &events,
+        &blob,
+        &qemu,
+        a.events_native,
+        a.events_qemu,
+        a.realtime_s,
+    )?;
     println!("{}", b.text());
     if let Some(dir) = a.out {
         let out = host::output::OutDir::create(&dir)?;

@@ -68,10 +68,17 @@ fn clients_share_frames_in_the_socketcand_format_and_bad_input_gets_an_error() {
     let msgs: Vec<&str> = text.split_inclusive('>').collect();
     assert_eq!(msgs.len(), 2, "{text:?}");
     let parts: Vec<&str> = msgs[0].split(' ').collect();
-    assert_eq!((parts[0], parts[1], parts[2], parts[4], parts[5]), ("<", "frame", "110", "01AB", ">"), "{text:?}");
+    assert_eq!(
+        (parts[0], parts[1], parts[2], parts[4], parts[5]),
+        ("<", "frame", "110", "01AB", ">"),
+        "{text:?}"
+    );
     let (sec, usec) = parts[3].split_once('.').unwrap();
     assert!(sec.parse::<u64>().is_ok() && usec.len() == 6, "{text:?}");
-    assert!(msgs[1].starts_with("< frame 007 ") && msgs[1].ends_with("  >"), "empty frame: {text:?}");
+    assert!(
+        msgs[1].starts_with("< frame 007 ") && msgs[1].ends_with("  >"),
+        "empty frame: {text:?}"
+    );
 
     // Raw socket -> our client: python-can's spelling, several per write.
     raw.write_all(b"< send 111 2 a b >< send 100 0 >").unwrap();
@@ -79,10 +86,20 @@ fn clients_share_frames_in_the_socketcand_format_and_bad_input_gets_an_error() {
     assert_eq!(a.recv(T).unwrap(), Some(frame(0x100, &[])));
 
     // Malformed input: an error reply each time, the connection survives.
-    for bad in [&b"< send 110 9 1 >"[..], b"< send 110 2 1 >", b"< send 1FFFFFFF 1 0 >", b"< bogus >", b"garbage< send 110 1 zz >"] {
+    for bad in [
+        &b"< send 110 9 1 >"[..],
+        b"< send 110 2 1 >",
+        b"< send 1FFFFFFF 1 0 >",
+        b"< bogus >",
+        b"garbage< send 110 1 zz >",
+    ] {
         raw.write_all(bad).unwrap();
         let reply = read_until(&mut raw, T, |s| s.contains('>'));
-        assert!(reply.starts_with("< error ") && reply.ends_with(" >"), "{:?} -> {reply:?}", String::from_utf8_lossy(bad));
+        assert!(
+            reply.starts_with("< error ") && reply.ends_with(" >"),
+            "{:?} -> {reply:?}",
+            String::from_utf8_lossy(bad)
+        );
     }
     raw.write_all(&[b'x'; 600]).unwrap();
     raw.write_all(b"<").unwrap();
@@ -91,9 +108,20 @@ fn clients_share_frames_in_the_socketcand_format_and_bad_input_gets_an_error() {
     assert!(reply.contains("< error "), "{reply:?}");
     raw.write_all(b">< send 112 1 5 >").unwrap();
     let got = a.recv(T).unwrap();
-    assert_eq!(got, Some(frame(0x112, &[5])), "still a working bus after junk");
+    assert_eq!(
+        got,
+        Some(frame(0x112, &[5])),
+        "still a working bus after junk"
+    );
     assert!(server.stats().errors >= 6);
-    assert_eq!(server.log().iter().map(|l| l.frame.raw_id()).collect::<Vec<_>>(), [0x110, 0x007, 0x111, 0x100, 0x112]);
+    assert_eq!(
+        server
+            .log()
+            .iter()
+            .map(|l| l.frame.raw_id())
+            .collect::<Vec<_>>(),
+        [0x110, 0x007, 0x111, 0x100, 0x112]
+    );
 }
 
 #[test]
@@ -128,7 +156,11 @@ fn no_frame_reaches_a_client_in_the_read_of_its_last_ok() {
 
 #[test]
 fn the_server_bounds_clients_and_queues() {
-    let cfg = ServerConfig { max_clients: 2, queue_frames: 16, ..ServerConfig::default() };
+    let cfg = ServerConfig {
+        max_clients: 2,
+        queue_frames: 16,
+        ..ServerConfig::default()
+    };
     let server = BusServer::spawn("127.0.0.1:0", cfg).unwrap();
     let addr = server.addr().to_string();
     let mut a = Client::connect(&addr, "vcan0", T).unwrap();
@@ -149,18 +181,29 @@ fn the_server_bounds_clients_and_queues() {
     }
     let s = server.stats();
     assert_eq!((s.frames, s.refused), (200_000, 1));
-    assert!(s.dropped > 0, "a client that does not read loses frames: {s:?}");
+    assert!(
+        s.dropped > 0,
+        "a client that does not read loses frames: {s:?}"
+    );
 }
 
 #[test]
 fn python_can_socketcand_clients_exchange_frames_with_ours() {
-    let Some(python) = tests::tool_or_skip("HEADWAY_PYTHON", "python-can socketcand interop") else { return };
+    let Some(python) = tests::tool_or_skip("HEADWAY_PYTHON", "python-can socketcand interop")
+    else {
+        return;
+    };
     let server = BusServer::spawn("127.0.0.1:0", ServerConfig::default()).unwrap();
     let addr = server.addr().to_string();
     let mut ours = Client::connect(&addr, "vcan0", T).unwrap();
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/py/socketcand_peer.py");
     let mut child = Command::new(&python)
-        .args([script, &server.addr().port().to_string(), "110#0102030405060708,7FF#,123#AA", "3"])
+        .args([
+            script,
+            &server.addr().port().to_string(),
+            "110#0102030405060708,7FF#,123#AA",
+            "3",
+        ])
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -169,22 +212,46 @@ fn python_can_socketcand_clients_exchange_frames_with_ours() {
     let mut stdout = std::io::BufReader::new(child.stdout.take().unwrap());
     let mut line = String::new();
     std::io::BufRead::read_line(&mut stdout, &mut line).unwrap();
-    assert_eq!(line.trim(), r#"{"ready": true}"#, "python-can connected through the handshake");
+    assert_eq!(
+        line.trim(),
+        r#"{"ready": true}"#,
+        "python-can connected through the handshake"
+    );
     server.wait_ready(2, T).unwrap();
-    let sent = [frame(0x111, &[9; 8]), frame(0x100, &[]), frame(0x600, &[1, 2, 3])];
+    let sent = [
+        frame(0x111, &[9; 8]),
+        frame(0x100, &[]),
+        frame(0x600, &[1, 2, 3]),
+    ];
     for f in &sent {
         ours.send(f).unwrap();
     }
     child.stdin.take().unwrap().write_all(b"go\n").unwrap();
-    let got: Vec<_> = (0..3).map(|_| ours.recv(T).unwrap().expect("python-can's frame")).collect();
-    assert_eq!(got, [frame(0x110, &[1, 2, 3, 4, 5, 6, 7, 8]), frame(0x7ff, &[]), frame(0x123, &[0xaa])]);
+    let got: Vec<_> = (0..3)
+        .map(|_| ours.recv(T).unwrap().expect("python-can's frame"))
+        .collect();
+    assert_eq!(
+        got,
+        [
+            frame(0x110, &[1, 2, 3, 4, 5, 6, 7, 8]),
+            frame(0x7ff, &[]),
+            frame(0x123, &[0xaa])
+        ]
+    );
     let out = child.wait_with_output().unwrap();
     let mut text = line;
     text.push_str(&String::from_utf8_lossy(&out.stdout));
     std::io::Read::read_to_string(&mut stdout, &mut text).unwrap();
-    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
-    let frames: Vec<serde_json::Value> =
-        text.lines().skip(1).map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let frames: Vec<serde_json::Value> = text
+        .lines()
+        .skip(1)
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
     assert_eq!(frames.len(), 3, "{text}");
     for (f, want) in frames.iter().zip(&sent) {
         assert_eq!(f["id"], u64::from(want.raw_id()));
@@ -196,7 +263,8 @@ fn python_can_socketcand_clients_exchange_frames_with_ours() {
 
 #[test]
 fn slcan_over_tcp_drives_the_native_ecu() {
-    let ecu = NativeEcu::spawn("127.0.0.1:0", Blob::embedded(), NativeEcuConfig::default()).unwrap();
+    let ecu =
+        NativeEcu::spawn("127.0.0.1:0", Blob::embedded(), NativeEcuConfig::default()).unwrap();
     let url = format!("socket://{}", ecu.addr());
     let mut bus = hil_sim::bus::open(&url).unwrap();
     let mut modes = Vec::new();
@@ -206,7 +274,10 @@ fn slcan_over_tcp_drives_the_native_ecu() {
         bus.send(&ego.emit(k % 16)).unwrap();
         let deadline = Instant::now() + T;
         loop {
-            let f = bus.recv(deadline.saturating_duration_since(Instant::now())).unwrap().expect("AccelCommand");
+            let f = bus
+                .recv(deadline.saturating_duration_since(Instant::now()))
+                .unwrap()
+                .expect("AccelCommand");
             if f.raw_id() == MessageKind::AccelCommand.id() {
                 if let Ok(Message::AccelCommand(c)) = Message::parse(&f) {
                     modes.push(c.mode);
@@ -220,9 +291,14 @@ fn slcan_over_tcp_drives_the_native_ecu() {
 
 #[test]
 fn a_serial_slcan_device_that_is_not_there_is_a_clear_error() {
-    let err = hil_sim::bus::open("slcan:/dev/headway-no-such-tty@115200").err().expect("no such device");
+    let err = hil_sim::bus::open("slcan:/dev/headway-no-such-tty@115200")
+        .err()
+        .expect("no such device");
     let text = format!("{err:#}");
-    assert!(text.contains("/dev/headway-no-such-tty") && text.contains("115200"), "{text}");
+    assert!(
+        text.contains("/dev/headway-no-such-tty") && text.contains("115200"),
+        "{text}"
+    );
     assert!(hil_sim::bus::open("http://x").is_err());
 }
 
@@ -232,7 +308,9 @@ fn socketcan_vcan0_where_the_kernel_has_af_can() {
         Ok(a) => a,
         Err(e) if is_af_can_unsupported(&e) => {
             // A kernel limit, not a missing tool: allowed to skip under CI too.
-            eprintln!("not run: {e:#}: this kernel has no AF_CAN, so no SocketCAN socket can exist here");
+            eprintln!(
+                "not run: {e:#}: this kernel has no AF_CAN, so no SocketCAN socket can exist here"
+            );
             return;
         }
         Err(e) => {

@@ -26,7 +26,10 @@ fn test_events() -> Option<Vec<Event>> {
     };
     let path = dir.join("ngsim-i80/zhu2020-test/events.csv");
     if !path.is_file() {
-        tests::skip_or_fail(&format!("NGSIM test events: {} not found (set HEADWAY_DATA)", path.display()));
+        tests::skip_or_fail(&format!(
+            "NGSIM test events: {} not found (set HEADWAY_DATA)",
+            path.display()
+        ));
         return None;
     }
     Some(host::leaders::events::read_events(&path).expect("read the test events"))
@@ -49,22 +52,38 @@ fn native_lockstep_sample_is_replay_identical_and_deterministic() {
     assert_eq!(a.replay.compared, a.out.cycles.len());
     let steps: usize = evs.iter().map(|e| e.len() - 1).sum();
     assert_eq!(a.metrics.steps + a.metrics.collisions * 0, a.out.rows.len());
-    assert!(a.out.rows.len() <= steps && a.out.rows.len() + 60 * a.metrics.collisions >= steps.min(a.out.rows.len()));
+    assert!(
+        a.out.rows.len() <= steps
+            && a.out.rows.len() + 60 * a.metrics.collisions >= steps.min(a.out.rows.len())
+    );
     assert_eq!(a.metrics.accel_bound_violations, 0);
     assert_eq!(a.metrics.jerk_violations, 0);
-    assert!(a.metrics.active_cycles > a.metrics.steps * 9 / 10, "{:?}", a.metrics);
+    assert!(
+        a.metrics.active_cycles > a.metrics.steps * 9 / 10,
+        "{:?}",
+        a.metrics
+    );
     // Deterministic: a second run on a fresh bus and ECU gives the same rows and commands.
     let b = run_session(&evs, &blob, &cfg, &FaultSpec::none(), |_| ()).unwrap();
     assert_eq!(a.out.rows, b.out.rows);
     assert_eq!(a.metrics, b.metrics);
-    let cmds = |r: &hil_sim::sim::session::SessionResult| r.out.cycles.iter().map(|c| c.command).collect::<Vec<_>>();
+    let cmds = |r: &hil_sim::sim::session::SessionResult| {
+        r.out.cycles.iter().map(|c| c.command).collect::<Vec<_>>()
+    };
     assert_eq!(cmds(&a), cmds(&b));
     // The candump log has every frame on the bus, in order: the commands in
     // it are the cycle records'.
     let text = candump::format_log("vcan0", a.bus_log.iter().map(|l| (l.time_s, &l.frame)));
-    let logged: Vec<_> = text.lines().map(|l| candump::parse_line(l).unwrap().1).collect();
+    let logged: Vec<_> = text
+        .lines()
+        .map(|l| candump::parse_line(l).unwrap().1)
+        .collect();
     assert_eq!(logged.len() as u64, a.bus_stats.frames);
-    let logged_cmds: Vec<_> = logged.iter().filter(|f| f.raw_id() == 0x100).map(|f| Some(*f)).collect();
+    let logged_cmds: Vec<_> = logged
+        .iter()
+        .filter(|f| f.raw_id() == 0x100)
+        .map(|f| Some(*f))
+        .collect();
     assert_eq!(logged_cmds, cmds(&a));
 }
 
@@ -77,7 +96,10 @@ fn a_different_blob_changes_the_commands_and_a_bad_blob_never_engages() {
     let r = run_session(&evs, &bad, &cfg, &FaultSpec::none(), |_| ()).unwrap();
     assert!(r.replay.identical);
     assert_eq!(r.metrics.active_cycles, 0);
-    assert!(r.out.rows.iter().all(|row| row.mode == Some(3)), "Fault mode throughout");
+    assert!(
+        r.out.rows.iter().all(|row| row.mode == Some(3)),
+        "Fault mode throughout"
+    );
 }
 
 #[test]
@@ -93,7 +115,13 @@ fn parallel_sessions_merge_to_the_same_rows() {
     // Each session starts a fresh ECU; the rows depend only on the event
     // (the ECU is disengaged between events).
     assert_eq!(one.out.rows.len(), three.out.rows.len());
-    let accel = |m: &hil_sim::sim::output::Merged| m.out.rows.iter().map(|r| (r.mode, r.accel_cmd_mps2)).collect::<Vec<_>>();
+    let accel = |m: &hil_sim::sim::output::Merged| {
+        m.out
+            .rows
+            .iter()
+            .map(|r| (r.mode, r.accel_cmd_mps2))
+            .collect::<Vec<_>>()
+    };
     assert_eq!(accel(&one), accel(&three));
 }
 
@@ -103,10 +131,29 @@ fn native_realtime_short_run_measures_latency() {
     let ev = events.iter().min_by_key(|e| e.len()).unwrap().clone();
     let mut cfg = SessionConfig::new(EcuKind::Native);
     cfg.run.mode = LoopMode::Realtime;
-    let r = run_session(std::slice::from_ref(&ev), &Blob::embedded(), &cfg, &FaultSpec::none(), |_| ()).unwrap();
-    eprintln!("realtime: {:?}, {} deadline misses, {:.1} cycles/s", r.latency, r.deadline_misses, r.cycles_per_s);
-    assert_eq!(r.latency.samples + r.deadline_misses.min(r.out.cycles.len() - r.latency.samples), r.out.cycles.len());
-    assert!((r.cycles_per_s - 10.0).abs() < 1.0, "a 10 Hz wall clock: {}", r.cycles_per_s);
+    let r = run_session(
+        std::slice::from_ref(&ev),
+        &Blob::embedded(),
+        &cfg,
+        &FaultSpec::none(),
+        |_| (),
+    )
+    .unwrap();
+    eprintln!(
+        "realtime: {:?}, {} deadline misses, {:.1} cycles/s",
+        r.latency, r.deadline_misses, r.cycles_per_s
+    );
+    assert_eq!(
+        r.latency.samples
+            + r.deadline_misses
+                .min(r.out.cycles.len() - r.latency.samples),
+        r.out.cycles.len()
+    );
+    assert!(
+        (r.cycles_per_s - 10.0).abs() < 1.0,
+        "a 10 Hz wall clock: {}",
+        r.cycles_per_s
+    );
     assert!(r.latency.p50 < 20.0, "{:?}", r.latency);
     assert!(r.replay.identical, "{:?}", r.replay);
 }
@@ -114,8 +161,12 @@ fn native_realtime_short_run_measures_latency() {
 #[test]
 fn qemu_lockstep_sample_is_replay_identical() {
     let Some(events) = test_events() else { return };
-    let Some(qemu) = tests::qemu::require_env("HEADWAY_QEMU") else { return };
-    let Some(elf) = tests::qemu::require_env("HEADWAY_ECU_ELF") else { return };
+    let Some(qemu) = tests::qemu::require_env("HEADWAY_QEMU") else {
+        return;
+    };
+    let Some(elf) = tests::qemu::require_env("HEADWAY_ECU_ELF") else {
+        return;
+    };
     // The two shortest events (151 steps each): ~31 s at the ECU's 10 Hz.
     let mut by_len: Vec<&Event> = events.iter().collect();
     by_len.sort_by_key(|e| e.len());
@@ -124,13 +175,35 @@ fn qemu_lockstep_sample_is_replay_identical() {
     cfg.qemu = Some(hil_sim::ecu::qemu::QemuConfig::new(qemu, elf));
     let blob = Blob::from_file(tests::closed_loop::BLOB_PATH.as_ref()).unwrap();
     let r = run_session(&evs, &blob, &cfg, &FaultSpec::none(), |_| ()).unwrap();
-    eprintln!("qemu: {:?}, {:.1} cycles/s, replay {:?}", r.latency, r.cycles_per_s, r.replay);
+    eprintln!(
+        "qemu: {:?}, {:.1} cycles/s, replay {:?}",
+        r.latency, r.cycles_per_s, r.replay
+    );
     assert!(r.replay.identical, "{:?}", r.replay);
     assert!(r.out.sync.is_some());
     assert_eq!(r.metrics.accel_bound_violations, 0);
-    assert!(r.metrics.active_cycles > r.metrics.steps * 9 / 10, "{:?}", r.metrics);
+    assert!(
+        r.metrics.active_cycles > r.metrics.steps * 9 / 10,
+        "{:?}",
+        r.metrics
+    );
     // The same events through the native ECU give the same commands.
-    let native = run_session(&evs, &blob, &SessionConfig::new(EcuKind::Native), &FaultSpec::none(), |_| ()).unwrap();
-    let key = |rows: &[hil_sim::sim::run::StepRow]| rows.iter().map(|r| (r.mode, r.accel_cmd_mps2, r.faults)).collect::<Vec<_>>();
-    assert_eq!(key(&r.out.rows), key(&native.out.rows), "QEMU and native ECU agree step by step");
+    let native = run_session(
+        &evs,
+        &blob,
+        &SessionConfig::new(EcuKind::Native),
+        &FaultSpec::none(),
+        |_| (),
+    )
+    .unwrap();
+    let key = |rows: &[hil_sim::sim::run::StepRow]| {
+        rows.iter()
+            .map(|r| (r.mode, r.accel_cmd_mps2, r.faults))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(
+        key(&r.out.rows),
+        key(&native.out.rows),
+        "QEMU and native ECU agree step by step"
+    );
 }

@@ -12,8 +12,13 @@ use hil_sim::sim::session::{run_session, EcuKind, SessionConfig};
 
 #[test]
 fn small_fault_matrix_meets_the_expectations() {
-    let dir = std::env::var_os("HEADWAY_DATA").map(PathBuf::from).or_else(|| host::data_dir::resolve(None).ok());
-    let Some(path) = dir.map(|d| d.join("ngsim-i80/zhu2020-test/events.csv")).filter(|p| p.is_file()) else {
+    let dir = std::env::var_os("HEADWAY_DATA")
+        .map(PathBuf::from)
+        .or_else(|| host::data_dir::resolve(None).ok());
+    let Some(path) = dir
+        .map(|d| d.join("ngsim-i80/zhu2020-test/events.csv"))
+        .filter(|p| p.is_file())
+    else {
         tests::skip_or_fail("NGSIM test events not found (set HEADWAY_DATA)");
         return;
     };
@@ -35,12 +40,19 @@ fn small_fault_matrix_meets_the_expectations() {
         "rogue_flood",
     ];
     let mut seen = 0;
-    for (spec, exp) in matrix(&c).into_iter().filter(|(s, _)| wanted.contains(&s.name.as_str())) {
+    for (spec, exp) in matrix(&c)
+        .into_iter()
+        .filter(|(s, _)| wanted.contains(&s.name.as_str()))
+    {
         seen += 1;
         let r = run_session(&events, &blob, &session, &spec, |_| ()).unwrap();
         let res = evaluate(&spec, exp, &r, Some(&base), &c);
         eprintln!("{}: {res:?}", spec.name);
-        assert!(res.replay_identical, "{}: the in-process replay reproduces the faulty run", spec.name);
+        assert!(
+            res.replay_identical,
+            "{}: the in-process replay reproduces the faulty run",
+            spec.name
+        );
         assert_eq!(res.accel_bound_violations, 0, "{}", spec.name);
         match exp {
             Expectation::Tolerated => {
@@ -55,10 +67,15 @@ fn small_fault_matrix_meets_the_expectations() {
         }
         match spec.name.as_str() {
             "rogue_flood" => assert!(
-                r.bus_stats.frames >= base.bus_stats.frames + (c.flood_frames_per_cycle * c.window_steps * events.len()) as u64,
+                r.bus_stats.frames
+                    >= base.bus_stats.frames
+                        + (c.flood_frames_per_cycle * c.window_steps * events.len()) as u64,
                 "the rogue frames were on the bus"
             ),
-            "ecu_reset" => assert!(res.max_accel_dev_mps2 > 0.0, "the reset changed the commands"),
+            "ecu_reset" => assert!(
+                res.max_accel_dev_mps2 > 0.0,
+                "the reset changed the commands"
+            ),
             _ => {}
         }
     }

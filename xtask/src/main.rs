@@ -10,6 +10,9 @@
 //! - `cargo xtask bench-firmware`: exact instruction counts per inference
 //!   under QEMU (portable and DSP kernels, 4-64-64-1 and 4-256-256-1) and the
 //!   ECU's flash and RAM.
+//! - `cargo xtask hil-all [JOBS]`: the closed loop over all 403 test
+//!   events with the native ECU and with the QEMU ECU (JOBS parallel QEMU
+//!   sessions, default 16), lockstep; writes `target/hil/all-{native,qemu}/hil.json`.
 //! - `cargo xtask mutants`: cargo-mutants over the E2E, envelope and
 //!   controller modules (kill rate; not part of `test`).
 
@@ -18,6 +21,34 @@ mod setup;
 mod steps;
 
 use std::process::ExitCode;
+
+/// `cargo xtask hil-all [JOBS]`: `hil-sim run` over all 403 test events,
+/// lockstep, with the native ECU and then the QEMU ECU (JOBS sessions).
+fn hil_all(jobs: Option<&str>) -> Result<(), String> {
+    let jobs: usize = match jobs {
+        Some(j) => j.parse().map_err(|_| format!("hil-all: JOBS `{j}` is not a number"))?,
+        None => 16,
+    };
+    let env = setup::all()?;
+    let elf = steps::build_ecu()?;
+    let out = setup::root().join("target/hil");
+    for (ecu, j) in [("native", 1), ("qemu", jobs)] {
+        let dir = out.join(format!("all-{ecu}"));
+        setup::run(
+            std::process::Command::new("cargo")
+                .current_dir(setup::root())
+                .args(["run", "--release", "-p", "hil_sim", "--bin", "hil-sim", "--", "run"])
+                .args(["--ecu", ecu, "--mode", "lockstep", "--jobs", &j.to_string()])
+                .arg("--out")
+                .arg(&dir)
+                .arg("--elf")
+                .arg(&elf)
+                .arg("--qemu")
+                .arg(&env.qemu),
+        )?;
+    }
+    Ok(())
+}
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -32,8 +63,9 @@ fn main() -> ExitCode {
         }
         "bench-firmware" => bench::bench_firmware(),
         "mutants" => steps::mutants(),
+        "hil-all" => hil_all(args.get(1).map(String::as_str)),
         "help" | "--help" | "-h" => {
-            println!("usage: cargo xtask <test|setup|ecu|fuzz [SECONDS]|bench-firmware|mutants>");
+            println!("usage: cargo xtask <test|setup|ecu|fuzz [SECONDS]|bench-firmware|mutants|hil-all [JOBS]>");
             Ok(())
         }
         other => Err(format!(

@@ -24,7 +24,10 @@ pub fn format_line(time_s: f64, channel: &str, frame: &CanFrame) -> String {
 }
 
 /// A whole log, one line per frame, newline-terminated.
-pub fn format_log<'a>(channel: &str, frames: impl IntoIterator<Item = (f64, &'a CanFrame)>) -> String {
+pub fn format_log<'a>(
+    channel: &str,
+    frames: impl IntoIterator<Item = (f64, &'a CanFrame)>,
+) -> String {
     let mut out = String::new();
     for (t, f) in frames {
         out.push_str(&format_line(t, channel, f));
@@ -36,17 +39,27 @@ pub fn format_log<'a>(channel: &str, frames: impl IntoIterator<Item = (f64, &'a 
 /// Parse one line: time stamp and frame.
 pub fn parse_line(line: &str) -> Result<(f64, CanFrame)> {
     let line = line.trim();
-    let (ts, rest) = line.split_once(' ').context("candump line: no time stamp")?;
+    let (ts, rest) = line
+        .split_once(' ')
+        .context("candump line: no time stamp")?;
     let ts = ts
         .strip_prefix('(')
         .and_then(|t| t.strip_suffix(')'))
         .context("candump line: time stamp not in ( )")?;
-    let t: f64 = ts.parse().with_context(|| format!("candump time stamp `{ts}`"))?;
+    let t: f64 = ts
+        .parse()
+        .with_context(|| format!("candump time stamp `{ts}`"))?;
     let (_, frame) = rest.split_once(' ').context("candump line: no frame")?;
     let (id, hex) = frame.split_once('#').context("candump line: no `#`")?;
-    ensure!(id.len() == 3, "candump line: `{id}` is not a standard identifier");
+    ensure!(
+        id.len() == 3,
+        "candump line: `{id}` is not a standard identifier"
+    );
     let id = u16::from_str_radix(id, 16).with_context(|| format!("candump identifier `{id}`"))?;
-    ensure!(hex.len() % 2 == 0 && hex.len() <= 16, "candump data `{hex}`");
+    ensure!(
+        hex.len() % 2 == 0 && hex.len() <= 16,
+        "candump data `{hex}`"
+    );
     let mut data = [0u8; 8];
     for (i, pair) in hex.as_bytes().chunks(2).enumerate() {
         let s = std::str::from_utf8(pair).context("candump data")?;

@@ -74,8 +74,13 @@ impl std::str::FromStr for BusUrl {
                 None => (rest, DEFAULT_CHANNEL),
             };
             check_host_port(addr, url)?;
-            if !channel.bytes().all(|b| b.is_ascii_graphic() && b != b'<' && b != b'>') {
-                bail!("bus URL `{url}`: channel `{channel}` must be printable ASCII without `<`/`>`");
+            if !channel
+                .bytes()
+                .all(|b| b.is_ascii_graphic() && b != b'<' && b != b'>')
+            {
+                bail!(
+                    "bus URL `{url}`: channel `{channel}` must be printable ASCII without `<`/`>`"
+                );
             }
             return Ok(Self::Socketcand {
                 addr: addr.into(),
@@ -92,7 +97,9 @@ impl std::str::FromStr for BusUrl {
             }
             return Ok(Self::SocketCan(iface.into()));
         }
-        let dev = url.strip_prefix("slcan:").or_else(|| url.starts_with("/dev/").then_some(url));
+        let dev = url
+            .strip_prefix("slcan:")
+            .or_else(|| url.starts_with("/dev/").then_some(url));
         if let Some(dev) = dev {
             let (path, baud) = match dev.rsplit_once('@') {
                 Some((p, b)) => (

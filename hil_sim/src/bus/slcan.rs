@@ -114,7 +114,8 @@ impl SlcanBus<Box<dyn Link>> {
 impl<L: Link> SlcanBus<L> {
     /// Take over `link` and send [`OPEN_SEQUENCE`].
     pub fn open(mut link: L) -> Result<Self> {
-        link.write_all(OPEN_SEQUENCE).context("write the SLCAN open sequence")?;
+        link.write_all(OPEN_SEQUENCE)
+            .context("write the SLCAN open sequence")?;
         Ok(Self {
             link,
             line: Vec::new(),
@@ -146,7 +147,9 @@ impl<L: Link> SlcanBus<L> {
 impl<L: Link> CanBus for SlcanBus<L> {
     fn send(&mut self, frame: &CanFrame) -> Result<()> {
         let line = encode(frame).map_err(|e| anyhow::anyhow!("SLCAN encode: {e:?}"))?;
-        self.link.write_all(&line).context("write to the SLCAN device")
+        self.link
+            .write_all(&line)
+            .context("write to the SLCAN device")
     }
 
     fn recv(&mut self, timeout: Duration) -> Result<Option<CanFrame>> {
@@ -161,7 +164,12 @@ impl<L: Link> CanBus for SlcanBus<L> {
             match self.link.read(&mut buf) {
                 Ok(0) => bail!("the SLCAN device closed the connection"),
                 Ok(n) => self.feed(&buf[..n]),
-                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => {
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                    ) =>
+                {
                     if Instant::now() >= deadline {
                         return Ok(None);
                     }

@@ -68,7 +68,10 @@ impl CanBus for SocketCanBus {
     }
 
     fn recv(&mut self, timeout: Duration) -> Result<Option<CanFrame>> {
-        match self.socket.read_frame_timeout(timeout.max(Duration::from_micros(100))) {
+        match self
+            .socket
+            .read_frame_timeout(timeout.max(Duration::from_micros(100)))
+        {
             Ok(f) => match f.id() {
                 embedded_can::Id::Standard(id) if !f.is_remote_frame() => {
                     Ok(CanFrame::try_new(id.as_raw(), f.data()).ok())
@@ -76,7 +79,14 @@ impl CanBus for SocketCanBus {
                 // Extended, remote and error frames are not headway frames.
                 _ => Ok(None),
             },
-            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => Ok(None),
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                Ok(None)
+            }
             Err(e) => Err(e).context("read from SocketCAN"),
         }
     }

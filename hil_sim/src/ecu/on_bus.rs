@@ -59,7 +59,17 @@ use crate::bus::{self, CanBus};
 use crate::ecu::native::Blob;
 
 /// How the ECU on a bus tells time (see the module docs).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    clap::ValueEnum,
+    serde::Serialize,
+    serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum BusClock {
     /// Virtual time, one cycle per complete input set.
@@ -196,7 +206,12 @@ impl<'a> State<'a> {
 
 /// Run the ECU on `bus` until `control.stop` is set. Errors only when the
 /// bus fails.
-pub fn run_on_bus(bus: &mut dyn CanBus, blob: &[u8], cfg: &OnBusConfig, control: &EcuControl) -> Result<()> {
+pub fn run_on_bus(
+    bus: &mut dyn CanBus,
+    blob: &[u8],
+    cfg: &OnBusConfig,
+    control: &EcuControl,
+) -> Result<()> {
     let cycle = Duration::from_millis(cfg.cycle_ms.max(1));
     let timeout = Duration::from_millis(cfg.lockstep_timeout_ms.max(1));
     let triggered = Duration::from_millis(cfg.triggered_timeout_ms.max(1));
@@ -224,7 +239,11 @@ pub fn run_on_bus(bus: &mut dyn CanBus, blob: &[u8], cfg: &OnBusConfig, control:
                 control.cycles.fetch_add(1, Ordering::Relaxed);
                 continue;
             }
-            let wait = if current.is_some() { Duration::from_millis(20) } else { Duration::from_micros(300) };
+            let wait = if current.is_some() {
+                Duration::from_millis(20)
+            } else {
+                Duration::from_micros(300)
+            };
             if let Some(frame) = bus.recv(wait)? {
                 // The announcement precedes its frames (and a reset applies
                 // before them).
@@ -345,7 +364,9 @@ impl BusEcu {
     fn shutdown(&mut self) -> Result<()> {
         self.control.stop.store(true, Ordering::Relaxed);
         match self.thread.take() {
-            Some(t) => t.join().map_err(|_| anyhow::anyhow!("the native ECU thread panicked"))?,
+            Some(t) => t
+                .join()
+                .map_err(|_| anyhow::anyhow!("the native ECU thread panicked"))?,
             None => Ok(()),
         }
     }

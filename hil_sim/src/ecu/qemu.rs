@@ -31,8 +31,8 @@ use anyhow::{bail, Context, Result};
 use firmware::slcan::{encode, parse_line, Command as SlcanCommand, BELL, CR};
 use firmware::wire::{CanFrame, MessageKind};
 
-use crate::bus::socketcand::Client;
 use crate::bus::slcan::OPEN_SEQUENCE;
+use crate::bus::socketcand::Client;
 use crate::bus::CanBus;
 
 /// Where QEMU and the ECU binary are.
@@ -103,14 +103,24 @@ impl QemuEcu {
     /// onto `channel` of the socketcand server at `bus_addr`.
     pub fn spawn(cfg: &QemuConfig, bus_addr: &str, channel: &str) -> Result<Self> {
         if !cfg.elf.is_file() {
-            bail!("ECU ELF {} not found (build it with `cargo xtask ecu`)", cfg.elf.display());
+            bail!(
+                "ECU ELF {} not found (build it with `cargo xtask ecu`)",
+                cfg.elf.display()
+            );
         }
         let port = free_port()?;
         let mut child = Command::new(&cfg.qemu)
             .args(["-machine", "mps2-an386", "-cpu", "cortex-m4", "-nographic"])
-            .args(["-monitor", "none", "-semihosting-config", "enable=on,target=native"])
+            .args([
+                "-monitor",
+                "none",
+                "-semihosting-config",
+                "enable=on,target=native",
+            ])
             .arg("-serial")
-            .arg(format!("tcp:127.0.0.1:{port},server=on,wait=off,nodelay=on"))
+            .arg(format!(
+                "tcp:127.0.0.1:{port},server=on,wait=off,nodelay=on"
+            ))
             .arg("-kernel")
             .arg(&cfg.elf)
             .stdin(Stdio::null())
@@ -189,7 +199,14 @@ fn uart_to_bus(mut uart: TcpStream, mut bus: Client, stop: &AtomicBool, stats: &
         let n = match uart.read(&mut buf) {
             Ok(0) => return,
             Ok(n) => n,
-            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => continue,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                ) =>
+            {
+                continue
+            }
             Err(_) => return,
         };
         for &b in &buf[..n] {

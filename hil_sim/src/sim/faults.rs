@@ -176,7 +176,10 @@ impl Injector {
     /// The rogue frames to send before the inputs of `step`.
     pub fn flood(&self, step: usize) -> Option<(u16, usize)> {
         match self.spec.kind {
-            FaultKind::Flood { id, frames_per_cycle } if self.spec.active(step) => Some((id, frames_per_cycle)),
+            FaultKind::Flood {
+                id,
+                frames_per_cycle,
+            } if self.spec.active(step) => Some((id, frames_per_cycle)),
             _ => None,
         }
     }
@@ -185,7 +188,8 @@ impl Injector {
     /// of that step (held-back frames first).
     pub fn apply(&mut self, step: usize, frames: Vec<CanFrame>) -> Vec<CanFrame> {
         let mut out: Vec<CanFrame> = Vec::new();
-        let (due, later): (Vec<_>, Vec<_>) = self.delayed.drain(..).partition(|(at, _)| *at <= step);
+        let (due, later): (Vec<_>, Vec<_>) =
+            self.delayed.drain(..).partition(|(at, _)| *at <= step);
         self.delayed = later;
         out.extend(due.into_iter().map(|(_, f)| f));
         let active = self.spec.active(step);

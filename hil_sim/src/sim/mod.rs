@@ -11,9 +11,9 @@
 //! - [`report`]: metrics and the `hil.json` layout.
 
 pub mod faults;
+pub mod output;
 pub mod plant;
 pub mod replay;
 pub mod report;
-pub mod output;
 pub mod run;
 pub mod session;

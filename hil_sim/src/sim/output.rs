@@ -86,7 +86,10 @@ pub fn run_parallel(
             .collect();
         handles
             .into_iter()
-            .map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("a session thread panicked"))))
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("a session thread panicked")))
+            })
             .collect()
     });
     let mut sessions = Vec::new();
@@ -140,7 +143,11 @@ pub fn report(
         cycles += s.out.cycles.len();
     }
     Ok(HilReport {
-        run: RunInfo::new("hil-sim run", None, serde_json::to_value(cfg).context("config as JSON")?),
+        run: RunInfo::new(
+            "hil-sim run",
+            None,
+            serde_json::to_value(cfg).context("config as JSON")?,
+        ),
         events_file: events_file.display().to_string(),
         blob: blob_name.into(),
         policy_id,
@@ -162,13 +169,22 @@ pub fn report(
 
 /// Write `hil.json`, `steps.csv` and `bus.log` (`bus-J.log` per session
 /// when there are several) into `out`; returns the paths.
-pub fn write(out: &OutDir, report: &HilReport, merged: &Merged, channel: &str) -> Result<Vec<PathBuf>> {
+pub fn write(
+    out: &OutDir,
+    report: &HilReport,
+    merged: &Merged,
+    channel: &str,
+) -> Result<Vec<PathBuf>> {
     let mut paths = vec![
         out.write_json("hil.json", report)?,
         out.write_csv("steps.csv", &report.rows)?,
     ];
     for (i, s) in merged.sessions.iter().enumerate() {
-        let name = if merged.sessions.len() == 1 { "bus.log".to_string() } else { format!("bus-{i}.log") };
+        let name = if merged.sessions.len() == 1 {
+            "bus.log".to_string()
+        } else {
+            format!("bus-{i}.log")
+        };
         let text = candump::format_log(channel, s.bus_log.iter().map(|l| (l.time_s, &l.frame)));
         paths.push(out.write_bytes(&name, text.as_bytes())?);
     }

@@ -1,7 +1,9 @@
 //! The vehicle and radar side of the loop: the leader of one NGSIM event
 //! and the ego vehicle under the ECU's commands (spec §1).
 
-use firmware::wire::{CanFrame, EgoMotionRepr, Message, MessageKind, Mode, RadarTargetRepr, TargetStatus};
+use firmware::wire::{
+    CanFrame, EgoMotionRepr, Message, MessageKind, Mode, RadarTargetRepr, TargetStatus,
+};
 use host::leaders::Event;
 use host::rl::env::step_dynamics;
 
@@ -46,7 +48,10 @@ pub struct Inputs {
 impl Inputs {
     /// The two messages in sending order (radar first, ego last).
     pub fn messages(&self) -> [Message; 2] {
-        [Message::RadarTarget(self.radar), Message::EgoMotion(self.ego)]
+        [
+            Message::RadarTarget(self.radar),
+            Message::EgoMotion(self.ego),
+        ]
     }
 }
 
@@ -88,7 +93,11 @@ impl<'e> Plant<'e> {
 
     /// Leader speed now, m/s.
     pub fn leader_speed_mps(&self) -> f64 {
-        self.event.leader_speed_mps.get(self.step).copied().unwrap_or(0.0)
+        self.event
+            .leader_speed_mps
+            .get(self.step)
+            .copied()
+            .unwrap_or(0.0)
     }
 
     /// True while a step remains (and no collision ended the event).
@@ -124,8 +133,14 @@ impl<'e> Plant<'e> {
     /// Advance one step with acceleration `a` (spec §1 via
     /// [`step_dynamics`]); a gap at or below 0 is a collision.
     pub fn advance(&mut self, a: f64) {
-        let next_leader = self.event.leader_speed_mps.get(self.step + 1).copied().unwrap_or(0.0);
-        let (v, _dv, s, a_real) = step_dynamics(self.speed_mps, self.gap_m, a, next_leader, self.event.dt);
+        let next_leader = self
+            .event
+            .leader_speed_mps
+            .get(self.step + 1)
+            .copied()
+            .unwrap_or(0.0);
+        let (v, _dv, s, a_real) =
+            step_dynamics(self.speed_mps, self.gap_m, a, next_leader, self.event.dt);
         self.speed_mps = v;
         self.gap_m = s;
         self.accel_mps2 = a_real;

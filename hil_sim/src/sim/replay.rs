@@ -45,7 +45,12 @@ fn counter(f: &CanFrame) -> u8 {
 /// let r = replay(blob.bytes(), ControllerConfig::default(), 100, &out);
 /// assert!(r.identical && r.compared == 1);
 /// ```
-pub fn replay(blob: &[u8], config: ControllerConfig, cycle_ms: u64, out: &LoopOutput) -> ReplayResult {
+pub fn replay(
+    blob: &[u8],
+    config: ControllerConfig,
+    cycle_ms: u64,
+    out: &LoopOutput,
+) -> ReplayResult {
     let mut ctrl = Controller::new(config, blob);
     let mut now = 0u64;
     if let Some(sync) = out.sync {

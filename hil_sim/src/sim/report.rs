@@ -123,11 +123,17 @@ pub fn metrics(out: &LoopOutput, controller: &ControllerConfig, dt_s: f64) -> Me
                 m.accel_bound_violations += 1;
             }
         }
-        if let (Some(p), Some(a), Some(mode)) = (prev.filter(|p| p.event == r.event), r.accel_cmd_mps2, r.mode) {
+        if let (Some(p), Some(a), Some(mode)) = (
+            prev.filter(|p| p.event == r.event),
+            r.accel_cmd_mps2,
+            r.mode,
+        ) {
             if let Some(pa) = p.accel_cmd_mps2 {
                 let jerk = (a - pa).abs() / dt_s;
                 m.max_abs_jerk = m.max_abs_jerk.max(jerk);
-                let ttc_guard = r.faults.unwrap_or(0) & u16::from(firmware::envelope::Interventions::TTC_GUARD.bits()) != 0;
+                let ttc_guard = r.faults.unwrap_or(0)
+                    & u16::from(firmware::envelope::Interventions::TTC_GUARD.bits())
+                    != 0;
                 if let Some(lim) = jerk_limit(mode) {
                     if p.mode == Some(mode) && !ttc_guard && jerk > lim + 1e-6 {
                         m.jerk_violations += 1;

@@ -23,7 +23,17 @@ use crate::bus::CanBus;
 use crate::ecu::on_bus::Announce;
 
 /// Lockstep or realtime.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    clap::ValueEnum,
+    serde::Serialize,
+    serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum LoopMode {
     /// Time advances when the cycle's command has arrived.
@@ -178,7 +188,11 @@ struct Waiter<'o> {
 
 impl Waiter<'_> {
     /// Frames until an `AccelCommand` or `deadline`; status frames noted.
-    fn command(&mut self, bus: &mut dyn CanBus, deadline: Instant) -> Result<Option<(CanFrame, Instant)>> {
+    fn command(
+        &mut self,
+        bus: &mut dyn CanBus,
+        deadline: Instant,
+    ) -> Result<Option<(CanFrame, Instant)>> {
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             let Some(f) = bus.recv(left)? else {
@@ -221,7 +235,10 @@ pub fn run_loop(
         // Drop what is queued, then take the next command as the phase.
         while bus.recv(Duration::ZERO)?.is_some() {}
         let got = Waiter { out: &mut out }.command(bus, Instant::now() + timeout)?;
-        out.sync = Some(got.context("no AccelCommand from the ECU to synchronise on")?.0);
+        out.sync = Some(
+            got.context("no AccelCommand from the ECU to synchronise on")?
+                .0,
+        );
     }
     let t0 = Instant::now();
     let mut tick = 0u64;
@@ -231,7 +248,13 @@ pub fn run_loop(
         let mut last_applied = cfg.plant.initial_accel_mps2;
         let mut settle = cfg.settle_cycles;
         loop {
-            let step = if settle > 0 { None } else if plant.running() { Some(plant.step) } else { break };
+            let step = if settle > 0 {
+                None
+            } else if plant.running() {
+                Some(plant.step)
+            } else {
+                break;
+            };
             let engage = step.is_some();
             let mut reset_before = false;
             let mut sent = frames_of(&plant.inputs(engage), &mut counters);
@@ -240,8 +263,11 @@ pub fn run_loop(
                 if reset_before && hooks.announce.is_none() {
                     bail!("fault `{}`: this ECU runner cannot be reset", fault.name);
                 }
-                if let (Some((id, n)), Some(rogue)) = (injector.flood(k), hooks.rogue.as_deref_mut()) {
-                    let junk = CanFrame::try_new(id, &[0xff; 8]).map_err(|e| anyhow::anyhow!("flood id: {e:?}"))?;
+                if let (Some((id, n)), Some(rogue)) =
+                    (injector.flood(k), hooks.rogue.as_deref_mut())
+                {
+                    let junk = CanFrame::try_new(id, &[0xff; 8])
+                        .map_err(|e| anyhow::anyhow!("flood id: {e:?}"))?;
                     for _ in 0..n {
                         rogue.send(&junk)?;
                     }
@@ -260,9 +286,17 @@ pub fn run_loop(
             if let Some(announce) = hooks.announce {
                 let inputs = sent
                     .iter()
-                    .filter(|f| matches!(MessageKind::from_id(f.raw_id()), Some(MessageKind::RadarTarget | MessageKind::EgoMotion)))
+                    .filter(|f| {
+                        matches!(
+                            MessageKind::from_id(f.raw_id()),
+                            Some(MessageKind::RadarTarget | MessageKind::EgoMotion)
+                        )
+                    })
                     .count();
-                announce(Announce { reset: reset_before, inputs });
+                announce(Announce {
+                    reset: reset_before,
+                    inputs,
+                });
             }
             for f in &sent {
                 bus.send(f)?;
@@ -288,7 +322,9 @@ pub fn run_loop(
             });
             // The actuator holds the last command when none came in time.
             let applied = match (parsed, command.as_ref()) {
-                (Some(c), Some(f)) => plant.actuated(physical(f, &accel_command::ACCEL_CMD), c.mode),
+                (Some(c), Some(f)) => {
+                    plant.actuated(physical(f, &accel_command::ACCEL_CMD), c.mode)
+                }
                 _ => last_applied,
             };
             out.cycles.push(CycleRecord {
@@ -305,7 +341,8 @@ pub fn run_loop(
                     let radar = last_of(&sent, MessageKind::RadarTarget);
                     let ego = last_of(&sent, MessageKind::EgoMotion);
                     let gap = radar.and_then(|f| {
-                        (Frame::new_unchecked(f.data()).get(&radar_target::GAP) != radar_target::GAP_NO_TARGET)
+                        (Frame::new_unchecked(f.data()).get(&radar_target::GAP)
+                            != radar_target::GAP_NO_TARGET)
                             .then(|| physical(f, &radar_target::GAP))
                     });
                     out.rows.push(StepRow {
@@ -320,10 +357,14 @@ pub fn run_loop(
                         sent_ego_speed_mps: ego.map(|f| physical(f, &ego_motion::EGO_SPEED)),
                         sent_ego_accel_mps2: ego.map(|f| physical(f, &ego_motion::EGO_ACCEL)),
                         sent_time_gap_s: ego.map(|f| physical(f, &ego_motion::TIME_GAP)),
-                        accel_cmd_mps2: command.as_ref().map(|f| physical(f, &accel_command::ACCEL_CMD)),
+                        accel_cmd_mps2: command
+                            .as_ref()
+                            .map(|f| physical(f, &accel_command::ACCEL_CMD)),
                         mode: parsed.map(|c| c.mode.raw() as u8),
                         faults: parsed.map(|c| c.faults),
-                        command_counter: command.as_ref().map(|f| Frame::new_unchecked(f.data()).counter()),
+                        command_counter: command
+                            .as_ref()
+                            .map(|f| Frame::new_unchecked(f.data()).counter()),
                         applied_accel_mps2: applied,
                     });
                     plant.advance(applied);
@@ -331,7 +372,8 @@ pub fn run_loop(
                 }
             }
         }
-        out.events.push((event.id.clone(), plant.step, plant.collided));
+        out.events
+            .push((event.id.clone(), plant.step, plant.collided));
         if let Some(p) = hooks.progress {
             p(ei + 1, events.len());
         }

@@ -30,7 +30,9 @@ use crate::ecu::on_bus::{spawn_with_bus, BusClock, OnBusConfig};
 use crate::ecu::qemu::{QemuConfig, QemuEcu};
 
 /// Which ECU runner.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum EcuKind {
     /// The firmware library in this process, on the bus.
@@ -141,7 +143,10 @@ pub fn run_session(
             native_ecu = Some(ecu);
         }
         EcuKind::Qemu => {
-            let q = cfg.qemu.as_ref().context("--ecu qemu needs QEMU and the ECU ELF")?;
+            let q = cfg
+                .qemu
+                .as_ref()
+                .context("--ecu qemu needs QEMU and the ECU ELF")?;
             if fault.kind == super::faults::FaultKind::EcuReset {
                 bail!("the QEMU runner has no reset hook; run ECU-reset faults with --ecu native");
             }

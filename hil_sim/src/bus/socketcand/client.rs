@@ -54,7 +54,8 @@ impl Client {
             errors: Vec::new(),
         };
         c.expect("hi", patience)?;
-        c.stream.write_all(format!("< open {channel} >").as_bytes())?;
+        c.stream
+            .write_all(format!("< open {channel} >").as_bytes())?;
         c.expect("ok", patience)?;
         c.stream.write_all(b"< rawmode >")?;
         c.expect("ok", patience)?;
@@ -91,7 +92,8 @@ impl Client {
     fn fill(&mut self, deadline: Instant) -> Result<bool> {
         // A zero timeout still polls once (100 µs).
         let left = deadline.saturating_duration_since(Instant::now());
-        self.stream.set_read_timeout(Some(left.max(Duration::from_micros(100))))?;
+        self.stream
+            .set_read_timeout(Some(left.max(Duration::from_micros(100))))?;
         let mut buf = [0u8; 4096];
         match self.stream.read(&mut buf) {
             Ok(0) => bail!("the socketcand server closed the connection"),
@@ -99,7 +101,14 @@ impl Client {
                 self.split.push(&buf[..n]);
                 Ok(true)
             }
-            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => Ok(false),
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                ) =>
+            {
+                Ok(false)
+            }
             Err(e) => Err(e).context("read from socketcand"),
         }
     }

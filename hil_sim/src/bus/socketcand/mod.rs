@@ -97,10 +97,15 @@ pub fn parse_frame(body: &str) -> Result<(CanFrame, f64)> {
     let rest = body.strip_prefix("frame ").context("not a frame message")?;
     let mut parts = rest.splitn(3, ' ');
     let id = parts.next().unwrap_or("");
-    ensure!(id.len() == 3, "frame: identifier `{id}` is not a standard one");
+    ensure!(
+        id.len() == 3,
+        "frame: identifier `{id}` is not a standard one"
+    );
     let id = u16::from_str_radix(id, 16).with_context(|| format!("frame: identifier `{id}`"))?;
     let ts = parts.next().context("frame: no time stamp")?;
-    let ts: f64 = ts.parse().with_context(|| format!("frame: time stamp `{ts}`"))?;
+    let ts: f64 = ts
+        .parse()
+        .with_context(|| format!("frame: time stamp `{ts}`"))?;
     let hex = parts.next().unwrap_or("").trim();
     ensure!(hex.len() % 2 == 0 && hex.len() <= 16, "frame: data `{hex}`");
     let mut data = [0u8; 8];
@@ -156,7 +161,11 @@ impl Splitter {
             return Ok(None);
         };
         if self.buf[start] != b'<' {
-            let junk = self.buf.iter().position(|&b| b == b'<').unwrap_or(self.buf.len());
+            let junk = self
+                .buf
+                .iter()
+                .position(|&b| b == b'<')
+                .unwrap_or(self.buf.len());
             self.buf.drain(..junk);
             bail!("text outside `< >`");
         }

@@ -219,7 +219,12 @@ impl Drop for BusServer {
     }
 }
 
-fn accept_loop(listener: TcpListener, config: ServerConfig, stop: Arc<AtomicBool>, shared: Arc<Shared>) {
+fn accept_loop(
+    listener: TcpListener,
+    config: ServerConfig,
+    stop: Arc<AtomicBool>,
+    shared: Arc<Shared>,
+) {
     let mut next_id = 0u64;
     while !stop.load(Ordering::Relaxed) {
         match listener.accept() {
@@ -307,7 +312,13 @@ fn reply(shared: &Shared, id: u64, msg: String) {
     }
 }
 
-fn read_loop(mut stream: TcpStream, id: u64, config: &ServerConfig, shared: &Shared, stop: &AtomicBool) {
+fn read_loop(
+    mut stream: TcpStream,
+    id: u64,
+    config: &ServerConfig,
+    shared: &Shared,
+    stop: &AtomicBool,
+) {
     let mut split = Splitter::new(config.max_line);
     let mut buf = [0u8; 4096];
     let mut raw = false;
@@ -316,7 +327,14 @@ fn read_loop(mut stream: TcpStream, id: u64, config: &ServerConfig, shared: &Sha
         let n = match stream.read(&mut buf) {
             Ok(0) => return,
             Ok(n) => n,
-            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => continue,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                ) =>
+            {
+                continue
+            }
             Err(_) => return,
         };
         split.push(&buf[..n]);
@@ -326,13 +344,21 @@ fn read_loop(mut stream: TcpStream, id: u64, config: &ServerConfig, shared: &Sha
                 Ok(None) => break,
                 Err(e) => {
                     shared.errors.fetch_add(1, Ordering::Relaxed);
-                    reply(shared, id, format!("< error {} >", sanitize(&e.to_string())));
+                    reply(
+                        shared,
+                        id,
+                        format!("< error {} >", sanitize(&e.to_string())),
+                    );
                     continue;
                 }
             };
             if let Err(e) = handle(&msg, id, &mut raw, config, shared) {
                 shared.errors.fetch_add(1, Ordering::Relaxed);
-                reply(shared, id, format!("< error {} >", sanitize(&format!("{e:#}"))));
+                reply(
+                    shared,
+                    id,
+                    format!("< error {} >", sanitize(&format!("{e:#}"))),
+                );
             }
         }
     }
@@ -341,18 +367,36 @@ fn read_loop(mut stream: TcpStream, id: u64, config: &ServerConfig, shared: &Sha
 /// Error text without the characters that delimit messages.
 fn sanitize(s: &str) -> String {
     s.chars()
-        .map(|c| if c == '<' || c == '>' || !c.is_ascii() || c.is_ascii_control() { '?' } else { c })
+        .map(|c| {
+            if c == '<' || c == '>' || !c.is_ascii() || c.is_ascii_control() {
+                '?'
+            } else {
+                c
+            }
+        })
         .take(120)
         .collect()
 }
 
-fn handle(msg: &str, id: u64, raw: &mut bool, config: &ServerConfig, shared: &Shared) -> Result<()> {
+fn handle(
+    msg: &str,
+    id: u64,
+    raw: &mut bool,
+    config: &ServerConfig,
+    shared: &Shared,
+) -> Result<()> {
     let word = msg.split_ascii_whitespace().next().unwrap_or("");
     match word {
         "open" => {
-            let ch = msg.split_ascii_whitespace().nth(1).context("open: no channel")?;
+            let ch = msg
+                .split_ascii_whitespace()
+                .nth(1)
+                .context("open: no channel")?;
             let mut clients = lock(&shared.clients);
-            let c = clients.iter_mut().find(|c| c.id == id).context("client gone")?;
+            let c = clients
+                .iter_mut()
+                .find(|c| c.id == id)
+                .context("client gone")?;
             if c.channel.is_some() {
                 bail!("a channel is already open");
             }
@@ -362,7 +406,10 @@ fn handle(msg: &str, id: u64, raw: &mut bool, config: &ServerConfig, shared: &Sh
         }
         "rawmode" => {
             let mut clients = lock(&shared.clients);
-            let c = clients.iter_mut().find(|c| c.id == id).context("client gone")?;
+            let c = clients
+                .iter_mut()
+                .find(|c| c.id == id)
+                .context("client gone")?;
             if c.channel.is_none() {
                 bail!("rawmode before open");
             }
@@ -389,7 +436,9 @@ fn handle(msg: &str, id: u64, raw: &mut bool, config: &ServerConfig, shared: &Sh
 }
 
 fn now_epoch() -> (u64, u32, f64) {
-    let d = SystemTime::now().duration_since(UNIX_EPOCH).unwrap_or_default();
+    let d = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or_default();
     (d.as_secs(), d.subsec_micros(), d.as_secs_f64())
 }
 
@@ -399,7 +448,10 @@ fn broadcast(frame: CanFrame, from: u64, config: &ServerConfig, shared: &Shared)
     let msg = format_frame(&frame, sec, usec);
     shared.frames.fetch_add(1, Ordering::Relaxed);
     let mut clients = lock(&shared.clients);
-    let channel = clients.iter().find(|c| c.id == from).and_then(|c| c.channel.clone());
+    let channel = clients
+        .iter()
+        .find(|c| c.id == from)
+        .and_then(|c| c.channel.clone());
     // Logged under the clients lock and before delivery, so the log has the
     // delivery order and holds every frame a client has seen.
     if config.log_frames {

@@ -100,6 +100,10 @@ struct Common {
     /// ECU ELF (default $HEADWAY_ECU_ELF, else the `cargo xtask ecu` output).
     #[arg(long, value_name = "FILE")]
     elf: Option<PathBuf>,
+    /// Extra QEMU argument (repeatable), e.g. `--qemu-arg=-icount
+    /// --qemu-arg=shift=0,sleep=off`.
+    #[arg(long = "qemu-arg", value_name = "ARG", allow_hyphen_values = true)]
+    qemu_args: Vec<String>,
 }
 
 #[derive(Debug, Args)]
@@ -272,6 +276,7 @@ fn qemu_config(c: &Common) -> QemuConfig {
     if let Some(p) = &c.elf {
         q.elf = p.clone();
     }
+    q.extra_args = c.qemu_args.clone();
     q
 }
 

@@ -44,6 +44,8 @@ pub struct QemuConfig {
     pub elf: PathBuf,
     /// How long QEMU may take to open UART0's port, ms.
     pub boot_timeout_ms: u64,
+    /// Further QEMU arguments (e.g. `-icount shift=0,sleep=off`).
+    pub extra_args: Vec<String>,
 }
 
 impl QemuConfig {
@@ -53,6 +55,7 @@ impl QemuConfig {
             qemu,
             elf,
             boot_timeout_ms: 10_000,
+            extra_args: Vec::new(),
         }
     }
 
@@ -123,6 +126,7 @@ impl QemuEcu {
             ))
             .arg("-kernel")
             .arg(&cfg.elf)
+            .args(&cfg.extra_args)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::inherit())

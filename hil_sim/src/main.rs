@@ -313,8 +313,7 @@ fn cmd_run(a: RunArgs) -> Result<()> {
     cfg.bus_listen = a.bus_listen.clone();
     cfg.wait_clients = a.wait_clients;
     let out = host::output::OutDir::create(&a.out)?;
-    let announce =
-        |addr: SocketAddr| eprintln!("hil-sim run: bus on socketcand://{addr}/{}", "vcan0");
+    let announce = |addr: SocketAddr| eprintln!("hil-sim run: bus on socketcand://{addr}/vcan0");
     let merged = hil_sim::sim::output::run_parallel(
         &events,
         &blob,

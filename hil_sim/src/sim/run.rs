@@ -161,6 +161,7 @@ pub fn physical(frame: &CanFrame, sig: &Signal) -> f64 {
 }
 
 /// Hooks into the ECU and the bus beside the simulator.
+#[derive(Default)]
 pub struct Hooks<'a> {
     /// Announce each cycle to an in-process lockstep ECU (its input frame
     /// count and whether to reset it first); `None` for other ECUs, which
@@ -170,16 +171,6 @@ pub struct Hooks<'a> {
     pub rogue: Option<&'a mut dyn CanBus>,
     /// Called after each event with (events done, total).
     pub progress: Option<&'a dyn Fn(usize, usize)>,
-}
-
-impl Default for Hooks<'_> {
-    fn default() -> Self {
-        Self {
-            announce: None,
-            rogue: None,
-            progress: None,
-        }
-    }
 }
 
 struct Waiter<'o> {

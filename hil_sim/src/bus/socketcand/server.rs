@@ -463,7 +463,7 @@ fn broadcast(frame: CanFrame, from: u64, config: &ServerConfig, shared: &Shared)
             c.ready = c.ready.map(|r| r.min(now));
             continue;
         }
-        if c.channel != channel || !c.ready.is_some_and(|r| r <= now) {
+        if c.channel != channel || c.ready.is_none_or(|r| r > now) {
             continue;
         }
         match c.tx.try_send(msg.clone()) {

@@ -8,7 +8,6 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use firmware::wire::{CanFrame, Message, MessageKind, Mode};
-use hil_sim::bus::slcan::SlcanBus;
 use hil_sim::bus::socketcan_bus::{is_af_can_unsupported, SocketCanBus};
 use hil_sim::bus::socketcand::server::{BusServer, ServerConfig};
 use hil_sim::bus::socketcand::Client;

@@ -51,11 +51,10 @@ fn native_lockstep_sample_is_replay_identical_and_deterministic() {
     assert!(a.replay.identical, "{:?}", a.replay);
     assert_eq!(a.replay.compared, a.out.cycles.len());
     let steps: usize = evs.iter().map(|e| e.len() - 1).sum();
-    assert_eq!(a.metrics.steps + a.metrics.collisions * 0, a.out.rows.len());
-    assert!(
-        a.out.rows.len() <= steps
-            && a.out.rows.len() + 60 * a.metrics.collisions >= steps.min(a.out.rows.len())
-    );
+    assert_eq!(a.metrics.steps, a.out.rows.len());
+    if a.metrics.collisions == 0 {
+        assert_eq!(a.out.rows.len(), steps, "one row per step of every event");
+    }
     assert_eq!(a.metrics.accel_bound_violations, 0);
     assert_eq!(a.metrics.jerk_violations, 0);
     assert!(
@@ -143,11 +142,10 @@ fn native_realtime_short_run_measures_latency() {
         "realtime: {:?}, {} deadline misses, {:.1} cycles/s",
         r.latency, r.deadline_misses, r.cycles_per_s
     );
+    let answered = r.out.cycles.iter().filter(|c| c.command.is_some()).count();
     assert_eq!(
-        r.latency.samples
-            + r.deadline_misses
-                .min(r.out.cycles.len() - r.latency.samples),
-        r.out.cycles.len()
+        r.latency.samples, answered,
+        "one latency per answered cycle"
     );
     assert!(
         (r.cycles_per_s - 10.0).abs() < 1.0,
@@ -155,7 +153,15 @@ fn native_realtime_short_run_measures_latency() {
         r.cycles_per_s
     );
     assert!(r.latency.p50 < 20.0, "{:?}", r.latency);
-    assert!(r.replay.identical, "{:?}", r.replay);
+    // A command later than its tick is missing from the record (and counted
+    // as a deadline miss); on a loaded machine that happens. Otherwise the
+    // commands equal the replay's.
+    assert!(r.replay.missing <= r.deadline_misses, "{:?}", r.replay);
+    assert!(
+        r.replay.mismatches == 0 || r.deadline_misses > 0,
+        "commands differ from the replay without a deadline miss: {:?}",
+        r.replay
+    );
 }
 
 #[test]

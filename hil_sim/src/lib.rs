@@ -21,7 +21,7 @@
 //! `EgoMotion` have arrived, on virtual time, so the output does not depend on
 //! host load (see [`ecu::native`]). python-can talks to it with
 //! `can.Bus(interface="slcan", channel="socket://127.0.0.1:7777")`.
-#![warn(missing_docs)]
+#![deny(missing_docs)]
 
 pub mod bench;
 pub mod bus;

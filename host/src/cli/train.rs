@@ -1,4 +1,5 @@
-//! `headway train`: TD3 on the NGSIM training events (spec §1-§2b; see
+//! `headway train`: TD3 on the NGSIM training events and the OU-leader
+//! episodes of `ou_training` (spec §1-§2b; see
 //! [`crate::rl::td3`]).
 //!
 //! Writes into `--out DIR`:
@@ -11,6 +12,9 @@
 //!   (weights, targets, Adam moments, counters, both random streams, the
 //!   replay buffer), so a resumed run continues exactly as an uninterrupted one;
 //! - `actor.json`: the policy (normalisation, weights, output map) with its `RunInfo`;
+//! - `actor_best.json`: the same for the validation evaluation with the
+//!   highest mean reward and no collision (see `best_evaluation`), rewritten
+//!   whenever a new best appears;
 //! - `training.json`: config, seed, data, counts, wall time, final evaluation.
 
 use std::path::{Path, PathBuf};
@@ -22,6 +26,7 @@ use serde::{Deserialize, Serialize};
 use super::DataArg;
 use crate::leaders::dataset::{build, DatasetConfig};
 use crate::leaders::events::read_events;
+use crate::leaders::ou::training_windows;
 use crate::leaders::Event;
 use crate::output::{OutDir, RunInfo};
 use crate::plot::{xy_chart, ChartSpec, Series};
@@ -182,12 +187,16 @@ struct TrainingJson {
     run: RunInfo,
     data: String,
     train_events: usize,
+    /// Of which from NGSIM (the rest are OU-leader windows, config `ou_training`).
+    ngsim_train_events: usize,
     validation_events: usize,
     episodes: u64,
     env_steps: u64,
     updates: u64,
     wall_s: f64,
     resumed_from_episode: Option<u64>,
+    /// The evaluation whose actor is in `actor_best.json` (see [`best_evaluation`]).
+    best_validation_episode: Option<u64>,
     final_eval: Option<EvalRow>,
 }
 
@@ -286,6 +295,22 @@ fn write_curve(out: &OutDir, curve: &[CurveRow], evals: &[EvalRow]) -> Result<()
     Ok(())
 }
 
+/// The validation evaluation whose actor `actor_best.json` holds
+/// \[choice]: the highest validation mean reward among evaluations with no
+/// collision (the first one on a tie). TD3's deterministic policy drifts
+/// between evaluations (validation mean |jerk| moved between 0.2 and 0.6 m/s³
+/// from one evaluation to the next), so the shipped actor is chosen on the
+/// validation events, never on the test events.
+fn best_evaluation(evals: &[EvalRow]) -> Option<&EvalRow> {
+    evals
+        .iter()
+        .filter(|e| e.collisions == 0)
+        .fold(None, |best: Option<&EvalRow>, e| match best {
+            Some(b) if b.mean_reward >= e.mean_reward => Some(b),
+            _ => Some(e),
+        })
+}
+
 /// Write `checkpoint.json` and `replay.bin` (replay first, JSON last).
 fn write_checkpoint(out: &OutDir, td3: &Td3) -> Result<()> {
     out.write_bytes("replay.bin", &td3.buffer.to_bytes())?;
@@ -309,8 +334,10 @@ pub fn run(args: &Args) -> Result<()> {
     ensure!(cfg.episodes > 0, "--episodes / episodes must be positive");
     let out = OutDir::create(&args.out)?;
 
-    let (train, validation, source) = load_events(args)?;
+    let (mut train, validation, source) = load_events(args)?;
     ensure!(!train.is_empty(), "no training events in {source}");
+    let ngsim_train_events = train.len();
+    train.extend(training_windows(&cfg.ou_training).context("config ou_training")?);
     let mut env =
         CarFollowingEnv::new(train.clone(), cfg.env.clone()).context("training events")?;
 
@@ -375,6 +402,17 @@ pub fn run(args: &Args) -> Result<()> {
                 bar.println(line);
             }
             evals.push(EvalRow::of(td3.episodes, &e));
+            if best_evaluation(&evals).map(|b| b.episode) == Some(td3.episodes) {
+                out.write_json(
+                    "actor_best.json",
+                    &ActorJson {
+                        run: RunInfo::new("train", Some(cfg.seed), config_json.clone()),
+                        episodes: td3.episodes,
+                        env_steps: td3.env_steps,
+                        policy: td3.actor.clone(),
+                    },
+                )?;
+            }
         }
         if cfg.checkpoint_every_episodes > 0 && td3.episodes % cfg.checkpoint_every_episodes == 0 {
             write_checkpoint(&out, &td3)?;
@@ -405,6 +443,7 @@ pub fn run(args: &Args) -> Result<()> {
             run: RunInfo::new("train", Some(cfg.seed), config_json),
             data: source,
             train_events: train.len(),
+            ngsim_train_events,
             validation_events: validation.len(),
             episodes: td3.episodes,
             env_steps: td3.env_steps,
@@ -412,6 +451,7 @@ pub fn run(args: &Args) -> Result<()> {
             wall_s,
             resumed_from_episode: resumed,
             final_eval: final_eval.clone(),
+            best_validation_episode: best_evaluation(&evals).map(|b| b.episode),
         },
     )?;
     println!(
@@ -436,6 +476,22 @@ pub fn run(args: &Args) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn best_evaluation_is_the_best_reward_without_collisions() {
+        let row = |episode, mean_reward, collisions| EvalRow {
+            episode,
+            episodes: 3,
+            mean_reward,
+            collisions,
+            min_ttc_s: None,
+            min_gap_m: 1.0,
+            mean_abs_jerk: 0.1,
+        };
+        assert!(best_evaluation(&[row(50, 900.0, 1)]).is_none());
+        let evals = [row(50, 800.0, 0), row(100, 950.0, 2), row(150, 850.0, 0), row(200, 850.0, 0)];
+        assert_eq!(best_evaluation(&evals).map(|b| b.episode), Some(150));
+    }
 
     fn sine_events(dir: &Path) -> PathBuf {
         let n = 151;
@@ -477,7 +533,7 @@ mod tests {
         let cfg = dir.path().join("c.toml");
         std::fs::write(
             &cfg,
-            "learning_starts = 150\nbatch_size = 8\nbuffer_size = 10000\nactor_hidden = [8]\ncritic_hidden = [8]\neval_every_episodes = 2\ncheckpoint_every_episodes = 2\n",
+            "learning_starts = 150\nbatch_size = 8\nbuffer_size = 10000\nactor_hidden = [8]\ncritic_hidden = [8]\neval_every_episodes = 2\ncheckpoint_every_episodes = 2\n[ou_training]\nevents = 0\n",
         )
         .unwrap();
         run(&args(dir.path(), &cfg, &ev, 4, false)).unwrap();

@@ -413,3 +413,103 @@ mod tests {
         assert!(e.contains("5 attempts"), "{e}");
     }
 }
+
+/// Synthetic training episodes cut from OU leaders \[choice]: the NGSIM I-80
+/// training leaders are congested (rarely above 15 m/s), while `reproduce`
+/// drives platoons behind the OU leaders of spec §4 (up to 25 m/s). A policy
+/// trained on NGSIM alone tailgated at those speeds (0.9 m at 21 m/s,
+/// T = 1.5 s) and every RL vehicle of a platoon collided; mixing windows of
+/// OU leaders into the training set covers the speeds `reproduce` uses.
+///
+/// ```
+/// let c = host::leaders::ou::OuTrainingConfig::default();
+/// assert_eq!((c.events, c.window_s, c.seed), (273, 60.0, 1000));
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OuTrainingConfig {
+    /// Synthetic episodes added to the training events (0: none; 273, as
+    /// many as the NGSIM training events).
+    pub events: usize,
+    /// Length of each episode, s (60).
+    pub window_s: f64,
+    /// Initial bumper gap drawn U[min, max], m (spec §5: 10 to 50).
+    pub initial_gap_min_m: f64,
+    /// See `initial_gap_min_m`.
+    pub initial_gap_max_m: f64,
+    /// Seed of the first OU leader (the next ones count up) and of the
+    /// initial gaps; far from `reproduce`'s platoon seeds (1, 2, ...).
+    pub seed: u64,
+    /// The OU leaders (spec §4).
+    pub leader: OuConfig,
+}
+
+impl Default for OuTrainingConfig {
+    fn default() -> Self {
+        Self {
+            events: 273,
+            window_s: 60.0,
+            initial_gap_min_m: 10.0,
+            initial_gap_max_m: 50.0,
+            seed: 1000,
+            leader: OuConfig::default(),
+        }
+    }
+}
+
+/// `cfg.events` training episodes in the events format, cut as
+/// consecutive `cfg.window_s` windows from OU leaders with seeds
+/// `cfg.seed, cfg.seed + 1, ...`. Each starts with the follower at the
+/// leader's speed and a gap drawn U[min, max]. Only step 0 of the follower
+/// columns is used by the environment (spec §2: an episode starts from the
+/// event's first gap and follower speed); later steps repeat it.
+///
+/// ```
+/// use host::leaders::ou::{training_windows, OuTrainingConfig};
+/// let c = OuTrainingConfig { events: 3, ..Default::default() };
+/// let ev = training_windows(&c).unwrap();
+/// assert_eq!(ev.len(), 3);
+/// assert_eq!(ev[0].len(), 601);
+/// assert!(ev.iter().all(|e| (10.0..=50.0).contains(&e.gap_m[0])));
+/// assert_eq!(ev, training_windows(&c).unwrap()); // seeded
+/// ```
+pub fn training_windows(cfg: &OuTrainingConfig) -> anyhow::Result<Vec<super::Event>> {
+    anyhow::ensure!(
+        cfg.window_s.is_finite() && cfg.window_s > 0.0,
+        "ou_training.window_s must be a positive number of seconds, got {}",
+        cfg.window_s
+    );
+    anyhow::ensure!(
+        cfg.initial_gap_min_m > 0.0 && cfg.initial_gap_min_m <= cfg.initial_gap_max_m,
+        "ou_training: need 0 < initial_gap_min_m <= initial_gap_max_m, got {} and {}",
+        cfg.initial_gap_min_m,
+        cfg.initial_gap_max_m
+    );
+    let dt = cfg.leader.dt_s;
+    let steps = (cfg.window_s / dt).round() as usize;
+    let mut gaps = ChaCha8Rng::seed_from_u64(cfg.seed);
+    gaps.set_stream(7);
+    let mut out = Vec::with_capacity(cfg.events);
+    let mut seed = cfg.seed;
+    while out.len() < cfg.events {
+        let ou = generate(&cfg.leader, seed)?;
+        let v = &ou.leader.speed_mps;
+        let mut start = 0;
+        while start + steps < v.len() && out.len() < cfg.events {
+            let leader: Vec<f64> = v[start..=start + steps].to_vec();
+            let gap = gaps.random_range(cfg.initial_gap_min_m..=cfg.initial_gap_max_m);
+            let n = leader.len();
+            out.push(super::Event {
+                id: format!("ou{seed}-{start}"),
+                dt,
+                gap_m: vec![gap; n],
+                follower_speed_mps: vec![leader[0]; n],
+                relative_speed_mps: leader.iter().map(|vl| vl - leader[0]).collect(),
+                leader_speed_mps: leader,
+            });
+            start += steps;
+        }
+        seed += 1;
+    }
+    Ok(out)
+}

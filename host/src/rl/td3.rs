@@ -16,6 +16,7 @@
 //! and divided by the half-range. The observation normalisation and the
 //! output map are part of [`Policy`], which is what gets exported.
 
+use crate::leaders::ou::OuTrainingConfig;
 use std::path::Path;
 
 use anyhow::{bail, ensure, Context, Result};
@@ -95,6 +96,9 @@ pub struct Td3Config {
     pub checkpoint_every_episodes: u64,
     /// The environment and reward (spec §1-§2).
     pub env: EnvConfig,
+    /// Synthetic OU-leader episodes mixed into the training events
+    /// \[choice] (see [`OuTrainingConfig`]; `events = 0` trains on NGSIM only).
+    pub ou_training: OuTrainingConfig,
 }
 
 impl Default for Td3Config {
@@ -123,6 +127,7 @@ impl Default for Td3Config {
             eval_every_episodes: 50,
             checkpoint_every_episodes: 100,
             env: EnvConfig::default(),
+            ou_training: OuTrainingConfig::default(),
         }
     }
 }

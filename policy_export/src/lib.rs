@@ -24,6 +24,7 @@
 
 pub mod actor;
 pub mod calib;
+pub mod export;
 pub mod onnx;
 pub mod quant;
 pub mod reference;

@@ -1,1 +1,504 @@
-//! quant
+//! Quantisation: a [`FloatActor`] to a `.hwp` blob with per-layer
+//! fixed-point scales, and the open-loop error of the result.
+//!
+//! Scales (see `firmware::policy::blob`, "Fixed-point scales"):
+//! - the input shift and every hidden layer's `out_shift` come from the
+//!   calibration states: the finest shift at which the largest normalised
+//!   input (or ReLU activation) over the states, times
+//!   [`QuantConfig::activation_headroom`], still fits `i16`
+//!   ([`shift_for`]);
+//! - every layer's `weight_shift` comes from the weights: the finest at
+//!   which weights fit `i16`, biases `i32` and every row meets the 32-bit
+//!   accumulator bound (`firmware::policy::BlobSpec::fit_shifts`);
+//! - then a greedy search moves the input and activation shifts by ±1 while
+//!   that lowers the maximum open-loop error on a subsample of the states
+//!   (saturating a rare large activation can buy a finer scale for all
+//!   others).
+
+use anyhow::{bail, ensure, Context, Result};
+use firmware::policy::blob::{ACT_MAX, MAX_SHIFT, OUTPUT_LIMIT_MILLI};
+use firmware::policy::{
+    BlobBuilder, BlobError, BlobSpec, InputNorm, LayerParams, OutputRange, Policy,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::actor::FloatActor;
+use crate::calib::Calibration;
+
+/// Quantisation settings. `Default`: headroom 1 (the largest calibration
+/// value just fits), the issue's goal of 0.01 m/s² maximum open-loop error,
+/// two search rounds on every 5th calibration state.
+///
+/// ```
+/// let c = policy_export::quant::QuantConfig::default();
+/// assert_eq!(c.max_error_goal_mps2, 0.01);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct QuantConfig {
+    /// Factor on the largest calibration activation before its shift is
+    /// chosen (≥ 1; larger leaves room for states outside the calibration set).
+    pub activation_headroom: f64,
+    /// Goal for the maximum open-loop error |a_fixed − a_float|, m/s².
+    pub max_error_goal_mps2: f64,
+    /// Rounds of the greedy ±1 search over the input and activation shifts
+    /// (0: the calibrated shifts as they are).
+    pub search_rounds: usize,
+    /// The search measures every this-many-th calibration state.
+    pub search_subsample: usize,
+}
+
+impl Default for QuantConfig {
+    fn default() -> Self {
+        Self {
+            activation_headroom: 1.0,
+            max_error_goal_mps2: 0.01,
+            search_rounds: 2,
+            search_subsample: 5,
+        }
+    }
+}
+
+impl QuantConfig {
+    /// Checks the values, naming the field at fault.
+    ///
+    /// ```
+    /// let mut c = policy_export::quant::QuantConfig::default();
+    /// c.activation_headroom = 0.5;
+    /// assert!(c.validate().unwrap_err().to_string().contains("activation_headroom"));
+    /// ```
+    pub fn validate(&self) -> Result<()> {
+        ensure!(
+            self.activation_headroom.is_finite() && self.activation_headroom >= 1.0,
+            "activation_headroom must be ≥ 1, got {}",
+            self.activation_headroom
+        );
+        ensure!(
+            self.max_error_goal_mps2.is_finite() && self.max_error_goal_mps2 > 0.0,
+            "max_error_goal_mps2 must be positive, got {}",
+            self.max_error_goal_mps2
+        );
+        ensure!(
+            self.search_subsample >= 1,
+            "search_subsample must be at least 1"
+        );
+        Ok(())
+    }
+}
+
+/// The finest shift `s ≤ MAX_SHIFT` with `max_abs · 2^s ≤ ACT_MAX` (15 for 0).
+///
+/// ```
+/// use policy_export::quant::shift_for;
+/// assert_eq!(shift_for(1.0), 14);   // 1.0 · 2^14 = 16384 ≤ 32767 < 2^15
+/// assert_eq!(shift_for(7.9), 12);   // Q3.12
+/// assert_eq!(shift_for(0.0), 15);
+/// assert_eq!(shift_for(1.0e9), 0);
+/// ```
+pub fn shift_for(max_abs: f64) -> u8 {
+    (0..=MAX_SHIFT)
+        .rev()
+        .find(|&s| max_abs * f64::from(1u32 << s) <= f64::from(ACT_MAX))
+        .unwrap_or(0)
+}
+
+/// The firmware's input normalisation of an actor: `(x − offset) · (1 / scale)`.
+///
+/// ```
+/// let n = policy_export::quant::input_norm(&policy_export::FloatActor::zeros(4, &[8]));
+/// assert_eq!(n[0].scale, 1.0 / 25.0);
+/// ```
+pub fn input_norm(actor: &FloatActor) -> Vec<InputNorm> {
+    actor
+        .obs_offset
+        .iter()
+        .zip(&actor.obs_scale)
+        .map(|(&offset, &s)| InputNorm {
+            offset,
+            scale: 1.0 / s,
+        })
+        .collect()
+}
+
+/// The blob's output range (milli-m/s²) of the actor's output map; the ends
+/// must sit on the 0.001 m/s² grid of `AccelCmd` (within 1e-4 m/s²) and
+/// inside ±20 m/s².
+///
+/// ```
+/// let r = policy_export::quant::output_range(&policy_export::FloatActor::zeros(4, &[8])).unwrap();
+/// assert_eq!((r.min_milli, r.max_milli), (-4000, 2000));
+/// ```
+pub fn output_range(actor: &FloatActor) -> Result<OutputRange> {
+    let milli = |x: f32, what: &str| -> Result<i32> {
+        let m = f64::from(x) * 1000.0;
+        let r = m.round();
+        ensure!(
+            (m - r).abs() <= 0.1,
+            "output map {what} = {x} m/s² is not a multiple of 0.001 m/s² (the AccelCmd resolution)"
+        );
+        ensure!(
+            r.abs() <= f64::from(OUTPUT_LIMIT_MILLI),
+            "output map {what} = {x} m/s² is outside ±{} m/s²",
+            OUTPUT_LIMIT_MILLI / 1000
+        );
+        Ok(r as i32)
+    };
+    Ok(OutputRange {
+        min_milli: milli(actor.output.min(), "min (centre − half_range)")?,
+        max_milli: milli(actor.output.max(), "max (centre + half_range)")?,
+    })
+}
+
+/// The input shift and the hidden layers' `out_shift`s.
+///
+/// ```
+/// let s = policy_export::quant::Shifts { input: 12, hidden_out: vec![10, 10] };
+/// assert_eq!(s.hidden_out.len(), 2);
+/// ```
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shifts {
+    /// Fractional bits of the quantised input.
+    pub input: u8,
+    /// Fractional bits of each hidden layer's output.
+    pub hidden_out: Vec<u8>,
+}
+
+/// Largest |normalised input| (over all inputs) and largest |output| of
+/// each layer (ReLU activations, then the tanh argument z) over `states`,
+/// in `f64` (the firmware's `f32` normalisation for the inputs).
+///
+/// ```
+/// let a = policy_export::FloatActor::zeros(4, &[8]);
+/// let (inp, layers) = policy_export::quant::calibration_maxima(&a, [[50.0, 0.0, 0.0, 1.0]].iter());
+/// assert_eq!(inp, 2.0); // 50 / 25
+/// assert_eq!(layers, vec![0.0, 0.0]);
+/// ```
+pub fn calibration_maxima<'a>(
+    actor: &FloatActor,
+    states: impl Iterator<Item = &'a [f32; 4]>,
+) -> (f64, Vec<f64>) {
+    let norm = input_norm(actor);
+    let mut inp = 0.0f64;
+    let mut layers = vec![0.0f64; actor.layers.len()];
+    for s in states {
+        for (x, n) in s.iter().zip(&norm) {
+            inp = inp.max(f64::from(n.apply(*x)).abs());
+        }
+        for (m, acts) in layers.iter_mut().zip(actor.activations_f64(s)) {
+            *m = acts.iter().fold(*m, |a, &v| a.max(v.abs()));
+        }
+    }
+    (inp, layers)
+}
+
+/// The calibrated shifts: [`shift_for`] of each maximum times `headroom`.
+///
+/// ```
+/// let a = policy_export::FloatActor::zeros(4, &[8]);
+/// let s = policy_export::quant::calibrated_shifts(&a, [[50.0, 0.0, 0.0, 1.0]].iter(), 1.0);
+/// assert_eq!(s.input, 13); // 2.0 · 2^13 = 16384
+/// ```
+pub fn calibrated_shifts<'a>(
+    actor: &FloatActor,
+    states: impl Iterator<Item = &'a [f32; 4]>,
+    headroom: f64,
+) -> Shifts {
+    let (inp, layers) = calibration_maxima(actor, states);
+    let n_hidden = layers.len().saturating_sub(1);
+    Shifts {
+        input: shift_for(inp * headroom),
+        hidden_out: layers
+            .iter()
+            .take(n_hidden)
+            .map(|&m| shift_for(m * headroom))
+            .collect(),
+    }
+}
+
+/// A blob in a 4-byte aligned buffer (the firmware loader reads it in place
+/// and needs the parameter section aligned).
+///
+/// ```
+/// let b = policy_export::quant::AlignedBlob::new(&[1, 2, 3]);
+/// assert_eq!(b.bytes(), &[1, 2, 3]);
+/// assert_eq!(b.bytes().as_ptr() as usize % 4, 0);
+/// ```
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AlignedBlob {
+    buf: Vec<u8>,
+    start: usize,
+    len: usize,
+}
+
+impl AlignedBlob {
+    /// Copies `bytes` to a 4-byte aligned address.
+    ///
+    /// ```
+    /// assert!(policy_export::quant::AlignedBlob::new(&[]).bytes().is_empty());
+    /// ```
+    pub fn new(bytes: &[u8]) -> Self {
+        let mut buf = vec![0u8; bytes.len() + 3];
+        let start = buf.as_ptr().align_offset(4).min(3);
+        buf[start..start + bytes.len()].copy_from_slice(bytes);
+        Self {
+            buf,
+            start,
+            len: bytes.len(),
+        }
+    }
+
+    /// The blob.
+    ///
+    /// ```
+    /// assert_eq!(policy_export::quant::AlignedBlob::new(&[9]).bytes(), &[9]);
+    /// ```
+    pub fn bytes(&self) -> &[u8] {
+        &self.buf[self.start..self.start + self.len]
+    }
+}
+
+/// A quantised actor: the blob spec (shapes, shifts) and the blob.
+///
+/// ```
+/// use policy_export::quant::{build, Shifts};
+/// let a = policy_export::FloatActor::zeros(4, &[8]);
+/// let q = build(&a, &Shifts { input: 12, hidden_out: vec![10] }).unwrap();
+/// assert_eq!(q.policy().unwrap().forward(&[10.0, 0.0, 30.0, 1.5]).unwrap().accel_milli, -1000);
+/// ```
+#[derive(Debug, Clone)]
+pub struct Quantised {
+    /// Shapes, shifts, normalisation and output range.
+    pub spec: BlobSpec,
+    /// The `.hwp` bytes.
+    pub blob: AlignedBlob,
+}
+
+impl Quantised {
+    /// The firmware policy reading the blob in place.
+    ///
+    /// ```
+    /// # use policy_export::quant::{build, Shifts};
+    /// # let q = build(&policy_export::FloatActor::zeros(4, &[8]), &Shifts { input: 12, hidden_out: vec![10] }).unwrap();
+    /// assert_eq!(q.policy().unwrap().header().n_inputs, 4);
+    /// ```
+    pub fn policy(&self) -> Result<Policy<'_>, BlobError> {
+        Policy::load(self.blob.bytes())
+    }
+
+    /// The shifts this blob uses.
+    ///
+    /// ```
+    /// # use policy_export::quant::{build, Shifts};
+    /// let s = Shifts { input: 12, hidden_out: vec![10] };
+    /// let q = build(&policy_export::FloatActor::zeros(4, &[8]), &s).unwrap();
+    /// assert_eq!(q.shifts(), s);
+    /// ```
+    pub fn shifts(&self) -> Shifts {
+        let n = self.spec.layers.len().saturating_sub(1);
+        Shifts {
+            input: self.spec.input_shift,
+            hidden_out: self
+                .spec
+                .layers
+                .iter()
+                .take(n)
+                .map(|l| l.out_shift)
+                .collect(),
+        }
+    }
+}
+
+/// Builds the blob of `actor` with the given input and activation shifts;
+/// the weight shifts are fitted to the weights
+/// (`firmware::policy::BlobSpec::fit_shifts`). The actor must have 4 inputs
+/// `(v, Δv, S, T)` (the controller's state, spec §1).
+///
+/// ```
+/// use policy_export::quant::{build, Shifts};
+/// let a = policy_export::FloatActor::zeros(5, &[8]);
+/// let err = build(&a, &Shifts { input: 12, hidden_out: vec![10] }).unwrap_err();
+/// assert!(err.to_string().contains("5 inputs"));
+/// ```
+pub fn build(actor: &FloatActor, shifts: &Shifts) -> Result<Quantised> {
+    actor.validate()?;
+    if actor.n_inputs() != 4 {
+        bail!(
+            "the actor has {} inputs; the controller's policy takes 4: (v, Δv, S, T) (spec §1)",
+            actor.n_inputs()
+        );
+    }
+    let hidden = actor.hidden();
+    ensure!(
+        shifts.hidden_out.len() == hidden.len(),
+        "{} activation shifts for {} hidden layers",
+        shifts.hidden_out.len(),
+        hidden.len()
+    );
+    let widths: Vec<u16> = hidden
+        .iter()
+        .map(|&w| u16::try_from(w).unwrap_or(u16::MAX))
+        .collect();
+    let mut spec = BlobSpec::new(&input_norm(actor), &widths, output_range(actor)?)
+        .map_err(|e| anyhow::anyhow!("the actor does not fit the blob format: {e}"))?;
+    spec.input_shift = shifts.input;
+    for (l, &s) in spec.layers.iter_mut().zip(&shifts.hidden_out) {
+        l.out_shift = s;
+    }
+    let params: Vec<LayerParams<'_>> = actor
+        .layers
+        .iter()
+        .map(|d| LayerParams {
+            weights: &d.weights,
+            biases: &d.bias,
+        })
+        .collect();
+    spec.fit_shifts(&params)
+        .map_err(|e| anyhow::anyhow!("no fixed-point scale fits the weights: {e}"))?;
+    let builder = BlobBuilder::new(&spec);
+    let len = builder
+        .blob_len()
+        .map_err(|e| anyhow::anyhow!("blob size: {e}"))?;
+    let mut bytes = vec![0u8; len];
+    let n = builder
+        .build(&params, &mut bytes)
+        .map_err(|e| anyhow::anyhow!("cannot build the blob: {e}"))?;
+    bytes.truncate(n);
+    let q = Quantised {
+        spec,
+        blob: AlignedBlob::new(&bytes),
+    };
+    q.policy()
+        .map_err(|e| anyhow::anyhow!("the built blob fails the firmware's checks: {e}"))?;
+    Ok(q)
+}
+
+/// The open-loop error |a_fixed − a_float| over a set of states, m/s².
+///
+/// ```
+/// let e = policy_export::quant::ErrorStats::default();
+/// assert_eq!(e.states, 0);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct ErrorStats {
+    /// States measured.
+    pub states: usize,
+    /// Largest error, m/s².
+    pub max_abs_err_mps2: f64,
+    /// Mean error, m/s².
+    pub mean_abs_err_mps2: f64,
+    /// The state `(v, Δv, S, T)` of the largest error.
+    pub worst_state: [f32; 4],
+    /// Float command at that state, m/s².
+    pub worst_float_mps2: f64,
+    /// Fixed-point command at that state, m/s².
+    pub worst_fixed_mps2: f64,
+}
+
+/// [`ErrorStats`] of `policy` against the float commands `a_float` (one per
+/// state).
+///
+/// ```
+/// use policy_export::quant::{build, open_loop, Shifts};
+/// let a = policy_export::FloatActor::zeros(4, &[8]);
+/// let q = build(&a, &Shifts { input: 12, hidden_out: vec![10] }).unwrap();
+/// let e = open_loop(&q.policy().unwrap(), &[[10.0, 0.0, 20.0, 1.5]], &[-1.0]).unwrap();
+/// assert_eq!(e.max_abs_err_mps2, 0.0);
+/// ```
+pub fn open_loop(policy: &Policy<'_>, states: &[[f32; 4]], a_float: &[f64]) -> Result<ErrorStats> {
+    ensure!(
+        states.len() == a_float.len(),
+        "{} states, {} float commands",
+        states.len(),
+        a_float.len()
+    );
+    let mut e = ErrorStats {
+        states: states.len(),
+        ..Default::default()
+    };
+    let mut sum = 0.0;
+    for (k, (s, &f)) in states.iter().zip(a_float).enumerate() {
+        let fixed = f64::from(
+            policy
+                .forward(s)
+                .map_err(|err| anyhow::anyhow!("state {s:?}: {err}"))?
+                .accel_milli,
+        ) / 1000.0;
+        let d = (fixed - f).abs();
+        sum += d;
+        if d > e.max_abs_err_mps2 || k == 0 {
+            e.max_abs_err_mps2 = d;
+            e.worst_state = *s;
+            e.worst_float_mps2 = f;
+            e.worst_fixed_mps2 = fixed;
+        }
+    }
+    e.mean_abs_err_mps2 = sum / states.len().max(1) as f64;
+    Ok(e)
+}
+
+/// Calibrates, searches and builds: the blob of `actor` for the
+/// calibration states (see the module doc). The search measures against
+/// the actor's `f64` forward pass.
+///
+/// ```
+/// use policy_export::{calib::{Axis, Calibration, GridConfig}, quant::{quantise, QuantConfig}};
+/// let g = GridConfig { speed_mps: Axis { min: 0.0, max: 30.0, points: 4 },
+///     rel_speed_mps: Axis { min: -5.0, max: 5.0, points: 3 },
+///     gap_m: Axis { min: 1.0, max: 100.0, points: 4 }, ..Default::default() };
+/// let calib = Calibration::new(&[], &g);
+/// let q = quantise(&policy_export::FloatActor::zeros(4, &[8]), &calib, &QuantConfig::default()).unwrap();
+/// assert!(q.policy().is_ok());
+/// ```
+pub fn quantise(actor: &FloatActor, calib: &Calibration, cfg: &QuantConfig) -> Result<Quantised> {
+    cfg.validate()?;
+    actor.validate()?;
+    ensure!(
+        calib.all().next().is_some(),
+        "no calibration states"
+    );
+    let mut shifts = calibrated_shifts(actor, calib.all(), cfg.activation_headroom);
+    let mut best = build(actor, &shifts).context("the calibrated shifts")?;
+    if cfg.search_rounds == 0 {
+        return Ok(best);
+    }
+    let sub = calib.subsample(cfg.search_subsample);
+    let states: Vec<[f32; 4]> = sub.all().copied().collect();
+    let reference: Vec<f64> = states.iter().map(|s| actor.act_f64(s)).collect();
+    let score = |q: &Quantised| -> Result<(f64, f64)> {
+        let e = open_loop(&q.policy().map_err(|e| anyhow::anyhow!("{e}"))?, &states, &reference)?;
+        Ok((e.max_abs_err_mps2, e.mean_abs_err_mps2))
+    };
+    let mut best_score = score(&best)?;
+    for _ in 0..cfg.search_rounds {
+        let mut improved = false;
+        for coord in 0..=shifts.hidden_out.len() {
+            for delta in [-1i8, 1] {
+                let mut cand = shifts.clone();
+                let slot = if coord == 0 {
+                    &mut cand.input
+                } else {
+                    &mut cand.hidden_out[coord - 1]
+                };
+                let Some(v) = slot.checked_add_signed(delta).filter(|&v| v <= MAX_SHIFT) else {
+                    continue;
+                };
+                *slot = v;
+                // A candidate the blob format refuses (requantisation shift
+                // out of range) is skipped.
+                let Ok(q) = build(actor, &cand) else {
+                    continue;
+                };
+                let s = score(&q)?;
+                if s < best_score {
+                    best_score = s;
+                    best = q;
+                    shifts = cand;
+                    improved = true;
+                }
+            }
+        }
+        if !improved {
+            break;
+        }
+    }
+    Ok(best)
+}

@@ -66,3 +66,11 @@ fn write_read_round_trip_is_exact_and_tract_agrees() {
         assert!((tract.run(&[*x]).unwrap()[0] - y).abs() < 1e-6);
     }
 }
+
+/// Writes a random 64-64 actor for manual runs (`HEADWAY_WRITE_ACTOR=path`).
+#[test]
+fn write_random_actor_when_asked() {
+    if let Some(p) = std::env::var_os("HEADWAY_WRITE_ACTOR") {
+        std::fs::write(p, onnx::write(&random_actor(&[64, 64], 11)).unwrap()).unwrap();
+    }
+}

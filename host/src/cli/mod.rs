@@ -3,6 +3,7 @@
 //! at fault.
 
 pub mod data;
+pub mod export;
 pub mod fd;
 pub mod fuel;
 pub mod reproduce;
@@ -38,6 +39,8 @@ pub enum Command {
     Reproduce(reproduce::Args),
     /// Train the TD3 car-following policy on the NGSIM training events.
     Train(train::Args),
+    /// Quantise an ONNX actor into the firmware's policy blob, with its quantisation report.
+    Export(export::Args),
 }
 
 /// The `--data DIR` flag shared by commands that read NGSIM data.
@@ -76,6 +79,7 @@ pub fn main() -> ExitCode {
         Command::Fuel(a) => fuel::run(a),
         Command::Reproduce(a) => reproduce::run(a),
         Command::Train(a) => train::run(a),
+        Command::Export(a) => export::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

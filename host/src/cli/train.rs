@@ -11,6 +11,7 @@
 //!   (weights, targets, Adam moments, counters, both random streams, the
 //!   replay buffer), so a resumed run continues exactly as an uninterrupted one;
 //! - `actor.json`: the policy (normalisation, weights, output map) with its `RunInfo`;
+//! - `actor.onnx`: the same policy as ONNX (normalisation and output map in the graph);
 //! - `training.json`: config, seed, data, counts, wall time, final evaluation.
 
 use std::path::{Path, PathBuf};
@@ -398,6 +399,7 @@ pub fn run(args: &Args) -> Result<()> {
         policy: td3.actor.clone(),
     };
     out.write_json("actor.json", &actor)?;
+    out.write_bytes("actor.onnx", &td3.actor.to_onnx()?)?;
     let wall_s = started.elapsed().as_secs_f64();
     out.write_json(
         "training.json",
@@ -488,6 +490,7 @@ mod tests {
             "checkpoint.json",
             "replay.bin",
             "actor.json",
+            "actor.onnx",
             "training.json",
             "training_curve.png",
             "training_curve.svg",
@@ -496,6 +499,11 @@ mod tests {
         }
         let straight: ActorJson =
             serde_json::from_slice(&std::fs::read(run_dir.join("actor.json")).unwrap()).unwrap();
+        // actor.onnx is the same policy.
+        assert_eq!(
+            Policy::load_onnx(&run_dir.join("actor.onnx")).unwrap(),
+            straight.policy
+        );
         let curve: Vec<CurveRow> = read_rows(&run_dir.join("curve.csv")).unwrap();
         assert_eq!(curve.len(), 4);
         assert_eq!(

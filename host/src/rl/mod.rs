@@ -4,8 +4,10 @@
 //! - [`nn`]: dense layers, ReLU, tanh head, MSE, forward and backward on `matrixmultiply`;
 //! - [`adam`]: the Adam optimiser;
 //! - [`env`]: the car-following environment (state, update, reward, episodes);
-//! - [`td3`]: the policy (normalisation, MLP, output map), TD3 learner, checkpoints, evaluation.
+//! - [`td3`]: the policy (normalisation, MLP, output map), TD3 learner, checkpoints, evaluation;
+//! - [`actor_onnx`]: the policy as a `policy_export::FloatActor` and as ONNX, and back.
 
+pub mod actor_onnx;
 pub mod adam;
 pub mod env;
 pub mod nn;

@@ -9,11 +9,13 @@
 //!   ([`shift_for`]);
 //! - every layer's `weight_shift` comes from the weights: the finest at
 //!   which weights fit `i16`, biases `i32` and every row meets the 32-bit
-//!   accumulator bound (`firmware::policy::BlobSpec::fit_shifts`);
-//! - then a greedy search moves the input and activation shifts by ±1 while
-//!   that lowers the maximum open-loop error on a subsample of the states
-//!   (saturating a rare large activation can buy a finer scale for all
-//!   others).
+//!   accumulator bound (`firmware::policy::BlobSpec::fit_shifts`).
+//!
+//! No calibration state saturates an activation. (A search that traded
+//! saturation of rare states for finer scales, measured on a subsample, was
+//! tried and dropped: it saturated the controller's no-target state
+//! `Δv = 25 m/s, S = 200 m`, which the subsample had missed, at 0.065 m/s²
+//! error, while the calibrated scales keep every state near 0.001 m/s².)
 
 use anyhow::{bail, ensure, Context, Result};
 use firmware::policy::blob::{ACT_MAX, MAX_SHIFT, OUTPUT_LIMIT_MILLI};
@@ -26,8 +28,8 @@ use crate::actor::FloatActor;
 use crate::calib::Calibration;
 
 /// Quantisation settings. `Default`: headroom 1 (the largest calibration
-/// value just fits), the issue's goal of 0.01 m/s² maximum open-loop error,
-/// two search rounds on every 5th calibration state.
+/// value just fits) and the issue's goal of 0.01 m/s² maximum open-loop
+/// error.
 ///
 /// ```
 /// let c = policy_export::quant::QuantConfig::default();
@@ -40,11 +42,6 @@ pub struct QuantConfig {
     pub activation_headroom: f64,
     /// Goal for the maximum open-loop error |a_fixed − a_float|, m/s².
     pub max_error_goal_mps2: f64,
-    /// Rounds of the greedy ±1 search over the input and activation shifts
-    /// (0: the calibrated shifts as they are).
-    pub search_rounds: usize,
-    /// The search measures every this-many-th calibration state.
-    pub search_subsample: usize,
 }
 
 impl Default for QuantConfig {
@@ -52,8 +49,6 @@ impl Default for QuantConfig {
         Self {
             activation_headroom: 1.0,
             max_error_goal_mps2: 0.01,
-            search_rounds: 2,
-            search_subsample: 5,
         }
     }
 }
@@ -76,10 +71,6 @@ impl QuantConfig {
             self.max_error_goal_mps2.is_finite() && self.max_error_goal_mps2 > 0.0,
             "max_error_goal_mps2 must be positive, got {}",
             self.max_error_goal_mps2
-        );
-        ensure!(
-            self.search_subsample >= 1,
-            "search_subsample must be at least 1"
         );
         Ok(())
     }
@@ -435,9 +426,8 @@ pub fn open_loop(policy: &Policy<'_>, states: &[[f32; 4]], a_float: &[f64]) -> R
     Ok(e)
 }
 
-/// Calibrates, searches and builds: the blob of `actor` for the
-/// calibration states (see the module doc). The search measures against
-/// the actor's `f64` forward pass.
+/// Calibrates and builds: the blob of `actor` with the shifts of
+/// [`calibrated_shifts`] over every calibration state (see the module doc).
 ///
 /// ```
 /// use policy_export::{calib::{Axis, Calibration, GridConfig}, quant::{quantise, QuantConfig}};
@@ -446,59 +436,12 @@ pub fn open_loop(policy: &Policy<'_>, states: &[[f32; 4]], a_float: &[f64]) -> R
 ///     gap_m: Axis { min: 1.0, max: 100.0, points: 4 }, ..Default::default() };
 /// let calib = Calibration::new(&[], &g);
 /// let q = quantise(&policy_export::FloatActor::zeros(4, &[8]), &calib, &QuantConfig::default()).unwrap();
-/// assert!(q.policy().is_ok());
+/// assert_eq!(q.shifts().input, 13); // |Δv| / 10 up to 2.5 (no-target state)
 /// ```
 pub fn quantise(actor: &FloatActor, calib: &Calibration, cfg: &QuantConfig) -> Result<Quantised> {
     cfg.validate()?;
     actor.validate()?;
-    ensure!(
-        calib.all().next().is_some(),
-        "no calibration states"
-    );
-    let mut shifts = calibrated_shifts(actor, calib.all(), cfg.activation_headroom);
-    let mut best = build(actor, &shifts).context("the calibrated shifts")?;
-    if cfg.search_rounds == 0 {
-        return Ok(best);
-    }
-    let sub = calib.subsample(cfg.search_subsample);
-    let states: Vec<[f32; 4]> = sub.all().copied().collect();
-    let reference: Vec<f64> = states.iter().map(|s| actor.act_f64(s)).collect();
-    let score = |q: &Quantised| -> Result<(f64, f64)> {
-        let e = open_loop(&q.policy().map_err(|e| anyhow::anyhow!("{e}"))?, &states, &reference)?;
-        Ok((e.max_abs_err_mps2, e.mean_abs_err_mps2))
-    };
-    let mut best_score = score(&best)?;
-    for _ in 0..cfg.search_rounds {
-        let mut improved = false;
-        for coord in 0..=shifts.hidden_out.len() {
-            for delta in [-1i8, 1] {
-                let mut cand = shifts.clone();
-                let slot = if coord == 0 {
-                    &mut cand.input
-                } else {
-                    &mut cand.hidden_out[coord - 1]
-                };
-                let Some(v) = slot.checked_add_signed(delta).filter(|&v| v <= MAX_SHIFT) else {
-                    continue;
-                };
-                *slot = v;
-                // A candidate the blob format refuses (requantisation shift
-                // out of range) is skipped.
-                let Ok(q) = build(actor, &cand) else {
-                    continue;
-                };
-                let s = score(&q)?;
-                if s < best_score {
-                    best_score = s;
-                    best = q;
-                    shifts = cand;
-                    improved = true;
-                }
-            }
-        }
-        if !improved {
-            break;
-        }
-    }
-    Ok(best)
+    ensure!(calib.all().next().is_some(), "no calibration states");
+    let shifts = calibrated_shifts(actor, calib.all(), cfg.activation_headroom);
+    build(actor, &shifts).context("building the blob with the calibrated shifts")
 }

@@ -323,3 +323,113 @@ pub fn run(args: &Args) -> Result<()> {
     println!("wrote {} (PolicyId {})", out.path().display(), r.policy_id);
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::parse_flags;
+    use crate::rl::td3::Td3Config;
+    use rand::SeedableRng;
+
+    /// Two events: a sinusoidal leader and a braking one.
+    fn events(dir: &std::path::Path) -> PathBuf {
+        let n = 201;
+        let mk = |id: &str, vl: Vec<f64>, v0: f64, s0: f64| Event {
+            id: id.into(),
+            dt: 0.1,
+            gap_m: vec![s0; n],
+            follower_speed_mps: vec![v0; n],
+            relative_speed_mps: vl.iter().map(|v| v - v0).collect(),
+            leader_speed_mps: vl,
+        };
+        let sine = (0..n).map(|i| 14.0 + 3.0 * (i as f64 * 0.04).sin()).collect();
+        let brake = (0..n).map(|i| (20.0 - 0.1 * i as f64).max(5.0)).collect();
+        let p = dir.join("ev.csv");
+        crate::leaders::events::write_events(&p, &[mk("1", sine, 14.0, 30.0), mk("2", brake, 20.0, 40.0)])
+            .unwrap();
+        p
+    }
+
+    #[test]
+    fn export_writes_blob_and_reports_with_a_small_closed_loop_divergence() {
+        let dir = tempfile::tempdir().unwrap();
+        let ev = events(dir.path());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let policy = Policy::new(&Td3Config::default(), &mut rng).unwrap();
+        let onnx = dir.path().join("actor.onnx");
+        std::fs::write(&onnx, policy.to_onnx().unwrap()).unwrap();
+        let out = dir.path().join("export");
+        let args: Args = parse_flags(&[
+            "--onnx",
+            onnx.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--events",
+            ev.to_str().unwrap(),
+        ])
+        .unwrap();
+        run(&args).unwrap();
+        for f in ["policy.hwp", "quant_report.json", "quant_report.md", "closed_loop.csv"] {
+            assert!(out.join(f).is_file(), "{f}");
+        }
+        let report: policy_export::report::QuantReport =
+            serde_json::from_slice(&std::fs::read(out.join("quant_report.json")).unwrap()).unwrap();
+        assert_eq!(report.run["command"], "export");
+        assert!(report.open_loop.goal_met, "{:?}", report.open_loop.all);
+        let c = report.closed_loop.expect("closed loop measured");
+        assert_eq!((c.events, c.episodes), (2, 6));
+        assert!(!c.envelope_enabled);
+        assert!(c.steps >= 6 * 150, "{}", c.steps);
+        // The loops do diverge (wire resolution, fixed point) but only a little.
+        assert!(c.max_speed_diff_mps > 0.0 && c.max_speed_diff_mps < 0.05, "{c:?}");
+        assert!(c.max_gap_diff_m > 0.0 && c.max_gap_diff_m < 0.5, "{c:?}");
+        assert!(c.max_command_diff_mps2 < 0.02, "{c:?}");
+        // The blob is what the firmware loads, with the reported id.
+        let blob = std::fs::read(out.join("policy.hwp")).unwrap();
+        let aligned = policy_export::quant::AlignedBlob::new(&blob);
+        let p = firmware::policy::Policy::load(aligned.bytes()).unwrap();
+        assert_eq!(format!("{:#010x}", p.id()), report.policy_id);
+    }
+
+    #[test]
+    fn the_firmware_loop_follows_the_float_policy() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        let policy = Policy::new(&Td3Config::default(), &mut rng).unwrap();
+        let calib = policy_export::calib::Calibration::new(&[], &Default::default());
+        let q = policy_export::quant::quantise(
+            &policy.to_float_actor(),
+            &calib.subsample(7),
+            &Default::default(),
+        )
+        .unwrap();
+        let mut ecu = FirmwareLoop::new(q.blob.bytes()).unwrap();
+        let obs = Obs {
+            speed_mps: 14.0,
+            rel_speed_mps: -1.25,
+            gap_m: 22.5,
+            time_gap_s: 1.5,
+        };
+        for _ in 0..20 {
+            let a = ecu.command(&obs, 0.0).unwrap();
+            assert!((a - policy.act(&obs.to_array())).abs() < 0.005);
+        }
+    }
+
+    #[test]
+    fn missing_flags_and_files_are_errors() {
+        assert!(parse_flags::<Args>(&["--out", "x"]).is_err());
+        let dir = tempfile::tempdir().unwrap();
+        let args: Args = parse_flags(&[
+            "--onnx",
+            "/no/actor.onnx",
+            "--out",
+            dir.path().join("o").to_str().unwrap(),
+            "--events",
+            events(dir.path()).to_str().unwrap(),
+        ])
+        .unwrap();
+        let err = format!("{:#}", run(&args).unwrap_err());
+        assert!(err.contains("/no/actor.onnx"), "{err}");
+        assert!(!dir.path().join("o/policy.hwp").exists());
+    }
+}

@@ -150,3 +150,92 @@ impl Policy {
             .with_context(|| format!("{}: not a headway policy", path.display()))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rl::td3::Td3Config;
+    use policy_export::reference::TractReference;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// States over and beyond the operating envelope.
+    fn states(n: usize, seed: u64) -> Vec<[f64; 4]> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        (0..n)
+            .map(|_| {
+                [
+                    rng.random_range(0.0..35.0),
+                    rng.random_range(-15.0..25.0),
+                    rng.random_range(0.0..250.0),
+                    rng.random_range(0.8..2.2),
+                ]
+            })
+            .collect()
+    }
+
+    /// A policy with the trainer's initialisation, its output layer scaled
+    /// up so the tanh head is not stuck near 0 (trained actors use the
+    /// whole range), and a non-zero observation offset.
+    fn policy(seed: u64) -> Policy {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut p = Policy::new(&Td3Config::default(), &mut rng).unwrap();
+        p.obs_offset = [12.0, 0.5, 30.0, 1.5];
+        let n = p.net.params.len();
+        for w in &mut p.net.params[n - 65..] {
+            *w *= 8.0;
+        }
+        p
+    }
+
+    #[test]
+    fn onnx_in_tract_matches_policy_act_within_1e5() {
+        for seed in [1, 2, 3] {
+            let p = policy(seed);
+            let bytes = p.to_onnx().unwrap();
+            let tract = TractReference::from_bytes(&bytes, "actor.onnx").unwrap();
+            let xs = states(5000, seed);
+            let xf: Vec<[f32; 4]> = xs.iter().map(|s| s.map(|v| v as f32)).collect();
+            let ys = tract.run(&xf).unwrap();
+            let (mut max, mut lo, mut hi) = (0.0f64, f64::INFINITY, f64::NEG_INFINITY);
+            for (s, &y) in xs.iter().zip(&ys) {
+                let a = p.act(s);
+                lo = lo.min(a);
+                hi = hi.max(a);
+                max = max.max((a - f64::from(y)).abs());
+            }
+            assert!(max < 1e-5, "seed {seed}: max |tract - act| = {max}");
+            // The check covers a real spread of commands, not a constant.
+            assert!(hi - lo > 1.0, "commands span only [{lo}, {hi}]");
+        }
+    }
+
+    #[test]
+    fn float_actor_round_trip_is_exact() {
+        let p = policy(9);
+        let a = p.to_float_actor();
+        a.validate().unwrap();
+        assert_eq!(Policy::from_float_actor(&a).unwrap(), p);
+        let back = Policy::from_onnx_bytes(&p.to_onnx().unwrap(), "x.onnx").unwrap();
+        assert_eq!(back, p);
+        for s in states(200, 4) {
+            let x = s.map(|v| v as f32);
+            assert!((f64::from(a.act(&x)) - p.act(&s)).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn bad_onnx_files_name_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("corrupt.onnx");
+        std::fs::write(&path, b"\x08\x01\x12garbage").unwrap();
+        let err = format!("{:#}", Policy::load_onnx(&path).unwrap_err());
+        assert!(err.contains("corrupt.onnx"), "{err}");
+        // A valid 3-input actor is not a policy.
+        let three = policy_export::FloatActor::zeros(3, &[8]);
+        let path = dir.path().join("three.onnx");
+        std::fs::write(&path, policy_export::onnx::write(&three).unwrap()).unwrap();
+        let err = format!("{:#}", Policy::load_onnx(&path).unwrap_err());
+        assert!(err.contains("three.onnx") && err.contains("3 inputs"), "{err}");
+    }
+}

@@ -6,7 +6,13 @@ use std::process::Command;
 
 /// Python packages of the test virtual environment (interop with python-can
 /// and cantools; onnxruntime/numpy check the exported ONNX actor).
-pub const PYTHON_PACKAGES: &[&str] = &["python-can==4.6.*", "cantools", "pyserial"];
+pub const PYTHON_PACKAGES: &[&str] = &[
+    "python-can==4.6.*",
+    "cantools",
+    "pyserial",
+    "onnxruntime",
+    "numpy",
+];
 
 /// Debian packages the tests use.
 pub const APT_PACKAGES: &[(&str, &str)] = &[

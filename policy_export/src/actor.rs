@@ -221,7 +221,9 @@ pub enum ActorError {
     #[error("the output layer has {0} outputs, expected 1 (the acceleration)")]
     OutputWidth(usize),
     /// The output map is not finite or its half-range is not positive.
-    #[error("output map centre {centre}, half_range {half_range}: must be finite with half_range > 0")]
+    #[error(
+        "output map centre {centre}, half_range {half_range}: must be finite with half_range > 0"
+    )]
     OutputMap {
         /// Centre.
         centre: f32,

@@ -39,9 +39,10 @@ fn run(args: &Args) -> Result<()> {
     let cfg: ExportConfig = match &args.config {
         None => ExportConfig::default(),
         Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-            serde_json::from_str(&text).with_context(|| format!("{}: bad export config", p.display()))?
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
+            serde_json::from_str(&text)
+                .with_context(|| format!("{}: bad export config", p.display()))?
         }
     };
     let (rows, source) = match &args.events {

@@ -62,7 +62,9 @@ impl TractReference {
             .nth(1)
             .and_then(|d| d.concretize())
             .and_then(|d| d.to_usize().ok())
-            .with_context(|| format!("{name}: the input's second dimension must be a fixed width"))?;
+            .with_context(|| {
+                format!("{name}: the input's second dimension must be a fixed width")
+            })?;
         let plan = model
             .into_optimized()
             .and_then(|m| m.into_runnable())

@@ -74,7 +74,6 @@ fn write_read_round_trip_is_exact_and_tract_agrees() {
     }
 }
 
-
 /// A float value `[batch, width]` (`batch` symbolic) for graph inputs and outputs.
 fn value(name: &str, width: Option<i64>) -> ValueInfoProto {
     use tensor_shape_proto::dimension::Value;
@@ -174,18 +173,30 @@ fn pytorch_graph(a: &FloatActor, width: Option<i64>) -> Vec<u8> {
         }],
         ..Default::default()
     }];
-    nodes.push(node("/Mul", "Mul", &["input", "/Constant_output_0"], "/Mul_output_0"));
+    nodes.push(node(
+        "/Mul",
+        "Mul",
+        &["input", "/Constant_output_0"],
+        "/Mul_output_0",
+    ));
     let mut init = Vec::new();
     let mut x = "/Mul_output_0".to_string();
     for (l, d) in a.layers.iter().enumerate() {
         let (w, b) = (format!("onnx::MatMul_{l}"), format!("l{l}.bias"));
         init.push(tensor(&w, &[d.n_in as i64, d.n_out as i64], transposed(d)));
         init.push(tensor(&b, &[d.n_out as i64], d.bias.clone()));
-        let (mm, add) = (format!("/l{l}/MatMul_output_0"), format!("/l{l}/Add_output_0"));
+        let (mm, add) = (
+            format!("/l{l}/MatMul_output_0"),
+            format!("/l{l}/Add_output_0"),
+        );
         nodes.push(node(&format!("/l{l}/MatMul"), "MatMul", &[&x, &w], &mm));
         // PyTorch puts the bias first in the Add.
         nodes.push(node(&format!("/l{l}/Add"), "Add", &[&b, &mm], &add));
-        let act = if l + 1 == a.layers.len() { "Tanh" } else { "Relu" };
+        let act = if l + 1 == a.layers.len() {
+            "Tanh"
+        } else {
+            "Relu"
+        };
         let y = format!("/{act}_{l}_output_0");
         nodes.push(node(&format!("/{act}_{l}"), act, &[&add], &y));
         x = y;
@@ -193,7 +204,12 @@ fn pytorch_graph(a: &FloatActor, width: Option<i64>) -> Vec<u8> {
     init.push(tensor("half", &[], vec![a.output.half_range]));
     init.push(tensor("centre", &[1], vec![a.output.centre]));
     nodes.push(node("/Mul_1", "Mul", &[&x, "half"], "/Mul_1_output_0"));
-    nodes.push(node("/Add_out", "Add", &["/Mul_1_output_0", "centre"], "output"));
+    nodes.push(node(
+        "/Add_out",
+        "Add",
+        &["/Mul_1_output_0", "centre"],
+        "output",
+    ));
     model(nodes, init, width)
 }
 
@@ -237,15 +253,34 @@ fn gemm_alpha_beta_and_no_trans_b_are_folded_in() {
     let b0: Vec<f32> = d0.bias.iter().map(|b| b * 2.0).collect();
     let mut g0 = node("g0", "Gemm", &["input", "w0", "b0"], "z0");
     g0.attribute = vec![
-        AttributeProto { name: "alpha".into(), r#type: AttributeType::Float as i32, f: 2.0, ..Default::default() },
-        AttributeProto { name: "beta".into(), r#type: AttributeType::Float as i32, f: 0.5, ..Default::default() },
+        AttributeProto {
+            name: "alpha".into(),
+            r#type: AttributeType::Float as i32,
+            f: 2.0,
+            ..Default::default()
+        },
+        AttributeProto {
+            name: "beta".into(),
+            r#type: AttributeType::Float as i32,
+            f: 0.5,
+            ..Default::default()
+        },
     ];
     let mut g1 = node("g1", "Gemm", &["h0", "w1", "b1"], "z1");
-    g1.attribute = vec![AttributeProto { name: "transB".into(), r#type: AttributeType::Int as i32, i: 1, ..Default::default() }];
+    g1.attribute = vec![AttributeProto {
+        name: "transB".into(),
+        r#type: AttributeType::Int as i32,
+        i: 1,
+        ..Default::default()
+    }];
     let nodes = vec![
         node("sub", "Sub", &["input", "off"], "xc"),
         node("div", "Div", &["xc", "scale"], "xn"),
-        { let mut g = g0; g.input[0] = "xn".into(); g },
+        {
+            let mut g = g0;
+            g.input[0] = "xn".into();
+            g
+        },
         node("r0", "Relu", &["z0"], "h0"),
         g1,
         node("t", "Tanh", &["z1"], "tz"),
@@ -284,19 +319,32 @@ fn an_unsupported_node_is_refused_by_name_op_and_file() {
     let err = onnx::read_bytes(&bytes_model.encode_to_vec(), "sig.onnx").unwrap_err();
     match &err {
         OnnxError::Unsupported { node, op_type, .. } => {
-            assert_eq!((node.as_str(), op_type.as_str()), ("layer0.sigmoid", "Sigmoid"));
+            assert_eq!(
+                (node.as_str(), op_type.as_str()),
+                ("layer0.sigmoid", "Sigmoid")
+            );
         }
         other => panic!("{other:?}"),
     }
     let msg = err.to_string();
-    assert!(msg.starts_with("sig.onnx: node 'layer0.sigmoid' (op Sigmoid) refused"), "{msg}");
+    assert!(
+        msg.starts_with("sig.onnx: node 'layer0.sigmoid' (op Sigmoid) refused"),
+        "{msg}"
+    );
 
     // A hidden Tanh (supported op, unsupported place) is refused too.
     let mut m = ModelProto::decode(&onnx::write(&actor).unwrap()[..]).unwrap();
     let g = m.graph.as_mut().unwrap();
-    g.node.iter_mut().find(|n| n.op_type == "Relu").unwrap().op_type = "Tanh".into();
+    g.node
+        .iter_mut()
+        .find(|n| n.op_type == "Relu")
+        .unwrap()
+        .op_type = "Tanh".into();
     let err = onnx::read_bytes(&m.encode_to_vec(), "tanh.onnx").unwrap_err();
-    assert!(matches!(err, OnnxError::Unsupported { ref node, .. } if node == "layer1.gemm"), "{err}");
+    assert!(
+        matches!(err, OnnxError::Unsupported { ref node, .. } if node == "layer1.gemm"),
+        "{err}"
+    );
 
     // A data-dependent operand (x * x) is not an affine map.
     let mut m = ModelProto::decode(&onnx::write(&actor).unwrap()[..]).unwrap();
@@ -321,12 +369,16 @@ fn bad_input_gives_clear_errors() {
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
     let err = onnx::read(&cut).unwrap_err();
     assert!(matches!(err, OnnxError::Decode { .. }), "{err:?}");
-    assert!(err.to_string().contains("cut.onnx: not an ONNX model"), "{err}");
+    assert!(
+        err.to_string().contains("cut.onnx: not an ONNX model"),
+        "{err}"
+    );
     assert!(TractReference::load(&cut).is_err());
     // Wrong input width: the graph declares 5 inputs, the weights read 4.
     let mut m = ModelProto::decode(&bytes[..]).unwrap();
     let input = &mut m.graph.as_mut().unwrap().input[0];
-    let Some(type_proto::Value::TensorType(t)) = input.r#type.as_mut().unwrap().value.as_mut() else {
+    let Some(type_proto::Value::TensorType(t)) = input.r#type.as_mut().unwrap().value.as_mut()
+    else {
         panic!()
     };
     t.shape.as_mut().unwrap().dim[1].value =
@@ -340,11 +392,16 @@ fn bad_input_gives_clear_errors() {
     std::fs::write(&p5, onnx::write(&five).unwrap()).unwrap();
     assert_eq!(onnx::read(&p5).unwrap().n_inputs(), 5);
     let cfg = policy_export::export::ExportConfig::default();
-    let err = policy_export::export::export(&p5, &[], None, &cfg, serde_json::Value::Null).unwrap_err();
+    let err =
+        policy_export::export::export(&p5, &[], None, &cfg, serde_json::Value::Null).unwrap_err();
     assert!(format!("{err:#}").contains("5 inputs"), "{err:#}");
     // The tract runner refuses a state of the wrong width.
     let tract = TractReference::from_bytes(&bytes, "m.onnx").unwrap();
-    assert!(tract.run(&[[1.0f32; 3]]).unwrap_err().to_string().contains("3 values"));
+    assert!(tract
+        .run(&[[1.0f32; 3]])
+        .unwrap_err()
+        .to_string()
+        .contains("3 values"));
     // No output map (graph ends at Tanh) reads as [-1, 1]; a graph ending
     // at a ReLU is refused.
     let mut m = ModelProto::decode(&bytes[..]).unwrap();

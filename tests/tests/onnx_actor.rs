@@ -93,7 +93,10 @@ fn onnxruntime_matches_the_trainer_forward_pass_within_1e5() {
         let Some(v) = onnxruntime(&model, &sp) else {
             return;
         };
-        assert_eq!((v["input"].as_str(), v["output"].as_str()), (Some("obs"), Some("accel")));
+        assert_eq!(
+            (v["input"].as_str(), v["output"].as_str()),
+            (Some("obs"), Some("accel"))
+        );
         let batch: Vec<f64> = serde_json::from_value(v["batch"].clone()).unwrap();
         let single: Vec<f64> = serde_json::from_value(v["single"].clone()).unwrap();
         assert_eq!(batch.len(), xs.len());
@@ -104,7 +107,10 @@ fn onnxruntime_matches_the_trainer_forward_pass_within_1e5() {
             lo = lo.min(want);
             hi = hi.max(want);
         }
-        assert!(max < 1e-5, "seed {seed}: max |onnxruntime - Policy::act| = {max}");
+        assert!(
+            max < 1e-5,
+            "seed {seed}: max |onnxruntime - Policy::act| = {max}"
+        );
         assert!(hi - lo > 1.0, "commands span only [{lo}, {hi}]");
         for (a, b) in single.iter().zip(&batch) {
             assert!((a - b).abs() < 1e-6, "batch of one {a} vs batch {b}");
@@ -141,16 +147,36 @@ fn export_round_trip_onnx_to_blob_to_the_firmware_controller() {
     let model = dir.path().join("actor.onnx");
     std::fs::write(&model, p.to_onnx().unwrap()).unwrap();
     let mut cfg = ExportConfig::default();
-    cfg.grid.speed_mps = Axis { min: 0.0, max: 30.0, points: 7 };
-    cfg.grid.rel_speed_mps = Axis { min: -12.0, max: 12.0, points: 9 };
-    cfg.grid.gap_m = Axis { min: 0.5, max: 200.0, points: 9 };
+    cfg.grid.speed_mps = Axis {
+        min: 0.0,
+        max: 30.0,
+        points: 7,
+    };
+    cfg.grid.rel_speed_mps = Axis {
+        min: -12.0,
+        max: 12.0,
+        points: 9,
+    };
+    cfg.grid.gap_m = Axis {
+        min: 0.5,
+        max: 200.0,
+        points: 9,
+    };
     let rows: Vec<EventRow> = states(1000, 3)
         .iter()
-        .map(|s| EventRow { gap_m: s[2] as f32, speed_mps: s[0] as f32, rel_speed_mps: s[1] as f32 })
+        .map(|s| EventRow {
+            gap_m: s[2] as f32,
+            speed_mps: s[0] as f32,
+            rel_speed_mps: s[1] as f32,
+        })
         .collect();
     let e = export(&model, &rows, None, &cfg, Value::Null).unwrap();
     let max_err = e.report.open_loop.all.max_abs_err_mps2;
-    assert!(e.report.open_loop.goal_met && max_err > 0.0, "{:?}", e.report.open_loop.all);
+    assert!(
+        e.report.open_loop.goal_met && max_err > 0.0,
+        "{:?}",
+        e.report.open_loop.all
+    );
     let hwp = dir.path().join("policy.hwp");
     std::fs::write(&hwp, e.quantised.blob.bytes()).unwrap();
     let blob = policy_export::quant::AlignedBlob::new(&std::fs::read(&hwp).unwrap());
@@ -176,7 +202,10 @@ fn export_round_trip_onnx_to_blob_to_the_firmware_controller() {
         worst = worst.max((cmd - p.act(&wire)).abs());
     }
     assert!(worst <= cfg.quant.max_error_goal_mps2, "worst {worst}");
-    assert!(worst <= 2.0 * max_err + 1e-3, "worst {worst} vs open-loop max {max_err}");
+    assert!(
+        worst <= 2.0 * max_err + 1e-3,
+        "worst {worst} vs open-loop max {max_err}"
+    );
 
     // The ECU configuration (envelope on): a steady state settles on the
     // same command once the jerk limit has let it get there.

@@ -342,11 +342,16 @@ mod tests {
             relative_speed_mps: vl.iter().map(|v| v - v0).collect(),
             leader_speed_mps: vl,
         };
-        let sine = (0..n).map(|i| 14.0 + 3.0 * (i as f64 * 0.04).sin()).collect();
+        let sine = (0..n)
+            .map(|i| 14.0 + 3.0 * (i as f64 * 0.04).sin())
+            .collect();
         let brake = (0..n).map(|i| (20.0 - 0.1 * i as f64).max(5.0)).collect();
         let p = dir.join("ev.csv");
-        crate::leaders::events::write_events(&p, &[mk("1", sine, 14.0, 30.0), mk("2", brake, 20.0, 40.0)])
-            .unwrap();
+        crate::leaders::events::write_events(
+            &p,
+            &[mk("1", sine, 14.0, 30.0), mk("2", brake, 20.0, 40.0)],
+        )
+        .unwrap();
         p
     }
 
@@ -369,7 +374,12 @@ mod tests {
         ])
         .unwrap();
         run(&args).unwrap();
-        for f in ["policy.hwp", "quant_report.json", "quant_report.md", "closed_loop.csv"] {
+        for f in [
+            "policy.hwp",
+            "quant_report.json",
+            "quant_report.md",
+            "closed_loop.csv",
+        ] {
             assert!(out.join(f).is_file(), "{f}");
         }
         let report: policy_export::report::QuantReport =
@@ -381,7 +391,10 @@ mod tests {
         assert!(!c.envelope_enabled);
         assert!(c.steps >= 6 * 150, "{}", c.steps);
         // The loops do diverge (wire resolution, fixed point) but only a little.
-        assert!(c.max_speed_diff_mps > 0.0 && c.max_speed_diff_mps < 0.05, "{c:?}");
+        assert!(
+            c.max_speed_diff_mps > 0.0 && c.max_speed_diff_mps < 0.05,
+            "{c:?}"
+        );
         assert!(c.max_gap_diff_m > 0.0 && c.max_gap_diff_m < 0.5, "{c:?}");
         assert!(c.max_command_diff_mps2 < 0.02, "{c:?}");
         // The blob is what the firmware loads, with the reported id.

@@ -236,6 +236,9 @@ mod tests {
         let path = dir.path().join("three.onnx");
         std::fs::write(&path, policy_export::onnx::write(&three).unwrap()).unwrap();
         let err = format!("{:#}", Policy::load_onnx(&path).unwrap_err());
-        assert!(err.contains("three.onnx") && err.contains("3 inputs"), "{err}");
+        assert!(
+            err.contains("three.onnx") && err.contains("3 inputs"),
+            "{err}"
+        );
     }
 }

@@ -215,10 +215,7 @@ impl Reader {
         let output = match graph.output.as_slice() {
             [one] => one.name.clone(),
             other => {
-                return Err(self.graph_error(format!(
-                    "expected one output, found {}",
-                    other.len()
-                )))
+                return Err(self.graph_error(format!("expected one output, found {}", other.len())))
             }
         };
 
@@ -275,9 +272,11 @@ impl Reader {
                         ));
                     }
                     if stage == Stage::Output {
-                        return Err(
-                            self.unsupported(n, i, "a layer after Tanh (tanh only as the head)")
-                        );
+                        return Err(self.unsupported(
+                            n,
+                            i,
+                            "a layer after Tanh (tanh only as the head)",
+                        ));
                     }
                     if data_pos != 0 {
                         return Err(self.unsupported(
@@ -287,8 +286,9 @@ impl Reader {
                         ));
                     }
                     let layer = self.linear(n, i, width)?;
-                    let mut pending =
-                        affine.take().unwrap_or_else(|| Affine::identity(layer.n_in));
+                    let mut pending = affine
+                        .take()
+                        .unwrap_or_else(|| Affine::identity(layer.n_in));
                     if pending.mul.len() == 1 && layer.n_in > 1 {
                         // Only scalar constants so far (the input width was symbolic).
                         pending = Affine {
@@ -431,30 +431,22 @@ impl Reader {
         Ok(match &shape.dim[1].value {
             Some(Value::DimValue(v)) if *v > 0 => Some(*v as usize),
             Some(Value::DimValue(v)) => {
-                return Err(self.graph_error(format!(
-                    "input '{}' has width {v}",
-                    input.name
-                )))
+                return Err(self.graph_error(format!("input '{}' has width {v}", input.name)))
             }
             _ => None,
         })
     }
 
     /// A Gemm or MatMul as a layer (`n_out × n_in` weights, bias).
-    fn linear(
-        &self,
-        n: &NodeProto,
-        i: usize,
-        width: Option<usize>,
-    ) -> Result<Layer, OnnxError> {
+    fn linear(&self, n: &NodeProto, i: usize, width: Option<usize>) -> Result<Layer, OnnxError> {
         let get = |k: usize| -> Option<&(Vec<usize>, Vec<f64>)> {
             n.input
                 .get(k)
                 .filter(|s| !s.is_empty())
                 .and_then(|s| self.consts.get(s))
         };
-        let (b_shape, b_vals) = get(1)
-            .ok_or_else(|| self.unsupported(n, i, "the weights must be a constant"))?;
+        let (b_shape, b_vals) =
+            get(1).ok_or_else(|| self.unsupported(n, i, "the weights must be a constant"))?;
         if b_shape.len() != 2 {
             return Err(self.unsupported(
                 n,
@@ -476,9 +468,7 @@ impl Reader {
                         return Err(self.unsupported(n, i, "transA = 1 (the batch must be rows)"))
                     }
                     "transA" => {}
-                    other => {
-                        return Err(self.unsupported(n, i, format!("attribute '{other}'")))
-                    }
+                    other => return Err(self.unsupported(n, i, format!("attribute '{other}'"))),
                 }
             }
         } else if n.input.len() != 2 {
@@ -572,9 +562,9 @@ impl Reader {
         let mut obs_scale = Vec::new();
         for (k, (&m, &c)) in norm.mul.iter().zip(&norm.add).enumerate() {
             if m == 0.0 {
-                return Err(self.graph_error(format!(
-                    "the normalisation multiplies input {k} by 0"
-                )));
+                return Err(
+                    self.graph_error(format!("the normalisation multiplies input {k} by 0"))
+                );
             }
             // x_n = m x + c = (x - offset) / scale.
             obs_scale.push((1.0 / m) as f32);

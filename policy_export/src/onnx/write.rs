@@ -76,9 +76,7 @@ pub(crate) fn batch_value(name: &str, width: usize) -> ValueInfoProto {
                         dim(tensor_shape_proto::dimension::Value::DimParam(
                             BATCH_DIM.into(),
                         )),
-                        dim(tensor_shape_proto::dimension::Value::DimValue(
-                            width as i64,
-                        )),
+                        dim(tensor_shape_proto::dimension::Value::DimValue(width as i64)),
                     ],
                 }),
             })),
@@ -131,8 +129,18 @@ pub fn write(actor: &FloatActor) -> Result<Vec<u8>, ActorError> {
         f32_tensor("obs_scale", &[n_in], &actor.obs_scale),
     ];
     let mut nodes = vec![
-        node("normalise_sub", "Sub", &[INPUT_NAME, "obs_offset"], "obs_centred"),
-        node("normalise_div", "Div", &["obs_centred", "obs_scale"], "obs_norm"),
+        node(
+            "normalise_sub",
+            "Sub",
+            &[INPUT_NAME, "obs_offset"],
+            "obs_centred",
+        ),
+        node(
+            "normalise_div",
+            "Div",
+            &["obs_centred", "obs_scale"],
+            "obs_norm",
+        ),
     ];
     let mut x = String::from("obs_norm");
     for (l, d) in actor.layers.iter().enumerate() {
@@ -158,7 +166,11 @@ pub fn write(actor: &FloatActor) -> Result<Vec<u8>, ActorError> {
         nodes.push(node(&name, op, &[&z], &h));
         x = h;
     }
-    init.push(f32_tensor("action_half_range", &[1], &[actor.output.half_range]));
+    init.push(f32_tensor(
+        "action_half_range",
+        &[1],
+        &[actor.output.half_range],
+    ));
     init.push(f32_tensor("action_centre", &[1], &[actor.output.centre]));
     nodes.push(node(
         "output_scale",

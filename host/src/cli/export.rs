@@ -60,6 +60,7 @@ pub struct Args {
 /// let err = FirmwareLoop::new(b"not a blob").unwrap_err();
 /// assert!(err.to_string().contains("policy blob"));
 /// ```
+#[derive(Debug, Clone)]
 pub struct FirmwareLoop<'a> {
     blob: &'a [u8],
     ecu: Controller<BlobPolicy<'a>>,
@@ -96,6 +97,17 @@ impl<'a> FirmwareLoop<'a> {
     /// One cycle: send the state `obs` (and the last realised acceleration)
     /// as frames, return the command in m/s². Errors if the controller is
     /// not in Active (it engages on the first cycle with valid inputs).
+    ///
+    /// ```
+    /// use host::cli::export::FirmwareLoop;
+    /// use host::rl::env::Obs;
+    /// use policy_export::{calib::Calibration, quant::quantise, FloatActor};
+    /// let calib = Calibration::new(&[], &Default::default()).subsample(50);
+    /// let q = quantise(&FloatActor::zeros(4, &[8]), &calib, &Default::default()).unwrap();
+    /// let mut ecu = FirmwareLoop::new(q.blob.bytes()).unwrap();
+    /// let obs = Obs { speed_mps: 10.0, rel_speed_mps: 0.0, gap_m: 20.0, time_gap_s: 1.5 };
+    /// assert_eq!(ecu.command(&obs, 0.0).unwrap(), -1.0); // zero weights: the centre of [-4, 2]
+    /// ```
     pub fn command(&mut self, obs: &Obs, accel_mps2: f64) -> Result<f64> {
         let now = self.cycle * 100;
         let counter = (self.cycle % 16) as u8;

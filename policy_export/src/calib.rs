@@ -279,7 +279,7 @@ impl Calibration {
     }
 
     /// Every `step`-th state of each part (at least one of each non-empty
-    /// part), for a quick search.
+    /// part): a smaller set for quick checks and tests.
     ///
     /// ```
     /// let c = policy_export::calib::Calibration::new(&[], &Default::default());

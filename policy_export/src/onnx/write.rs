@@ -194,10 +194,12 @@ pub fn write(actor: &FloatActor) -> Result<Vec<u8>, ActorError> {
         ..Default::default()
     };
     let mut m = model(graph, "headway policy_export");
-    m.metadata_props.push(StringStringEntryProto {
-        key: "headway.inputs".into(),
-        value: "v_mps,dv_mps,gap_m,time_gap_s".into(),
-    });
+    if n_in == 4 {
+        m.metadata_props.push(StringStringEntryProto {
+            key: "headway.inputs".into(),
+            value: "v_mps,dv_mps,gap_m,time_gap_s".into(),
+        });
+    }
     m.metadata_props.push(StringStringEntryProto {
         key: "headway.output".into(),
         value: "accel_mps2".into(),

@@ -4,6 +4,7 @@
 
 pub mod data;
 pub mod eval;
+pub mod export;
 pub mod fd;
 pub mod fuel;
 pub mod policy_file;
@@ -45,6 +46,8 @@ pub enum Command {
     Eval(eval::Args),
     /// Reproduce's experiments as jobs for a cluster: plan, run a shard, merge.
     Sweep(sweep::Args),
+    /// Quantise an ONNX actor into the firmware's policy blob, with its quantisation report.
+    Export(export::Args),
 }
 
 /// The `--data DIR` flag shared by commands that read NGSIM data.
@@ -85,6 +88,7 @@ pub fn main() -> ExitCode {
         Command::Train(a) => train::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Sweep(a) => sweep::run(a),
+        Command::Export(a) => export::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -12,7 +12,8 @@
 //!   (weights, targets, Adam moments, counters, both random streams, the
 //!   replay buffer), so a resumed run continues exactly as an uninterrupted one;
 //! - `actor.json`: the policy (normalisation, weights, output map) with its `RunInfo`;
-//! - `actor_best.json`: the same for the validation evaluation with the
+//! - `actor.onnx`: the same policy as ONNX (normalisation and output map in the graph);
+//! - `actor_best.json`, `actor_best.onnx`: the same for the validation evaluation with the
 //!   highest mean reward and no collision (see `best_evaluation`), rewritten
 //!   whenever a new best appears;
 //! - `training.json`: config, seed, data, counts, wall time, final evaluation.
@@ -412,6 +413,7 @@ pub fn run(args: &Args) -> Result<()> {
                         policy: td3.actor.clone(),
                     },
                 )?;
+                out.write_bytes("actor_best.onnx", &td3.actor.to_onnx()?)?;
             }
         }
         if cfg.checkpoint_every_episodes > 0 && td3.episodes % cfg.checkpoint_every_episodes == 0 {
@@ -436,6 +438,7 @@ pub fn run(args: &Args) -> Result<()> {
         policy: td3.actor.clone(),
     };
     out.write_json("actor.json", &actor)?;
+    out.write_bytes("actor.onnx", &td3.actor.to_onnx()?)?;
     let wall_s = started.elapsed().as_secs_f64();
     out.write_json(
         "training.json",
@@ -544,6 +547,7 @@ mod tests {
             "checkpoint.json",
             "replay.bin",
             "actor.json",
+            "actor.onnx",
             "training.json",
             "training_curve.png",
             "training_curve.svg",
@@ -552,6 +556,11 @@ mod tests {
         }
         let straight: ActorJson =
             serde_json::from_slice(&std::fs::read(run_dir.join("actor.json")).unwrap()).unwrap();
+        // actor.onnx is the same policy.
+        assert_eq!(
+            Policy::load_onnx(&run_dir.join("actor.onnx")).unwrap(),
+            straight.policy
+        );
         let curve: Vec<CurveRow> = read_rows(&run_dir.join("curve.csv")).unwrap();
         assert_eq!(curve.len(), 4);
         assert_eq!(

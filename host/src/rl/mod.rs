@@ -5,8 +5,10 @@
 //! - [`adam`]: the Adam optimiser;
 //! - [`env`]: the car-following environment (state, update, reward, episodes);
 //! - [`model`]: a policy as a batched [`crate::models::CarFollowingModel`];
-//! - [`td3`]: the policy (normalisation, MLP, output map), TD3 learner, checkpoints, evaluation.
+//! - [`td3`]: the policy (normalisation, MLP, output map), TD3 learner, checkpoints, evaluation;
+//! - [`actor_onnx`]: the policy as a `policy_export::FloatActor` and as ONNX, and back.
 
+pub mod actor_onnx;
 pub mod adam;
 pub mod env;
 pub mod model;

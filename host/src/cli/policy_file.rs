@@ -5,7 +5,7 @@
 //! | `idm` | the IDM of spec §5 (`--idm-set` picks the parameters) |
 //! | `*.json` | an `actor.json` of `headway train`: the float policy ([`PolicyModel`]) |
 //! | `*.hwp` | a policy blob: the firmware controller, fixed point, envelope on ([`FirmwareModel`]) |
-//! | `*.onnx` | not yet: an error (ONNX loading arrives with `policy_export`) |
+//! | `*.onnx` | an ONNX actor read by `policy_export` (any actor of the supported shape): the float policy |
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -100,8 +100,8 @@ struct ActorFile {
 /// ```
 /// use host::cli::{policy_file::{load, PolicyFile}, simulate::IdmSet};
 /// assert!(matches!(load("idm", IdmSet::Spec).unwrap(), PolicyFile::Idm(IdmSet::Spec)));
-/// let e = load("actor.onnx", IdmSet::Spec).unwrap_err();
-/// assert!(format!("{e:#}").contains("ONNX loading arrives with policy_export"));
+/// let e = load("missing.onnx", IdmSet::Spec).unwrap_err();
+/// assert!(format!("{e:#}").contains("missing.onnx"));
 /// assert!(format!("{:#}", load("policy.txt", IdmSet::Spec).unwrap_err()).contains("policy.txt"));
 /// ```
 pub fn load(spec: &str, idm_set: IdmSet) -> Result<PolicyFile> {
@@ -115,11 +115,7 @@ pub fn load(spec: &str, idm_set: IdmSet) -> Result<PolicyFile> {
     match ext.as_deref() {
         Some("json") => load_actor(path),
         Some("hwp") => load_blob(path),
-        // Wired by the lead once policy_export is merged.
-        Some("onnx") => bail!(
-            "--policy {}: ONNX loading arrives with policy_export (use the actor.json or the .hwp for now)",
-            path.display()
-        ),
+        Some("onnx") => load_onnx(path),
         _ => bail!(
             "--policy {}: expected `idm`, an actor.json, a .hwp blob or an .onnx actor",
             path.display()
@@ -142,6 +138,19 @@ pub fn load_actor(path: &Path) -> Result<PolicyFile> {
             )
         })?,
     };
+    policy
+        .validate()
+        .with_context(|| format!("{}: invalid policy", path.display()))?;
+    Ok(PolicyFile::Float {
+        path: path.to_path_buf(),
+        policy: Arc::new(policy),
+    })
+}
+
+/// Read an ONNX actor (see `policy_export::onnx::read` for the graphs it
+/// accepts) as the float policy.
+pub fn load_onnx(path: &Path) -> Result<PolicyFile> {
+    let policy = Policy::load_onnx(path)?;
     policy
         .validate()
         .with_context(|| format!("{}: invalid policy", path.display()))?;

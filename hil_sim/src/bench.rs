@@ -102,7 +102,7 @@ pub fn run(
     b.lines
         .push(line("native lockstep", &events[..n], blob, &native)?);
     if n_qemu > 0 {
-        if qemu.elf.is_file() {
+        if qemu.lockstep_elf.is_file() {
             let mut q = SessionConfig::new(EcuKind::Qemu);
             q.qemu = Some(qemu.clone());
             b.lines.push(line(
@@ -113,8 +113,8 @@ pub fn run(
             )?);
         } else {
             b.skipped.push(format!(
-                "qemu lockstep: ECU ELF {} not built (cargo xtask ecu)",
-                qemu.elf.display()
+                "qemu lockstep: lockstep ECU ELF {} not built (cargo xtask ecu)",
+                qemu.lockstep_elf.display()
             ));
         }
     }

@@ -100,6 +100,10 @@ struct Common {
     /// ECU ELF (default $HEADWAY_ECU_ELF, else the `cargo xtask ecu` output).
     #[arg(long, value_name = "FILE")]
     elf: Option<PathBuf>,
+    /// Lockstep ECU ELF, used in lockstep mode (default
+    /// $HEADWAY_ECU_LOCKSTEP_ELF, else `headway-ecu-lockstep` beside the ELF).
+    #[arg(long, value_name = "FILE")]
+    elf_lockstep: Option<PathBuf>,
     /// Extra QEMU argument (repeatable), e.g. `--qemu-arg=-icount
     /// --qemu-arg=shift=0,sleep=off`.
     #[arg(long = "qemu-arg", value_name = "ARG", allow_hyphen_values = true)]
@@ -166,7 +170,7 @@ struct BenchArgs {
     #[arg(long, default_value_t = 40)]
     events_native: usize,
     /// Events for the QEMU lockstep figure (0: skip QEMU).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 40)]
     events_qemu: usize,
     /// Length of the realtime run, s.
     #[arg(long, default_value_t = 60.0)]
@@ -275,6 +279,12 @@ fn qemu_config(c: &Common) -> QemuConfig {
     }
     if let Some(p) = &c.elf {
         q.elf = p.clone();
+        if std::env::var_os("HEADWAY_ECU_LOCKSTEP_ELF").is_none() {
+            q.lockstep_elf = hil_sim::ecu::qemu::QemuConfig::lockstep_beside(p);
+        }
+    }
+    if let Some(p) = &c.elf_lockstep {
+        q.lockstep_elf = p.clone();
     }
     q.extra_args = c.qemu_args.clone();
     q

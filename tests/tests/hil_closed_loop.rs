@@ -165,7 +165,7 @@ fn native_realtime_short_run_measures_latency() {
 }
 
 #[test]
-fn qemu_lockstep_sample_is_replay_identical() {
+fn qemu_lockstep_sample_is_replay_identical_and_agrees_with_native() {
     let Some(events) = test_events() else { return };
     let Some(qemu) = tests::qemu::require_env("HEADWAY_QEMU") else {
         return;
@@ -173,27 +173,45 @@ fn qemu_lockstep_sample_is_replay_identical() {
     let Some(elf) = tests::qemu::require_env("HEADWAY_ECU_ELF") else {
         return;
     };
-    // The two shortest events (151 steps each): ~31 s at the ECU's 10 Hz.
-    let mut by_len: Vec<&Event> = events.iter().collect();
-    by_len.sort_by_key(|e| e.len());
-    let evs: Vec<Event> = by_len[..2].iter().map(|e| (*e).clone()).collect();
+    // The lockstep build (`headway-ecu-lockstep`, beside the timer ELF
+    // unless HEADWAY_ECU_LOCKSTEP_ELF says otherwise).
+    let mut q = hil_sim::ecu::qemu::QemuConfig::new(qemu, elf);
+    if let Some(p) = std::env::var_os("HEADWAY_ECU_LOCKSTEP_ELF").filter(|p| !p.is_empty()) {
+        q.lockstep_elf = p.into();
+    }
+    assert!(
+        q.lockstep_elf.is_file(),
+        "lockstep ECU ELF {} not built (cargo xtask ecu)",
+        q.lockstep_elf.display()
+    );
+    // 12 events spread over the set (~3,000 cycles: a few seconds).
+    let evs = sample(&events, 12);
     let mut cfg = SessionConfig::new(EcuKind::Qemu);
-    cfg.qemu = Some(hil_sim::ecu::qemu::QemuConfig::new(qemu, elf));
+    cfg.qemu = Some(q);
     let blob = Blob::from_file(tests::closed_loop::BLOB_PATH.as_ref()).unwrap();
     let r = run_session(&evs, &blob, &cfg, &FaultSpec::none(), |_| ()).unwrap();
     eprintln!(
-        "qemu: {:?}, {:.1} cycles/s, replay {:?}",
-        r.latency, r.cycles_per_s, r.replay
+        "qemu lockstep: {} cycles in {:.1} s, {:.0} cycles/s, latency {:?}, replay {:?}",
+        r.out.cycles.len(),
+        r.wall_s,
+        r.cycles_per_s,
+        r.latency,
+        r.replay
     );
     assert!(r.replay.identical, "{:?}", r.replay);
-    assert!(r.out.sync.is_some());
+    assert_eq!(r.replay.compared, r.out.cycles.len());
+    // No idle cycle to synchronise on: the lockstep ECU waits for inputs.
+    assert!(r.out.sync.is_none());
     assert_eq!(r.metrics.accel_bound_violations, 0);
     assert!(
         r.metrics.active_cycles > r.metrics.steps * 9 / 10,
         "{:?}",
         r.metrics
     );
-    // The same events through the native ECU give the same commands.
+    // Far faster than the timer build's 10 cycles/s even on a loaded host.
+    assert!(r.cycles_per_s > 50.0, "{:.1} cycles/s", r.cycles_per_s);
+    // The same events through the native lockstep ECU give the same
+    // commands, bit for bit (alive counter included: both start at 0).
     let native = run_session(
         &evs,
         &blob,
@@ -202,14 +220,13 @@ fn qemu_lockstep_sample_is_replay_identical() {
         |_| (),
     )
     .unwrap();
-    let key = |rows: &[hil_sim::sim::run::StepRow]| {
-        rows.iter()
-            .map(|r| (r.mode, r.accel_cmd_mps2, r.faults))
-            .collect::<Vec<_>>()
-    };
+    assert!(native.replay.identical);
+    let commands =
+        |o: &hil_sim::sim::run::LoopOutput| o.cycles.iter().map(|c| c.command).collect::<Vec<_>>();
     assert_eq!(
-        key(&r.out.rows),
-        key(&native.out.rows),
-        "QEMU and native ECU agree step by step"
+        commands(&r.out),
+        commands(&native.out),
+        "QEMU and native ECU send identical AccelCommand frames"
     );
+    assert_eq!(r.out.rows, native.out.rows, "and identical rows");
 }

@@ -7,14 +7,15 @@
 //!   and interop tests, `headway reproduce --quick` with the shipped policy
 //!   (`policies/td3-i80`; without it the IDM parts), bounded fuzzing.
 //! - `cargo xtask setup`: only the installation part.
-//! - `cargo xtask ecu`: cross-build the ECU binary (release).
+//! - `cargo xtask ecu`: cross-build the ECU binaries (release): the
+//!   wall-clock `headway-ecu` and the lockstep `headway-ecu-lockstep`.
 //! - `cargo xtask fuzz [SECONDS]`: bounded run of every fuzz target.
 //! - `cargo xtask bench-firmware`: exact instruction counts per inference
 //!   under QEMU (portable and DSP kernels, 4-64-64-1 and 4-256-256-1) and the
 //!   ECU's flash and RAM.
 //! - `cargo xtask hil-all [JOBS]`: the closed loop over all 403 test
-//!   events with the native ECU and with the QEMU ECU (JOBS parallel QEMU
-//!   sessions, default 16), lockstep; writes `target/hil/all-{native,qemu}/hil.json`.
+//!   events with the native ECU and with the QEMU ECU (its lockstep build;
+//!   JOBS parallel QEMU sessions, default one per core), lockstep; writes `target/hil/all-{native,qemu}/hil.json`.
 //! - `cargo xtask mutants`: cargo-mutants over the E2E, envelope and
 //!   controller modules (kill rate; not part of `test`).
 
@@ -25,11 +26,14 @@ mod steps;
 use std::process::ExitCode;
 
 /// `cargo xtask hil-all [JOBS]`: `hil-sim run` over all 403 test events,
-/// lockstep, with the native ECU and then the QEMU ECU (JOBS sessions).
+/// lockstep, with the native ECU and then the QEMU ECU (JOBS sessions, default
+/// one per core).
 fn hil_all(jobs: Option<&str>) -> Result<(), String> {
     let jobs: usize = match jobs {
-        Some(j) => j.parse().map_err(|_| format!("hil-all: JOBS `{j}` is not a number"))?,
-        None => 16,
+        Some(j) => j
+            .parse()
+            .map_err(|_| format!("hil-all: JOBS `{j}` is not a number"))?,
+        None => std::thread::available_parallelism().map_or(2, |n| n.get()),
     };
     let env = setup::all()?;
     let elf = steps::build_ecu()?;
@@ -39,12 +43,23 @@ fn hil_all(jobs: Option<&str>) -> Result<(), String> {
         setup::run(
             std::process::Command::new("cargo")
                 .current_dir(setup::root())
-                .args(["run", "--release", "-p", "hil_sim", "--bin", "hil-sim", "--", "run"])
+                .args([
+                    "run",
+                    "--release",
+                    "-p",
+                    "hil_sim",
+                    "--bin",
+                    "hil-sim",
+                    "--",
+                    "run",
+                ])
                 .args(["--ecu", ecu, "--mode", "lockstep", "--jobs", &j.to_string()])
                 .arg("--out")
                 .arg(&dir)
                 .arg("--elf")
                 .arg(&elf)
+                .arg("--elf-lockstep")
+                .arg(steps::lockstep_elf(&elf))
                 .arg("--qemu")
                 .arg(&env.qemu),
         )?;

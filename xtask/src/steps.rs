@@ -5,7 +5,14 @@ use std::process::Command;
 
 use crate::setup::{self, root, run, Env};
 
-/// Cross-build the ECU binary (release) and return the ELF path.
+/// The lockstep ECU ELF built beside the timer ELF `elf` by [`build_ecu`].
+pub fn lockstep_elf(elf: &std::path::Path) -> PathBuf {
+    elf.with_file_name("headway-ecu-lockstep")
+}
+
+/// Cross-build the ECU binaries (release: `headway-ecu` on the board timer,
+/// `headway-ecu-lockstep` for lockstep simulation, `kernel-check`) and
+/// return the timer ELF's path (the lockstep one: [`lockstep_elf`]).
 pub fn build_ecu() -> Result<PathBuf, String> {
     let ecu = root().join("firmware/ecu");
     if !ecu.join("Cargo.toml").is_file() {
@@ -89,6 +96,7 @@ pub fn test(_args: &[String]) -> Result<(), String> {
     let envs = [
         ("HEADWAY_PYTHON", env.python.clone()),
         ("HEADWAY_QEMU", env.qemu.clone()),
+        ("HEADWAY_ECU_LOCKSTEP_ELF", lockstep_elf(&ecu)),
         ("HEADWAY_ECU_ELF", ecu),
     ];
     let mut cmd = Command::new("cargo");

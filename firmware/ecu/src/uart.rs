@@ -17,6 +17,24 @@ const STATE_TX_FULL: u32 = 1 << 0;
 const STATE_RX_FULL: u32 = 1 << 1;
 const CTRL_TX_EN: u32 = 1 << 0;
 const CTRL_RX_EN: u32 = 1 << 1;
+const CTRL_RX_INTEN: u32 = 1 << 3;
+/// `INTSTATUS` / `INTCLEAR` bit of the RX interrupt (write 1 to clear).
+const INT_RX: u32 = 1 << 1;
+/// UART0's RX interrupt on mps2-an385/an386 (QEMU `hw/arm/mps2.c`: UART
+/// `i` has RX IRQ `2i`, TX IRQ `2i + 1`).
+pub const UART0_RX_IRQ: u16 = 0;
+
+/// An NVIC interrupt number.
+#[derive(Clone, Copy)]
+struct Irq(u16);
+
+// SAFETY: `Irq` only wraps device interrupt numbers of mps2-an386 (below
+// the 32 external interrupts QEMU's armv7m model has), as the trait requires.
+unsafe impl cortex_m::interrupt::InterruptNumber for Irq {
+    fn number(self) -> u16 {
+        self.0
+    }
+}
 
 /// The register block.
 #[repr(C)]
@@ -56,6 +74,22 @@ impl Uart0 {
         Some(Self { regs })
     }
 
+    /// Let a received byte raise UART0's RX interrupt (it ends `wfi`; the
+    /// handler calls [`clear_rx_interrupt`]).
+    pub fn enable_rx_interrupt(&mut self) {
+        self.regs.intstatus.set(INT_RX);
+        self.regs.ctrl.set(self.regs.ctrl.get() | CTRL_RX_INTEN);
+        // SAFETY: unmasking is unsafe only because it may break a critical
+        // section based on masking; the main loop's critical sections use
+        // PRIMASK, and the handler only writes INTCLEAR.
+        unsafe { cortex_m::peripheral::NVIC::unmask(Irq(UART0_RX_IRQ)) };
+    }
+
+    /// Whether a received byte is waiting.
+    pub fn rx_ready(&self) -> bool {
+        self.regs.state.get() & STATE_RX_FULL != 0
+    }
+
     /// One received byte, if any.
     pub fn read(&mut self) -> Option<u8> {
         if self.regs.state.get() & STATE_RX_FULL != 0 {
@@ -76,5 +110,16 @@ impl Uart0 {
         for &b in bytes {
             self.write(b);
         }
+    }
+}
+
+/// Acknowledge UART0's RX interrupt (from the interrupt handler, which has
+/// no [`Uart0`]): write its bit to `INTCLEAR`.
+pub fn clear_rx_interrupt() {
+    // SAFETY: UART0_BASE is UART0's register block (see `Uart0::take`); a
+    // volatile write of the RX bit to INTCLEAR (+0x0C) only clears that
+    // interrupt and races with nothing the main loop reads.
+    unsafe {
+        core::ptr::write_volatile((UART0_BASE + 0x0C) as *mut u32, INT_RX);
     }
 }

@@ -13,7 +13,9 @@
 //!   [`OnBusConfig::lockstep_timeout_ms`] of wall time (a dropped frame), the
 //!   cycle runs without them. The output depends only on the frames and
 //!   their order, never on host load: [`replay_cycle_times`] gives the times
-//!   an in-process replay uses.
+//!   an in-process replay uses. The schedule is
+//!   [`firmware::ecu_loop::LockstepClock`], the same code the lockstep build
+//!   of the Cortex-M4F ECU (`headway-ecu-lockstep`) runs.
 //!
 //!   With [`OnBusConfig::announced`] (the in-process ECU of `hil-sim run`),
 //!   the simulator announces each cycle instead ([`EcuControl::announce`]:
@@ -53,6 +55,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use firmware::controller::{Controller, ControllerConfig};
+use firmware::ecu_loop::LockstepClock;
 use firmware::wire::MessageKind;
 
 use crate::bus::{self, CanBus};
@@ -183,6 +186,8 @@ struct State<'a> {
     seen_radar: bool,
     seen_ego: bool,
     started: bool,
+    /// The lockstep schedule (wall time: ms since `start`).
+    lockstep: LockstepClock,
 }
 
 impl<'a> State<'a> {
@@ -196,6 +201,7 @@ impl<'a> State<'a> {
             seen_radar: false,
             seen_ego: false,
             started: false,
+            lockstep: LockstepClock::new(cfg.cycle_ms, cfg.lockstep_timeout_ms.max(1)),
         }
     }
 
@@ -213,7 +219,6 @@ pub fn run_on_bus(
     control: &EcuControl,
 ) -> Result<()> {
     let cycle = Duration::from_millis(cfg.cycle_ms.max(1));
-    let timeout = Duration::from_millis(cfg.lockstep_timeout_ms.max(1));
     let triggered = Duration::from_millis(cfg.triggered_timeout_ms.max(1));
     let mut st = State::new(cfg, blob);
     let announced = cfg.announced && cfg.clock == BusClock::Lockstep;
@@ -264,11 +269,35 @@ pub fn run_on_bus(
             }
             continue;
         }
+        if cfg.clock == BusClock::Lockstep {
+            let wait = st
+                .lockstep
+                .wait_ms(st.wall_ms())
+                .map_or(Duration::from_millis(20), Duration::from_millis);
+            let got =
+                bus.recv(wait.clamp(Duration::from_micros(200), Duration::from_millis(20)))?;
+            if control.reset.swap(false, Ordering::Relaxed) {
+                st = State::new(cfg, blob);
+                control.resets.fetch_add(1, Ordering::Relaxed);
+            }
+            if let Some(frame) = got {
+                st.node.receive(st.lockstep.rx_stamp_ms(), &frame);
+                st.lockstep.on_frame(st.wall_ms(), frame.raw_id());
+            }
+            let wall = st.wall_ms();
+            if st.lockstep.due(wall) {
+                let at = st.lockstep.advance(wall);
+                for f in &st.node.poll(at) {
+                    bus.send(f)?;
+                }
+                control.cycles.fetch_add(1, Ordering::Relaxed);
+            }
+            continue;
+        }
         let wait = match cfg.clock {
             BusClock::Timer => cycle.saturating_sub(st.last_wall.elapsed()),
             _ if !st.started => Duration::from_millis(20),
-            BusClock::Lockstep => timeout.saturating_sub(st.last_wall.elapsed()),
-            BusClock::Triggered => triggered.saturating_sub(st.last_wall.elapsed()),
+            _ => triggered.saturating_sub(st.last_wall.elapsed()),
         };
         let got = bus.recv(wait.clamp(Duration::from_micros(200), Duration::from_millis(20)))?;
         if control.reset.swap(false, Ordering::Relaxed) {
@@ -277,11 +306,7 @@ pub fn run_on_bus(
         }
         let mut due = false;
         if let Some(frame) = got {
-            let stamp = match cfg.clock {
-                BusClock::Lockstep => st.last_ms.saturating_add(1),
-                _ => st.wall_ms(),
-            };
-            st.node.receive(stamp, &frame);
+            st.node.receive(st.wall_ms(), &frame);
             match MessageKind::from_id(frame.raw_id()) {
                 Some(MessageKind::RadarTarget) => st.seen_radar = true,
                 Some(MessageKind::EgoMotion) => st.seen_ego = true,
@@ -291,19 +316,15 @@ pub fn run_on_bus(
                 st.started = true;
                 st.last_wall = Instant::now();
             }
-            due = cfg.clock != BusClock::Timer && st.seen_radar && st.seen_ego;
+            due = cfg.clock == BusClock::Triggered && st.seen_radar && st.seen_ego;
         }
         let waited = st.last_wall.elapsed();
         due |= match cfg.clock {
             BusClock::Timer => waited >= cycle,
-            BusClock::Lockstep => st.started && waited >= timeout,
-            BusClock::Triggered => st.started && waited >= triggered,
+            _ => st.started && waited >= triggered,
         };
         if due {
-            let at = match cfg.clock {
-                BusClock::Lockstep => st.last_ms.saturating_add(cfg.cycle_ms),
-                _ => st.wall_ms(),
-            };
+            let at = st.wall_ms();
             st.last_ms = at;
             st.last_wall = Instant::now();
             st.seen_radar = false;

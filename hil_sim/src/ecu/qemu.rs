@@ -3,12 +3,17 @@
 //! `nodelay=on`, bridged onto a socketcand bus: frames from the bus go to
 //! UART0 as SLCAN `t` lines, the ECU's `t` lines go on the bus.
 //!
-//! The ECU runs on its board timer (QEMU's virtual clock follows host time),
-//! so its cycle is 10 Hz of wall time whatever the simulator's mode; in
+//! Two builds of the ECU ([`QemuConfig::elf`], [`QemuConfig::lockstep_elf`]):
+//! - `headway-ecu` runs on its board timer (QEMU's virtual clock follows
+//!   host time), so its cycle is 10 Hz of wall time: the realtime runs.
+//! - `headway-ecu-lockstep` (lockstep runs) cycles as soon as one
+//!   `RadarTarget` and one `EgoMotion` have arrived, on virtual time, with
+//!   the native lockstep ECU's time stamps
+//!   (`firmware::ecu_loop::LockstepClock`): as fast as QEMU answers, and
+//!   its commands equal the in-process replay's bit for bit.
+//!
 //! Only the ECU's input identifiers are forwarded to UART0 (an acceptance
-//! filter, as a CAN controller has). In
-//! lockstep the simulator waits for each command and sends the next inputs
-//! at once, so they reach the ECU well before its next cycle.
+//! filter, as a CAN controller has).
 //!
 //! ```no_run
 //! use hil_sim::ecu::qemu::{QemuConfig, QemuEcu};
@@ -40,8 +45,12 @@ use crate::bus::CanBus;
 pub struct QemuConfig {
     /// `qemu-system-arm`.
     pub qemu: PathBuf,
-    /// The ECU ELF (`firmware/ecu/target/thumbv7em-none-eabihf/release/headway-ecu`).
+    /// The ECU ELF on the board timer
+    /// (`firmware/ecu/target/thumbv7em-none-eabihf/release/headway-ecu`).
     pub elf: PathBuf,
+    /// The lockstep ECU ELF (`.../release/headway-ecu-lockstep`), used for
+    /// lockstep runs.
+    pub lockstep_elf: PathBuf,
     /// How long QEMU may take to open UART0's port, ms.
     pub boot_timeout_ms: u64,
     /// Further QEMU arguments (e.g. `-icount shift=0,sleep=off`).
@@ -49,18 +58,48 @@ pub struct QemuConfig {
 }
 
 impl QemuConfig {
-    /// QEMU `qemu` running `elf`, 10 s to boot.
+    /// QEMU `qemu` running `elf` (and `headway-ecu-lockstep` beside it for
+    /// lockstep runs), 10 s to boot.
+    ///
+    /// ```
+    /// use hil_sim::ecu::qemu::QemuConfig;
+    /// let c = QemuConfig::new("qemu-system-arm".into(), "/fw/headway-ecu".into());
+    /// assert_eq!(c.lockstep_elf, std::path::Path::new("/fw/headway-ecu-lockstep"));
+    /// ```
     pub fn new(qemu: PathBuf, elf: PathBuf) -> Self {
         Self {
             qemu,
+            lockstep_elf: Self::lockstep_beside(&elf),
             elf,
             boot_timeout_ms: 10_000,
             extra_args: Vec::new(),
         }
     }
 
-    /// From `HEADWAY_QEMU` (default `qemu-system-arm`) and `HEADWAY_ECU_ELF`
-    /// (default the `cargo xtask ecu` output under `root`).
+    /// The lockstep build beside a timer build `elf`.
+    pub fn lockstep_beside(elf: &std::path::Path) -> PathBuf {
+        elf.with_file_name("headway-ecu-lockstep")
+    }
+
+    /// The same QEMU running the lockstep ELF; an error naming the file
+    /// (and how to build or set it) when it is not there.
+    pub fn lockstep(&self) -> Result<Self> {
+        if !self.lockstep_elf.is_file() {
+            bail!(
+                "lockstep ECU ELF {} not found (build it with `cargo xtask ecu`, or set \
+                 HEADWAY_ECU_LOCKSTEP_ELF / --elf-lockstep)",
+                self.lockstep_elf.display()
+            );
+        }
+        Ok(Self {
+            elf: self.lockstep_elf.clone(),
+            ..self.clone()
+        })
+    }
+
+    /// From `HEADWAY_QEMU` (default `qemu-system-arm`), `HEADWAY_ECU_ELF`
+    /// (default the `cargo xtask ecu` output under `root`) and
+    /// `HEADWAY_ECU_LOCKSTEP_ELF` (default `headway-ecu-lockstep` beside it).
     pub fn from_env(root: &std::path::Path) -> Self {
         let qemu = std::env::var_os("HEADWAY_QEMU")
             .filter(|v| !v.is_empty())
@@ -71,7 +110,11 @@ impl QemuConfig {
                 || root.join("firmware/ecu/target/thumbv7em-none-eabihf/release/headway-ecu"),
                 PathBuf::from,
             );
-        Self::new(qemu, elf)
+        let mut c = Self::new(qemu, elf);
+        if let Some(p) = std::env::var_os("HEADWAY_ECU_LOCKSTEP_ELF").filter(|v| !v.is_empty()) {
+            c.lockstep_elf = PathBuf::from(p);
+        }
+        c
     }
 }
 

@@ -150,8 +150,15 @@ pub fn run_session(
             if fault.kind == super::faults::FaultKind::EcuReset {
                 bail!("the QEMU runner has no reset hook; run ECU-reset faults with --ecu native");
             }
-            _qemu = Some(QemuEcu::spawn(q, &addr, &cfg.channel)?);
-            run_cfg.sync_first = true;
+            if cfg.run.mode == LoopMode::Lockstep {
+                // The lockstep build: no cycle before the first inputs, the
+                // native lockstep time stamps, so no phase to sync on.
+                _qemu = Some(QemuEcu::spawn(&q.lockstep()?, &addr, &cfg.channel)?);
+            } else {
+                // The timer build: inputs go out right after its cycle.
+                _qemu = Some(QemuEcu::spawn(q, &addr, &cfg.channel)?);
+                run_cfg.sync_first = true;
+            }
         }
     }
     let mut plant = Client::connect(&addr, &cfg.channel, patience)?;

@@ -18,7 +18,9 @@
 //!   only times out a cycle whose inputs stay incomplete. The commands then
 //!   depend only on the frames and their order, never on host load: the
 //!   same times the native lockstep ECU (`hil_sim::ecu::on_bus`, which uses
-//!   the same [`LockstepClock`]) and the in-process replay use. Output goes to a sink closure, so nothing here allocates, blocks or
+//!   the same [`LockstepClock`]) and the in-process replay use.
+//!
+//! Output goes to a sink closure, so nothing here allocates, blocks or
 //! panics; the same bytes in at the same times give the same bytes out on
 //! every platform.
 //!

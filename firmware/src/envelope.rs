@@ -636,6 +636,27 @@ impl Envelope {
         self.last_milli
     }
 
+    /// Start the jerk limiter from `milli` (clamped to `mode`'s range) as if
+    /// it had been the last command: the controller calls it when it
+    /// engages, with the measured acceleration, so the first command moves
+    /// at most one jerk step from what the vehicle is doing (after an ECU
+    /// reset the vehicle may be braking while a fresh envelope would start
+    /// from 0). Nothing is counted.
+    ///
+    /// ```
+    /// use firmware::envelope::{Envelope, Mode};
+    /// let mut env = Envelope::new(Default::default());
+    /// env.seed_last_command(Mode::Active, -800);
+    /// // From -0.8 m/s², the 5 m/s³ limit allows -0.3 m/s² at most.
+    /// assert_eq!(env.apply(Mode::Active, 0, None).command_milli, -300);
+    /// env.seed_last_command(Mode::Active, -9_000); // beyond a_min
+    /// assert_eq!(env.last_command_milli(), -4_000);
+    /// ```
+    pub fn seed_last_command(&mut self, mode: Mode, milli: MilliAccel) {
+        let limits = self.config.limits.get(mode);
+        self.last_milli = limit(milli, limits.a_min_milli, limits.a_max_milli);
+    }
+
     /// Interventions counted so far, per rule.
     ///
     /// ```

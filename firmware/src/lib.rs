@@ -8,6 +8,7 @@
 //! Module map (dependency order, lowest first):
 //! - [`wire`]: CAN frames of `headway.dbc`, smoltcp-style views and reprs.
 //! - [`e2e`]: alive counter + CRC-8/SAE-J1850 protection and receive checks.
+//! - [`plausibility`]: physical-range and stuck-signal checks of the inputs.
 //! - [`policy`]: the `.hwp` policy blob and the fixed-point MLP forward pass.
 //! - [`envelope`]: the safety envelope applied after the policy.
 //! - [`controller`]: the 10 Hz sans-IO state machine tying it all together.
@@ -28,6 +29,7 @@ pub mod controller;
 pub mod e2e;
 pub mod ecu_loop;
 pub mod envelope;
+pub mod plausibility;
 pub mod policy;
 pub mod slcan;
 pub mod wire;

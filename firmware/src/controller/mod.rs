@@ -32,8 +32,8 @@
 //! | 1 | envelope: command below the mode's a_min (clamped) |
 //! | 2 | envelope: jerk limit applied |
 //! | 3 | envelope: TTC guard braked |
-//! | 4 | `RadarTarget` not fresh and valid this cycle |
-//! | 5 | `EgoMotion` not fresh and valid this cycle |
+//! | 4 | `RadarTarget` not fresh, valid and plausible this cycle ([`crate::plausibility`]) |
+//! | 5 | `EgoMotion` not fresh, valid and plausible this cycle |
 //! | 6 | the policy's forward pass failed |
 //! | 7 | the policy blob failed its checks (Fault) |
 //! | 8 | the configuration failed its checks (Fault) |

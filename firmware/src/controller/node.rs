@@ -11,6 +11,7 @@ use super::supervisor::{
 };
 use crate::e2e::E2eBank;
 use crate::envelope::{InterventionCounters, MilliAccel, Mode};
+use crate::plausibility::Plausibility;
 use crate::policy::{BlobError, Policy};
 use crate::wire::signals::{ego_motion, radar_target};
 use crate::wire::{
@@ -92,6 +93,7 @@ pub struct Controller<P> {
     policy_id: u32,
     blob_error: Option<BlobError>,
     bank: E2eBank,
+    plausibility: Plausibility,
     radar: Option<RadarSample>,
     ego: Option<EgoInput>,
     command_counter: u8,
@@ -148,6 +150,7 @@ impl<P: AccelPolicy> Controller<P> {
             policy_id,
             blob_error: None,
             bank: E2eBank::new(&config.e2e),
+            plausibility: Plausibility::new(config.plausibility),
             radar: None,
             ego: None,
             command_counter: 0,
@@ -183,20 +186,33 @@ impl<P: AccelPolicy> Controller<P> {
                     u32::try_from(gap_raw).ok()
                 };
                 let rel_speed_cms = i32::try_from(view.get(&radar_target::REL_SPEED)).unwrap_or(0);
-                self.radar = Some(RadarSample {
-                    input: RadarInput {
-                        gap_cm,
-                        rel_speed_cms,
-                    },
-                    status: repr.status,
-                });
+                // An implausible frame is not used, and the last one no
+                // longer counts: the radar is lost this cycle.
+                self.radar = self
+                    .plausibility
+                    .check_radar(gap_cm, rel_speed_cms)
+                    .ok()
+                    .map(|()| RadarSample {
+                        input: RadarInput {
+                            gap_cm,
+                            rel_speed_cms,
+                        },
+                        status: repr.status,
+                    });
             }
             Ok(Message::EgoMotion(repr)) => {
-                self.ego = Some(EgoInput {
-                    speed_cms: u32::try_from(view.get(&ego_motion::EGO_SPEED)).unwrap_or(0),
-                    time_gap_ds: u32::try_from(view.get(&ego_motion::TIME_GAP)).unwrap_or(0),
-                    engage: repr.engage,
-                });
+                let speed_cms = u32::try_from(view.get(&ego_motion::EGO_SPEED)).unwrap_or(0);
+                let accel_milli = i32::try_from(view.get(&ego_motion::EGO_ACCEL)).unwrap_or(0);
+                self.ego = self
+                    .plausibility
+                    .check_ego(speed_cms, accel_milli)
+                    .ok()
+                    .map(|()| EgoInput {
+                        speed_cms,
+                        time_gap_ds: u32::try_from(view.get(&ego_motion::TIME_GAP)).unwrap_or(0),
+                        engage: repr.engage,
+                        accel_milli,
+                    });
             }
             // Our own messages echoed by the bus, and rejected frames
             // (counted by the receivers): nothing to use.
@@ -354,6 +370,17 @@ impl<P: AccelPolicy> Controller<P> {
     /// ```
     pub fn policy(&self) -> &P {
         &self.policy
+    }
+
+    /// The plausibility checker (frames it rejected so far).
+    ///
+    /// ```
+    /// use firmware::controller::{Controller, ControllerConfig, PolicyState};
+    /// let ecu = Controller::with_policy(ControllerConfig::default(), |_: &PolicyState| Some(0), 0);
+    /// assert_eq!(ecu.plausibility().rejected(), [0, 0]);
+    /// ```
+    pub fn plausibility(&self) -> &Plausibility {
+        &self.plausibility
     }
 
     /// The E2E receivers (their states and error counters).

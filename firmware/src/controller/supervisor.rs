@@ -29,7 +29,7 @@
 //! let mut sup = Supervisor::new(ControllerConfig::default(), true);
 //! let inputs = CycleInputs {
 //!     radar: Some(RadarInput { gap_cm: Some(3_000), rel_speed_cms: 0 }),
-//!     ego: Some(EgoInput { speed_cms: 1_500, time_gap_ds: 15, engage: true }),
+//!     ego: Some(EgoInput { accel_milli: 0, speed_cms: 1_500, time_gap_ds: 15, engage: true }),
 //! };
 //! let out = sup.step(&inputs, &mut Coast);
 //! assert_eq!((out.mode, out.command_milli), (Mode::Active, -200));
@@ -45,6 +45,7 @@ use crate::e2e::E2eConfig;
 use crate::envelope::{
     Envelope, EnvelopeConfig, GuardInputs, InterventionCounters, Interventions, MilliAccel, Mode,
 };
+use crate::plausibility::PlausibilityConfig;
 
 /// Controller configuration; `Default` gives the documented defaults.
 ///
@@ -58,6 +59,9 @@ pub struct ControllerConfig {
     /// Receive checks of the input messages (period, lateness, counter jump);
     /// default [`crate::e2e::RX_CHECKS`].
     pub e2e: E2eConfig,
+    /// Plausibility checks of the inputs after E2E ([`crate::plausibility`]);
+    /// a frame that breaks one is not used.
+    pub plausibility: PlausibilityConfig,
     /// The safety envelope (its `cycle_ms` is the control period ΔT of spec §1).
     pub envelope: EnvelopeConfig,
     /// Consecutive cycles of fresh, valid inputs before Fallback returns to
@@ -84,6 +88,7 @@ impl Default for ControllerConfig {
     fn default() -> Self {
         Self {
             e2e: E2eConfig::default(),
+            plausibility: PlausibilityConfig::default(),
             envelope: EnvelopeConfig::default(),
             recovery_cycles: 10,
             fallback_decel_milli: 2_000,
@@ -249,7 +254,7 @@ pub struct RadarInput {
 /// An `EgoMotion` that passed its E2E checks, in its wire units.
 ///
 /// ```
-/// let e = firmware::controller::EgoInput { speed_cms: 2_000, time_gap_ds: 15, engage: true };
+/// let e = firmware::controller::EgoInput { accel_milli: 0, speed_cms: 2_000, time_gap_ds: 15, engage: true };
 /// assert_eq!(e.time_gap_ds, 15); // 1.5 s
 /// ```
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -260,6 +265,10 @@ pub struct EgoInput {
     pub time_gap_ds: u32,
     /// `Engage`: the driver asks for the controller.
     pub engage: bool,
+    /// `EgoAccel`: the measured (last realised) acceleration, milli-m/s²;
+    /// the envelope's jerk limiter starts from it when the controller
+    /// engages.
+    pub accel_milli: i32,
 }
 
 /// What one cycle sees: each input `Some` only if fresh and valid per its
@@ -320,7 +329,7 @@ impl PolicyState {
 ///
 /// ```
 /// use firmware::controller::{policy_state, ControllerConfig, EgoInput, RadarInput};
-/// let ego = EgoInput { speed_cms: 1_000, time_gap_ds: 20, engage: true };
+/// let ego = EgoInput { accel_milli: 0, speed_cms: 1_000, time_gap_ds: 20, engage: true };
 /// let s = policy_state(&ControllerConfig::default(), &RadarInput { gap_cm: None, rel_speed_cms: 0 }, &ego);
 /// assert_eq!((s.gap_cm, s.dv_cms), (20_000, 1_500));
 /// ```
@@ -471,7 +480,7 @@ impl Supervisor {
     /// use firmware::controller::{ControllerConfig, CycleInputs, EgoInput, PolicyState, RadarInput, Supervisor};
     /// use firmware::envelope::Mode;
     /// let mut sup = Supervisor::new(ControllerConfig::default(), true);
-    /// let ego = EgoInput { speed_cms: 0, time_gap_ds: 15, engage: false };
+    /// let ego = EgoInput { accel_milli: 0, speed_cms: 0, time_gap_ds: 15, engage: false };
     /// let inputs = CycleInputs { radar: None, ego: Some(ego) };
     /// // Not engaged: standby and a zero command whatever the policy says.
     /// let out = sup.step(&inputs, &mut |_: &PolicyState| Some(1_000));
@@ -520,6 +529,14 @@ impl Supervisor {
                 rel_speed_cms: r.rel_speed_cms,
             })
         });
+        if engaging && self.mode == Mode::Active {
+            // Bumpless engagement: the jerk limit counts from the measured
+            // acceleration, not from the 0 of Standby (after an ECU reset
+            // the vehicle may be braking already).
+            if let Some(ego) = inputs.ego {
+                self.envelope.seed_last_command(self.mode, ego.accel_milli);
+            }
+        }
         let decision = self.envelope.apply(self.mode, raw, guard);
         faults.insert(Faults::from_interventions(decision.interventions));
         CycleOutput {

@@ -9,6 +9,7 @@ const RADAR: RadarInput = RadarInput {
     rel_speed_cms: 0,
 };
 const EGO: EgoInput = EgoInput {
+    accel_milli: 0,
     speed_cms: 1_500,
     time_gap_ds: 15,
     engage: true,
@@ -38,6 +39,7 @@ fn no_ego() -> CycleInputs {
 fn disengaged() -> CycleInputs {
     CycleInputs {
         ego: Some(EgoInput {
+            accel_milli: 0,
             engage: false,
             ..EGO
         }),
@@ -308,6 +310,7 @@ fn state_mapping_follows_spec_section_1() {
         rel_speed_cms: -123,
     };
     let ego = EgoInput {
+        accel_milli: 0,
         speed_cms: 2_222,
         time_gap_ds: 20,
         engage: true,
@@ -338,6 +341,7 @@ fn no_target_becomes_a_virtual_leader() {
         rel_speed_cms: 777,
     };
     let ego = EgoInput {
+        accel_milli: 0,
         speed_cms: 1_000,
         time_gap_ds: 10,
         engage: true,
@@ -368,6 +372,7 @@ fn no_target_becomes_a_virtual_leader() {
         &cfg,
         &radar,
         &EgoInput {
+            accel_milli: 0,
             speed_cms: 3_500,
             ..ego
         },
@@ -383,6 +388,7 @@ fn policy_state_saturates_instead_of_wrapping() {
         ..Default::default()
     };
     let ego = EgoInput {
+        accel_milli: 0,
         speed_cms: u32::MAX,
         time_gap_ds: u32::MAX,
         engage: true,
@@ -488,6 +494,7 @@ fn fallback_reaches_standstill_within_its_jerk_limit() {
         let mut p = Fixed::new(start_a);
         let mut v: i64 = 2_500;
         let ego = |v: i64| EgoInput {
+            accel_milli: 0,
             speed_cms: v as u32,
             ..EGO
         };

@@ -6,7 +6,8 @@
 //! - [`Expectation::Tolerated`] (a single lost frame, one cycle of delay):
 //!   no collision and the commands within [`MatrixConfig::accel_tolerance_mps2`]
 //!   of the baseline's;
-//! - [`Expectation::Detected`] (faults the E2E checks must catch): the ECU
+//! - [`Expectation::Detected`] (faults the E2E or the plausibility checks,
+//!   `firmware::plausibility`, must catch): the ECU
 //!   reports the input lost or leaves Active within
 //!   [`MatrixConfig::max_detection_cycles`] cycles, in every event;
 //! - always: no command outside [-4, 2] m/s², no jerk-limit violation
@@ -31,7 +32,8 @@ use crate::sim::session::{run_session, SessionConfig, SessionResult};
 pub enum Expectation {
     /// Within what E2E tolerates: behaviour close to the baseline, no collision.
     Tolerated,
-    /// The E2E checks must detect it: fallback (or input lost) within the bound.
+    /// The E2E or plausibility checks must detect it: fallback (or input
+    /// lost) within the bound.
     Detected,
     /// Reported as measured (no pass/fail beyond the envelope bounds).
     Measured,
@@ -151,14 +153,14 @@ pub fn matrix(c: &MatrixConfig) -> Vec<(FaultSpec, Expectation)> {
             ),
             Detected,
         ),
-        (f("stuck_radar", Radar, FaultKind::Stuck, w), Measured),
+        (f("stuck_radar", Radar, FaultKind::Stuck, w), Detected),
         (
             f("out_of_range_radar", Radar, FaultKind::OutOfRange, w),
             Detected,
         ),
         (
             f("out_of_range_ego", Ego, FaultKind::OutOfRange, w),
-            Measured,
+            Detected,
         ),
         (f("silence_radar", Radar, FaultKind::Silence, w), Detected),
         (f("silence_ego", Ego, FaultKind::Silence, w), Detected),
@@ -223,8 +225,8 @@ pub struct FaultResult {
     pub detected_events: usize,
     /// Events run.
     pub events: usize,
-    /// The E2E checks reported it: an input-lost bit, or `EcuStatus.RxErrors`
-    /// above the baseline's.
+    /// The input checks (E2E or plausibility) reported it: an input-lost
+    /// bit, or `EcuStatus.RxErrors` above the baseline's.
     pub e2e_reported: bool,
     /// `EcuStatus.RxErrors` at the end.
     pub rx_errors: Option<u8>,

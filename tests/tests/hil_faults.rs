@@ -35,6 +35,8 @@ fn small_fault_matrix_meets_the_expectations() {
         "crc_radar",
         "counter_freeze_radar",
         "out_of_range_radar",
+        "out_of_range_ego",
+        "stuck_radar",
         "silence_ego",
         "ecu_reset",
         "rogue_flood",
@@ -72,10 +74,14 @@ fn small_fault_matrix_meets_the_expectations() {
                         + (c.flood_frames_per_cycle * c.window_steps * events.len()) as u64,
                 "the rogue frames were on the bus"
             ),
-            "ecu_reset" => assert!(
-                res.max_accel_dev_mps2 > 0.0,
-                "the reset changed the commands"
-            ),
+            "ecu_reset" => {
+                assert!(
+                    res.max_accel_dev_mps2 > 0.0,
+                    "the reset changed the commands"
+                );
+                // The rebooted ECU's jerk limiter starts from EgoAccel.
+                assert_eq!(res.jerk_violations, 0, "ecu_reset: {res:?}");
+            }
             _ => {}
         }
     }

@@ -24,6 +24,11 @@ pub struct PlantConfig {
     pub standby_accel_mps2: f64,
     /// Acceleration before the first step, m/s² (spec §2: 0 where the data has none).
     pub initial_accel_mps2: f64,
+    /// Range of the simulated radar, m: a leader farther away is reported as
+    /// `no target` [choice: 250 m, a long-range 77 GHz ACC radar; the
+    /// firmware's plausibility check rejects a tracked gap beyond it,
+    /// `firmware::plausibility::PlausibilityConfig::gap_max_cm`].
+    pub radar_range_m: f64,
 }
 
 impl Default for PlantConfig {
@@ -32,6 +37,7 @@ impl Default for PlantConfig {
             time_gap_s: 1.5,
             standby_accel_mps2: 0.0,
             initial_accel_mps2: 0.0,
+            radar_range_m: 250.0,
         }
     }
 }
@@ -105,14 +111,24 @@ impl<'e> Plant<'e> {
         !self.collided && self.step + 1 < self.event.len()
     }
 
-    /// What the radar and the vehicle report now, `engage` as the driver asks.
+    /// What the radar and the vehicle report now, `engage` as the driver
+    /// asks; a leader beyond the radar's range is `no target`.
     pub fn inputs(&self, engage: bool) -> Inputs {
-        Inputs {
-            radar: RadarTargetRepr {
+        let radar = if self.gap_m > self.cfg.radar_range_m {
+            RadarTargetRepr {
+                gap: None,
+                rel_speed: 0.0,
+                status: TargetStatus::NoTarget,
+            }
+        } else {
+            RadarTargetRepr {
                 gap: Some(self.gap_m as f32),
                 rel_speed: (self.leader_speed_mps() - self.speed_mps) as f32,
                 status: TargetStatus::Tracked,
-            },
+            }
+        };
+        Inputs {
+            radar,
             ego: EgoMotionRepr {
                 ego_speed: self.speed_mps as f32,
                 ego_accel: self.accel_mps2 as f32,

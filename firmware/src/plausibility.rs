@@ -27,10 +27,10 @@
 //! ```
 //! use firmware::plausibility::{Plausibility, PlausibilityConfig, Rule};
 //! let mut p = Plausibility::new(PlausibilityConfig::default());
-//! assert_eq!(p.check_ego(1_500, 0), Ok(()));
-//! assert_eq!(p.check_ego(65_535, 0), Err(Rule::EgoSpeedHigh)); // 655.35 m/s
-//! assert_eq!(p.check_radar(Some(3_000), -100), Ok(()));
-//! assert_eq!(p.check_radar(Some(60_000), 0), Err(Rule::GapFar));
+//! assert_eq!(p.check_ego(1_500, 0, true), Ok(()));
+//! assert_eq!(p.check_ego(65_535, 0, true), Err(Rule::EgoSpeedHigh)); // 655.35 m/s
+//! assert_eq!(p.check_radar(Some(3_000), -100, true), Ok(()));
+//! assert_eq!(p.check_radar(Some(60_000), 0, false), Err(Rule::GapFar));
 //! ```
 
 use serde::{Deserialize, Serialize};
@@ -197,14 +197,20 @@ impl Plausibility {
     }
 
     /// Check an `EgoMotion` frame's raw `EgoSpeed` (cm/s) and `EgoAccel`
-    /// (milli-m/s²): the first rule it breaks, in [`RULES`] order.
+    /// (milli-m/s²): the first rule it breaks, in [`RULES`] order (the stuck
+    /// rule only while `engaged`).
     ///
     /// ```
     /// use firmware::plausibility::{Plausibility, Rule};
     /// let mut p = Plausibility::new(Default::default());
-    /// assert_eq!(p.check_ego(1_000, 20_000), Err(Rule::EgoAccelRange));
+    /// assert_eq!(p.check_ego(1_000, 20_000, false), Err(Rule::EgoAccelRange));
     /// ```
-    pub fn check_ego(&mut self, speed_cms: u32, accel_milli: i32) -> Result<(), Rule> {
+    pub fn check_ego(
+        &mut self,
+        speed_cms: u32,
+        accel_milli: i32,
+        engaged: bool,
+    ) -> Result<(), Rule> {
         let repeats = self.speed.note(Some(speed_cms));
         if !self.config.enabled {
             return Ok(());
@@ -214,7 +220,8 @@ impl Plausibility {
             Err(Rule::EgoSpeedHigh)
         } else if accel_milli.unsigned_abs() > c.ego_accel_abs_max_milli {
             Err(Rule::EgoAccelRange)
-        } else if repeats >= c.stuck_repeats
+        } else if engaged
+            && repeats >= c.stuck_repeats
             && accel_milli.unsigned_abs() >= c.stuck_accel_min_milli
             // Braking at standstill: the speed stays 0, legitimately.
             && !(speed_cms == 0 && accel_milli < 0)
@@ -230,15 +237,21 @@ impl Plausibility {
     }
 
     /// Check a `RadarTarget` frame's raw `Gap` (cm; `None`: no target) and
-    /// `RelSpeed` (cm/s). Without a target only the stuck history is reset.
+    /// `RelSpeed` (cm/s), the stuck rule only while `engaged`. Without a
+    /// target only the stuck history is reset.
     ///
     /// ```
     /// use firmware::plausibility::{Plausibility, Rule};
     /// let mut p = Plausibility::new(Default::default());
-    /// assert_eq!(p.check_radar(Some(2_000), -9_000), Err(Rule::RelSpeedRange));
-    /// assert_eq!(p.check_radar(None, 0), Ok(()));
+    /// assert_eq!(p.check_radar(Some(2_000), -9_000, true), Err(Rule::RelSpeedRange));
+    /// assert_eq!(p.check_radar(None, 0, true), Ok(()));
     /// ```
-    pub fn check_radar(&mut self, gap_cm: Option<u32>, rel_speed_cms: i32) -> Result<(), Rule> {
+    pub fn check_radar(
+        &mut self,
+        gap_cm: Option<u32>,
+        rel_speed_cms: i32,
+        engaged: bool,
+    ) -> Result<(), Rule> {
         let repeats = self.gap.note(gap_cm);
         let Some(gap) = gap_cm else {
             return Ok(());
@@ -251,7 +264,8 @@ impl Plausibility {
             Err(Rule::GapFar)
         } else if rel_speed_cms.unsigned_abs() > c.rel_speed_abs_max_cms {
             Err(Rule::RelSpeedRange)
-        } else if repeats >= c.stuck_repeats
+        } else if engaged
+            && repeats >= c.stuck_repeats
             && rel_speed_cms.unsigned_abs() >= c.stuck_rel_speed_min_cms
         {
             Err(Rule::GapStuck)
@@ -268,7 +282,7 @@ impl Plausibility {
     ///
     /// ```
     /// let mut p = firmware::plausibility::Plausibility::new(Default::default());
-    /// let _ = p.check_ego(65_535, 0);
+    /// let _ = p.check_ego(65_535, 0, true);
     /// assert_eq!(p.rejected(), [0, 1]);
     /// ```
     pub fn rejected(&self) -> [u32; 2] {
@@ -287,79 +301,99 @@ mod tests {
 
     #[test]
     fn ego_speed_high() {
-        assert_eq!(p().check_ego(7_000, 0), Ok(()));
-        assert_eq!(p().check_ego(7_001, 0), Err(Rule::EgoSpeedHigh));
-        assert_eq!(p().check_ego(65_535, 0), Err(Rule::EgoSpeedHigh));
+        assert_eq!(p().check_ego(7_000, 0, true), Ok(()));
+        assert_eq!(p().check_ego(7_001, 0, true), Err(Rule::EgoSpeedHigh));
+        assert_eq!(p().check_ego(65_535, 0, true), Err(Rule::EgoSpeedHigh));
     }
 
     #[test]
     fn ego_accel_range() {
-        assert_eq!(p().check_ego(1_000, -15_000), Ok(()));
-        assert_eq!(p().check_ego(1_000, 15_001), Err(Rule::EgoAccelRange));
-        assert_eq!(p().check_ego(1_000, -15_001), Err(Rule::EgoAccelRange));
-        assert_eq!(p().check_ego(1_000, i32::MIN), Err(Rule::EgoAccelRange));
+        assert_eq!(p().check_ego(1_000, -15_000, true), Ok(()));
+        assert_eq!(p().check_ego(1_000, 15_001, true), Err(Rule::EgoAccelRange));
+        assert_eq!(
+            p().check_ego(1_000, -15_001, true),
+            Err(Rule::EgoAccelRange)
+        );
+        assert_eq!(
+            p().check_ego(1_000, i32::MIN, true),
+            Err(Rule::EgoAccelRange)
+        );
     }
 
     #[test]
     fn ego_speed_stuck() {
         let mut c = p();
         // Accelerating at 1 m/s² with a frozen speed: the third equal frame.
-        assert_eq!(c.check_ego(1_000, 1_000), Ok(()));
-        assert_eq!(c.check_ego(1_000, 1_000), Ok(()));
-        assert_eq!(c.check_ego(1_000, 1_000), Err(Rule::EgoSpeedStuck));
-        assert_eq!(c.check_ego(1_000, -1_000), Err(Rule::EgoSpeedStuck));
+        assert_eq!(c.check_ego(1_000, 1_000, true), Ok(()));
+        assert_eq!(c.check_ego(1_000, 1_000, true), Ok(()));
+        assert_eq!(c.check_ego(1_000, 1_000, true), Err(Rule::EgoSpeedStuck));
+        assert_eq!(c.check_ego(1_000, -1_000, true), Err(Rule::EgoSpeedStuck));
         // A live value again: fine at once.
-        assert_eq!(c.check_ego(990, -1_000), Ok(()));
+        assert_eq!(c.check_ego(990, -1_000, true), Ok(()));
         // Cruising (|a| below the threshold) or braking at standstill: fine.
         let mut c = p();
         for _ in 0..5 {
-            assert_eq!(c.check_ego(1_000, 999), Ok(()));
+            assert_eq!(c.check_ego(1_000, 999, true), Ok(()));
         }
         let mut c = p();
         for _ in 0..5 {
-            assert_eq!(c.check_ego(0, -2_000), Ok(()));
+            assert_eq!(c.check_ego(0, -2_000, true), Ok(()));
         }
     }
 
     #[test]
     fn gap_far() {
-        assert_eq!(p().check_radar(Some(25_000), 0), Ok(()));
-        assert_eq!(p().check_radar(Some(25_001), 0), Err(Rule::GapFar));
+        assert_eq!(p().check_radar(Some(25_000), 0, true), Ok(()));
+        assert_eq!(p().check_radar(Some(25_001), 0, true), Err(Rule::GapFar));
     }
 
     #[test]
     fn rel_speed_range() {
-        assert_eq!(p().check_radar(Some(1_000), -7_000), Ok(()));
+        assert_eq!(p().check_radar(Some(1_000), -7_000, true), Ok(()));
         assert_eq!(
-            p().check_radar(Some(1_000), 7_001),
+            p().check_radar(Some(1_000), 7_001, true),
             Err(Rule::RelSpeedRange)
         );
         assert_eq!(
-            p().check_radar(Some(1_000), i32::MIN),
+            p().check_radar(Some(1_000), i32::MIN, true),
             Err(Rule::RelSpeedRange)
         );
         // No target: nothing to judge.
-        assert_eq!(p().check_radar(None, i32::MIN), Ok(()));
+        assert_eq!(p().check_radar(None, i32::MIN, true), Ok(()));
     }
 
     #[test]
     fn gap_stuck() {
         let mut c = p();
-        assert_eq!(c.check_radar(Some(3_000), -100), Ok(()));
-        assert_eq!(c.check_radar(Some(3_000), -100), Ok(()));
-        assert_eq!(c.check_radar(Some(3_000), -100), Err(Rule::GapStuck));
-        assert_eq!(c.check_radar(Some(2_990), -100), Ok(()));
+        assert_eq!(c.check_radar(Some(3_000), -100, true), Ok(()));
+        assert_eq!(c.check_radar(Some(3_000), -100, true), Ok(()));
+        assert_eq!(c.check_radar(Some(3_000), -100, true), Err(Rule::GapStuck));
+        assert_eq!(c.check_radar(Some(2_990), -100, true), Ok(()));
         // Steady following (|Δv| below 1 m/s): a constant gap is plausible.
         let mut c = p();
         for _ in 0..5 {
-            assert_eq!(c.check_radar(Some(3_000), 99), Ok(()));
+            assert_eq!(c.check_radar(Some(3_000), 99, true), Ok(()));
         }
+        // Not engaged: repeats are tracked but not rejected; the first
+        // engaged repeat is.
+        let mut c = p();
+        for _ in 0..4 {
+            assert_eq!(c.check_radar(Some(3_000), -100, false), Ok(()));
+        }
+        assert_eq!(c.check_radar(Some(3_000), -100, true), Err(Rule::GapStuck));
+        let mut c = p();
+        for _ in 0..4 {
+            assert_eq!(c.check_ego(1_000, 1_000, false), Ok(()));
+        }
+        assert_eq!(c.check_ego(1_000, 1_000, true), Err(Rule::EgoSpeedStuck));
+        // Range rules hold whether engaged or not.
+        assert_eq!(p().check_radar(Some(30_000), 0, false), Err(Rule::GapFar));
         // A target lost in between restarts the history.
         let mut c = p();
-        assert_eq!(c.check_radar(Some(3_000), 200), Ok(()));
-        assert_eq!(c.check_radar(None, 0), Ok(()));
-        assert_eq!(c.check_radar(Some(3_000), 200), Ok(()));
-        assert_eq!(c.check_radar(Some(3_000), 200), Ok(()));
+        assert_eq!(c.check_radar(Some(3_000), 200, true), Ok(()));
+        assert_eq!(c.check_radar(None, 0, true), Ok(()));
+        assert_eq!(c.check_radar(Some(3_000), 200, true), Ok(()));
+        assert_eq!(c.check_radar(Some(3_000), 200, true), Ok(()));
     }
 
     #[test]
@@ -367,19 +401,21 @@ mod tests {
         // One breaking input per rule, checked against the table.
         type Breaker = dyn Fn(&mut Plausibility) -> Result<(), Rule>;
         let broken: [(Rule, &Breaker); 6] = [
-            (Rule::EgoSpeedHigh, &|c| c.check_ego(9_000, 0)),
-            (Rule::EgoAccelRange, &|c| c.check_ego(100, 20_000)),
+            (Rule::EgoSpeedHigh, &|c| c.check_ego(9_000, 0, true)),
+            (Rule::EgoAccelRange, &|c| c.check_ego(100, 20_000, true)),
             (Rule::EgoSpeedStuck, &|c| {
-                let _ = c.check_ego(100, 2_000);
-                let _ = c.check_ego(100, 2_000);
-                c.check_ego(100, 2_000)
+                let _ = c.check_ego(100, 2_000, true);
+                let _ = c.check_ego(100, 2_000, true);
+                c.check_ego(100, 2_000, true)
             }),
-            (Rule::GapFar, &|c| c.check_radar(Some(30_000), 0)),
-            (Rule::RelSpeedRange, &|c| c.check_radar(Some(100), 8_000)),
+            (Rule::GapFar, &|c| c.check_radar(Some(30_000), 0, true)),
+            (Rule::RelSpeedRange, &|c| {
+                c.check_radar(Some(100), 8_000, true)
+            }),
             (Rule::GapStuck, &|c| {
-                let _ = c.check_radar(Some(100), 500);
-                let _ = c.check_radar(Some(100), 500);
-                c.check_radar(Some(100), 500)
+                let _ = c.check_radar(Some(100), 500, true);
+                let _ = c.check_radar(Some(100), 500, true);
+                c.check_radar(Some(100), 500, true)
             }),
         ];
         for (row, (rule, f)) in RULES.iter().zip(broken.iter()) {

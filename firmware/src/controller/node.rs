@@ -175,6 +175,8 @@ impl<P: AccelPolicy> Controller<P> {
         // The E2E clock is a wrapping u32 ms clock: truncation is its wrap.
         let now = now_ms as u32;
         let view = Frame::new_unchecked(frame.data());
+        // The plausibility's stuck rules apply while engaged.
+        let engaged = matches!(self.supervisor.mode(), Mode::Active | Mode::Fallback);
         match self.bank.on_frame(now, frame) {
             Ok(Message::RadarTarget(repr)) => {
                 let gap_raw = view.get(&radar_target::GAP);
@@ -190,7 +192,7 @@ impl<P: AccelPolicy> Controller<P> {
                 // longer counts: the radar is lost this cycle.
                 self.radar = self
                     .plausibility
-                    .check_radar(gap_cm, rel_speed_cms)
+                    .check_radar(gap_cm, rel_speed_cms, engaged)
                     .ok()
                     .map(|()| RadarSample {
                         input: RadarInput {
@@ -205,7 +207,7 @@ impl<P: AccelPolicy> Controller<P> {
                 let accel_milli = i32::try_from(view.get(&ego_motion::EGO_ACCEL)).unwrap_or(0);
                 self.ego = self
                     .plausibility
-                    .check_ego(speed_cms, accel_milli)
+                    .check_ego(speed_cms, accel_milli, engaged)
                     .ok()
                     .map(|()| EgoInput {
                         speed_cms,

@@ -48,7 +48,7 @@ enum Cmd {
         /// slcan:/dev/DEV[@BAUD] or socketcan:IFACE.
         #[arg(long, value_name = "URL")]
         bus: Option<String>,
-        /// Policy blob (.hwp) instead of the embedded synthetic-4-64-64-1.hwp;
+        /// Policy blob (.hwp) instead of the embedded policies/td3-i80/policy.hwp;
         /// a blob that fails the boot check is an error.
         #[arg(long, value_name = "FILE")]
         blob: Option<PathBuf>,
@@ -243,7 +243,7 @@ fn main() -> Result<()> {
 fn load_blob(path: Option<&Path>) -> Result<(Blob, String)> {
     Ok(match path {
         Some(p) => (Blob::from_file(p)?, p.display().to_string()),
-        None => (Blob::embedded(), "embedded synthetic-4-64-64-1.hwp".into()),
+        None => (Blob::embedded(), "embedded policies/td3-i80/policy.hwp".into()),
     })
 }
 

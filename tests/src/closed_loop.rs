@@ -24,7 +24,7 @@ pub const T: Duration = Duration::from_secs(5);
 /// The ECU's embedded blob, read from the repository.
 pub const BLOB_PATH: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../firmware/ecu/policy/synthetic-4-64-64-1.hwp"
+    "/../policies/td3-i80/policy.hwp"
 );
 
 /// The frame of a `t` line, `None` for any other line.

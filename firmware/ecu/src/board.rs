@@ -46,10 +46,11 @@ pub const BOARD: BoardConfig = BoardConfig {
     baud: 115_200,
 };
 
-/// The embedded policy blob, 4-byte aligned in flash and read in place
-/// (synthetic until a trained policy exists: see `policy/README.md`).
+/// The embedded policy blob, 4-byte aligned in flash and read in place: the
+/// shipped trained policy (`policies/td3-i80/policy.hwp`, written by
+/// `headway export`).
 static POLICY_BLOB: &AlignedBuf<[u8]> =
-    &AlignedBuf(*include_bytes!("../policy/synthetic-4-64-64-1.hwp"));
+    &AlignedBuf(*include_bytes!("../../../policies/td3-i80/policy.hwp"));
 
 /// Boot: take the peripherals, check the blob, run the main loop on
 /// `schedule`.

@@ -45,10 +45,10 @@ use firmware::ecu_loop::{EcuLoop, EcuLoopConfig};
 use firmware::policy::{AlignedBuf, Policy};
 use firmware::wire::{CanFrame, MessageKind};
 
-/// The blob the target ECU embeds (`firmware/ecu/policy/`), the same bytes.
-pub static EMBEDDED_BLOB: &AlignedBuf<[u8]> = &AlignedBuf(*include_bytes!(
-    "../../../firmware/ecu/policy/synthetic-4-64-64-1.hwp"
-));
+/// The blob the target ECU embeds (the shipped `policies/td3-i80/policy.hwp`),
+/// the same bytes.
+pub static EMBEDDED_BLOB: &AlignedBuf<[u8]> =
+    &AlignedBuf(*include_bytes!("../../../policies/td3-i80/policy.hwp"));
 
 /// How the native ECU tells time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]

@@ -21,38 +21,8 @@ use crate::rl::model::PolicyModel;
 use crate::rl::td3::Policy;
 
 /// A policy blob held at a 4-byte aligned address (the firmware loader
-/// reads blobs in place and needs that alignment).
-///
-/// ```
-/// let b = host::cli::policy_file::AlignedBlob::new(&[1, 2, 3]);
-/// assert_eq!(b.bytes(), &[1, 2, 3]);
-/// assert_eq!(b.bytes().as_ptr() as usize % 4, 0);
-/// ```
-#[derive(Debug, Clone)]
-pub struct AlignedBlob {
-    buf: Vec<u8>,
-    start: usize,
-    len: usize,
-}
-
-impl AlignedBlob {
-    /// Copy `bytes` to an aligned address.
-    pub fn new(bytes: &[u8]) -> Self {
-        let mut buf = vec![0u8; bytes.len() + 3];
-        let start = buf.as_ptr().align_offset(4).min(3);
-        buf[start..start + bytes.len()].copy_from_slice(bytes);
-        Self {
-            buf,
-            start,
-            len: bytes.len(),
-        }
-    }
-
-    /// The blob.
-    pub fn bytes(&self) -> &[u8] {
-        &self.buf[self.start..self.start + self.len]
-    }
-}
+/// reads blobs in place and needs that alignment); policy_export's type.
+pub use policy_export::quant::AlignedBlob;
 
 /// A loaded `--policy`.
 #[derive(Debug, Clone)]
@@ -138,19 +108,18 @@ pub fn load_actor(path: &Path) -> Result<PolicyFile> {
             )
         })?,
     };
-    policy
-        .validate()
-        .with_context(|| format!("{}: invalid policy", path.display()))?;
-    Ok(PolicyFile::Float {
-        path: path.to_path_buf(),
-        policy: Arc::new(policy),
-    })
+    float_policy(path, policy)
 }
 
 /// Read an ONNX actor (see `policy_export::onnx::read` for the graphs it
 /// accepts) as the float policy.
 pub fn load_onnx(path: &Path) -> Result<PolicyFile> {
     let policy = Policy::load_onnx(path)?;
+    float_policy(path, policy)
+}
+
+/// The float policy read from `path`, once it passes its checks.
+fn float_policy(path: &Path, policy: Policy) -> Result<PolicyFile> {
     policy
         .validate()
         .with_context(|| format!("{}: invalid policy", path.display()))?;

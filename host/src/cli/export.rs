@@ -430,7 +430,9 @@ mod tests {
         let mut ecu = FirmwareLoop::new(q.blob.bytes()).unwrap();
         let obs = Obs {
             speed_mps: 14.0,
-            rel_speed_mps: -1.25,
+            // Below 1 m/s: the state is held fixed, and the firmware's
+            // GapStuck rule refuses a fixed gap while closing faster.
+            rel_speed_mps: -0.75,
             gap_m: 22.5,
             time_gap_s: 1.5,
         };

@@ -239,7 +239,8 @@ mod tests {
         // the envelope's jerk limit has let the command ramp from 0.
         let input = BatchInputs {
             speed_mps: &[15.0, 8.0],
-            rel_speed_mps: &[-1.0, 0.5],
+            // |Δv| < 1 m/s: the gap is held fixed (firmware GapStuck rule).
+            rel_speed_mps: &[-0.5, 0.5],
             gap_m: &[30.0, 12.0],
             time_gap_s: &[1.5, 1.0],
         };

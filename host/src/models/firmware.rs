@@ -226,7 +226,9 @@ mod tests {
         let mut m = FirmwareModel::new(b, FirmwareConfig::default()).unwrap();
         let input = BatchInputs {
             speed_mps: &[15.0, 5.0, 20.0],
-            rel_speed_mps: &[0.0, 1.0, -2.0],
+            // |Δv| < 1 m/s: with the gap held fixed, a larger one breaks
+            // the firmware's GapStuck plausibility rule (the gap must move).
+            rel_speed_mps: &[0.0, 0.5, -0.8],
             gap_m: &[30.0, 10.0, 40.0],
             time_gap_s: &[1.5, 1.0, 2.0],
         };

@@ -52,7 +52,8 @@ enum Cmd {
         /// a blob that fails the boot check is an error.
         #[arg(long, value_name = "FILE")]
         blob: Option<PathBuf>,
-        /// With --slcan-listen: `wall` or `lockstep` (see the library docs).
+        /// With --slcan-listen: `wall`, `lockstep` or `inputs` (the lockstep QEMU
+        /// build's schedule; see the library docs).
         #[arg(long, value_enum, default_value_t = ClockMode::Wall)]
         clock: ClockMode,
         /// With --bus: `lockstep` (cycle per complete input set, virtual

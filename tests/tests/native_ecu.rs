@@ -211,3 +211,91 @@ fn python_can_slcan_talks_to_the_native_ecu() {
         .expect("start native ECU");
     check_python_can_slcan(&python, ecu.addr().port());
 }
+
+/// One lockstep run over SLCAN: open, then per cycle the scenario's two
+/// frames and every line up to the answering `AccelCommand` (after the last
+/// one the ECU times incomplete inputs out and keeps cycling, so the run
+/// stops there). Returns every line (acknowledgements included).
+fn lockstep_lines(link: &mut SlcanEcu) -> Vec<Vec<u8>> {
+    link.send(b"O\r").unwrap();
+    assert_eq!(link.read_line(T).unwrap().as_deref(), Some(&b"\r"[..]));
+    let mut lines = Vec::new();
+    for k in 0..tests::closed_loop::CYCLES {
+        for m in scenario(k) {
+            link.send(&encode(&m.emit((k % 16) as u8)).unwrap())
+                .unwrap();
+        }
+        loop {
+            let line = link.read_line(T).unwrap().expect("AccelCommand in time");
+            let done =
+                frame_of(&line).is_some_and(|f| f.raw_id() == MessageKind::AccelCommand.id());
+            lines.push(line);
+            if done {
+                break;
+            }
+        }
+    }
+    lines
+}
+
+#[test]
+fn inputs_clock_and_the_qemu_lockstep_build_send_the_replay_bytes() {
+    let Some(qemu) = require_env("HEADWAY_QEMU") else {
+        return;
+    };
+    let Some(elf) = require_env("HEADWAY_ECU_ELF") else {
+        return;
+    };
+    let lockstep_elf = std::env::var_os("HEADWAY_ECU_LOCKSTEP_ELF")
+        .filter(|p| !p.is_empty())
+        .map_or_else(|| elf.with_file_name("headway-ecu-lockstep"), Into::into);
+    with_embedded_blob(|blob| {
+        // The in-process replay at the lockstep times: frames of cycle k at
+        // 100k + 1, the cycle at 100(k + 1).
+        let mut c = firmware::controller::Controller::new(Default::default(), blob);
+        let mut want = Vec::new();
+        for k in 0..tests::closed_loop::CYCLES {
+            let now = 100 * u64::from(k);
+            for m in scenario(k) {
+                c.receive(now + 1, &m.emit((k % 16) as u8));
+            }
+            for f in &c.poll(now + 100) {
+                want.push(encode(f).unwrap().to_vec());
+            }
+        }
+        // The last cycle sends no EcuStatus (every 10th from the first), so
+        // `want` ends with the AccelCommand the run stops at.
+        assert_eq!(tests::closed_loop::CYCLES % 10, 0);
+        let frames = |lines: &[Vec<u8>]| -> Vec<Vec<u8>> {
+            lines
+                .iter()
+                .filter(|l| l.first() == Some(&b't'))
+                .cloned()
+                .collect()
+        };
+        // The native ECU on firmware::ecu_loop's lockstep schedule.
+        let config = NativeEcuConfig {
+            clock: ClockMode::Inputs,
+            ..NativeEcuConfig::default()
+        };
+        let ecu = NativeEcu::spawn("127.0.0.1:0", Blob::from_bytes(blob), config).unwrap();
+        let mut link = SlcanEcu::connect(ecu.addr(), Duration::from_secs(5)).unwrap();
+        let native = lockstep_lines(&mut link);
+        assert_eq!(frames(&native), want, "native Inputs clock vs the replay");
+        assert_engaged(
+            &native
+                .iter()
+                .filter_map(|l| frame_of(l))
+                .filter(|f| f.raw_id() == MessageKind::AccelCommand.id())
+                .collect::<Vec<_>>(),
+        );
+        // The QEMU ECU's lockstep build: the same bytes, acknowledgements
+        // and order included.
+        let mut q = QemuEcu::start(&qemu, &lockstep_elf).expect("start the lockstep ECU");
+        let on_qemu = lockstep_lines(q.link().unwrap());
+        assert_eq!(
+            on_qemu, native,
+            "QEMU lockstep build vs native, byte for byte"
+        );
+    });
+}

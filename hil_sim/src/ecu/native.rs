@@ -22,6 +22,12 @@
 //!   still sees the 10 Hz `AccelCommand`). For a client that sends each
 //!   cycle's inputs within a period of the previous command, the output bytes
 //!   do not depend on host load.
+//! - [`ClockMode::Inputs`]: `firmware::ecu_loop`'s lockstep schedule
+//!   ([`Schedule::Lockstep`]), the code the QEMU ECU's lockstep build
+//!   (`headway-ecu-lockstep`) runs: like `Lockstep`, but no cycle before the
+//!   first input frame and an incomplete set times out after
+//!   [`EcuLoopConfig::lockstep_timeout_ms`]; for the same input bytes the
+//!   output bytes equal that QEMU ECU's.
 //!
 //! ```no_run
 //! use hil_sim::ecu::native::{Blob, NativeEcu, NativeEcuConfig};
@@ -41,7 +47,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use firmware::controller::{Controller, ControllerConfig};
-use firmware::ecu_loop::{EcuLoop, EcuLoopConfig};
+use firmware::ecu_loop::{EcuLoop, EcuLoopConfig, Schedule};
 use firmware::policy::{AlignedBuf, Policy};
 use firmware::wire::{CanFrame, MessageKind};
 
@@ -58,6 +64,8 @@ pub enum ClockMode {
     Wall,
     /// Virtual time, one cycle per complete set of inputs (see the module docs).
     Lockstep,
+    /// `firmware::ecu_loop`'s lockstep schedule, as `headway-ecu-lockstep`.
+    Inputs,
 }
 
 /// Configuration of the native ECU.
@@ -183,7 +191,8 @@ impl Clock {
     /// The time stamped on a received frame.
     fn rx_ms(&self, next_cycle_ms: u64, cycle_ms: u64) -> u64 {
         match self.mode {
-            ClockMode::Wall => self.wall_ms(),
+            // Inputs: the loop stamps frames itself; this is its timeout clock.
+            ClockMode::Wall | ClockMode::Inputs => self.wall_ms(),
             ClockMode::Lockstep => next_cycle_ms.saturating_sub(cycle_ms).saturating_add(1),
         }
     }
@@ -201,7 +210,7 @@ impl Clock {
     /// The time to poll the loop at now (`None`: no cycle is due yet).
     fn poll_ms(&self, next_cycle_ms: u64) -> Option<u64> {
         match self.mode {
-            ClockMode::Wall => Some(self.wall_ms()),
+            ClockMode::Wall | ClockMode::Inputs => Some(self.wall_ms()),
             ClockMode::Lockstep => {
                 (self.last_cycle_wall.elapsed() >= self.cycle).then_some(next_cycle_ms)
             }
@@ -219,6 +228,7 @@ impl Clock {
         match self.mode {
             ClockMode::Wall => Duration::from_millis(next_cycle_ms.saturating_sub(self.wall_ms())),
             ClockMode::Lockstep => self.cycle.saturating_sub(self.last_cycle_wall.elapsed()),
+            ClockMode::Inputs => self.cycle,
         }
     }
 }
@@ -239,7 +249,11 @@ pub fn serve(
     let node = Controller::new(config.controller, blob);
     let cycle_ms = config.ecu.cycle_ms.max(1);
     let mut clock = Clock::new(config.clock, cycle_ms);
-    let mut ecu = EcuLoop::<_>::new(config.ecu, node, 0);
+    let mut ecu_config = config.ecu;
+    if config.clock == ClockMode::Inputs {
+        ecu_config.schedule = Schedule::Lockstep;
+    }
+    let mut ecu = EcuLoop::<_>::new(ecu_config, node, 0);
     let mut client: Option<TcpStream> = None;
     let mut out = Vec::new();
     let mut buf = vec![0u8; config.server.read_buf.max(1)];

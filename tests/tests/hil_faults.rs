@@ -75,9 +75,16 @@ fn small_fault_matrix_meets_the_expectations() {
                 "the rogue frames were on the bus"
             ),
             "ecu_reset" => {
-                assert!(
-                    res.max_accel_dev_mps2 > 0.0,
-                    "the reset changed the commands"
+                // The ECU restarted: its alive counter starts over. (The
+                // commands need not change: the policy is stateless and the
+                // jerk limiter restarts from the measured EgoAccel.)
+                let counters = |rows: &[hil_sim::sim::run::StepRow]| -> Vec<Option<u8>> {
+                    rows.iter().map(|x| x.command_counter).collect()
+                };
+                assert_ne!(
+                    counters(&r.out.rows),
+                    counters(&base.out.rows),
+                    "the reset restarted the ECU's alive counter"
                 );
                 // The rebooted ECU's jerk limiter starts from EgoAccel.
                 assert_eq!(res.jerk_violations, 0, "ecu_reset: {res:?}");

@@ -136,7 +136,7 @@ fn cycle(ecu: &mut Controller<firmware::controller::BlobPolicy<'_>>, k: u64, s: 
     ecu.receive(now, &ego.emit((k % 16) as u8));
     ecu.poll(now + 1);
     let out = ecu.last_output().unwrap();
-    assert_eq!(out.mode, Mode::Active);
+    assert_eq!(out.mode, Mode::Active, "cycle {k}, state {s:?}: {out:?}");
     out.command_milli
 }
 
@@ -210,7 +210,9 @@ fn export_round_trip_onnx_to_blob_to_the_firmware_controller() {
     // The ECU configuration (envelope on): a steady state settles on the
     // same command once the jerk limit has let it get there.
     let mut ecu = Controller::new(ControllerConfig::default(), blob.bytes());
-    let s = [15.0, -1.5, 24.0, 1.5];
+    // Held fixed, so closing below 1 m/s (the firmware's GapStuck rule
+    // refuses a fixed gap while closing faster).
+    let s = [15.0, -0.5, 24.0, 1.5];
     let mut cmd = 0;
     for k in 0..60 {
         cmd = cycle(&mut ecu, k, &s);

@@ -96,3 +96,47 @@ mod tests {
         assert_eq!(resolve(Path::new("headway-no-such-program")), None);
     }
 }
+
+/// Runs `tests/py/SCRIPT` with `args` in the test venv's Python
+/// (`HEADWAY_PYTHON`) and returns its stdout. `None`, after
+/// [`skip_or_fail`], when there is no interpreter (`needs_python` says what
+/// wanted it) or the script exits with 2, its code for "a Python package is
+/// missing" (`missing` names them). Any other failure panics with stderr.
+///
+/// ```no_run
+/// let out = tests::run_py_script("decode_frames.py", &["--comments".as_ref()], "cantools", "cantools");
+/// ```
+pub fn run_py_script(
+    script: &str,
+    args: &[&std::ffi::OsStr],
+    needs_python: &str,
+    missing: &str,
+) -> Option<Vec<u8>> {
+    let python = tool_or_skip(
+        "HEADWAY_PYTHON",
+        &format!("{needs_python} needs the test venv's Python"),
+    )?;
+    let script = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("py")
+        .join(script);
+    let out = std::process::Command::new(&python)
+        .arg(&script)
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("running {}: {e}", python.display()));
+    if out.status.code() == Some(2) {
+        skip_or_fail(&format!(
+            "{} has no {missing}: {}",
+            python.display(),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ));
+        return None;
+    }
+    assert!(
+        out.status.success(),
+        "{} failed: {}",
+        script.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Some(out.stdout)
+}

@@ -391,31 +391,8 @@ fn cantools_decodes_what_the_firmware_meant() {
 /// Runs `decode_frames.py` with `args`; `None` (after skip-or-fail) when the
 /// interpreter or cantools is missing.
 fn run_script(args: &[&Path]) -> Option<Vec<u8>> {
-    let python = tests::tool_or_skip(
-        "HEADWAY_PYTHON",
-        "cantools interop needs the test venv's Python",
-    )?;
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("py/decode_frames.py");
-    let out = Command::new(&python)
-        .arg(&script)
-        .args(args)
-        .output()
-        .unwrap_or_else(|e| panic!("running {}: {e}", python.display()));
-    if out.status.code() == Some(2) {
-        tests::skip_or_fail(&format!(
-            "{} has no cantools: {}",
-            python.display(),
-            String::from_utf8_lossy(&out.stderr).trim()
-        ));
-        return None;
-    }
-    assert!(
-        out.status.success(),
-        "{} failed: {}",
-        script.display(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    Some(out.stdout)
+    let args: Vec<&std::ffi::OsStr> = args.iter().map(|p| p.as_os_str()).collect();
+    tests::run_py_script("decode_frames.py", &args, "cantools interop", "cantools")
 }
 
 #[test]

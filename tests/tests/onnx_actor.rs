@@ -51,32 +51,13 @@ fn states(n: usize, seed: u64) -> Vec<[f64; 4]> {
 /// Runs `tests/py/onnx_actor.py`; `None` when the interpreter or
 /// onnxruntime is missing (after `skip_or_fail`).
 fn onnxruntime(model: &Path, states: &Path) -> Option<Value> {
-    let python = tests::tool_or_skip(
-        "HEADWAY_PYTHON",
-        "the onnxruntime check needs the test venv's Python",
+    let out = tests::run_py_script(
+        "onnx_actor.py",
+        &[model.as_os_str(), states.as_os_str()],
+        "the onnxruntime check",
+        "onnxruntime/numpy",
     )?;
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("py/onnx_actor.py");
-    let out = Command::new(&python)
-        .arg(&script)
-        .arg(model)
-        .arg(states)
-        .output()
-        .unwrap_or_else(|e| panic!("running {}: {e}", python.display()));
-    if out.status.code() == Some(2) {
-        tests::skip_or_fail(&format!(
-            "{} has no onnxruntime/numpy: {}",
-            python.display(),
-            String::from_utf8_lossy(&out.stderr).trim()
-        ));
-        return None;
-    }
-    assert!(
-        out.status.success(),
-        "{} failed: {}",
-        script.display(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    Some(serde_json::from_slice(&out.stdout).expect("JSON from onnx_actor.py"))
+    Some(serde_json::from_slice(&out).expect("JSON from onnx_actor.py"))
 }
 
 #[test]

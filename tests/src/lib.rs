@@ -83,20 +83,6 @@ fn resolve(program: &Path) -> Option<PathBuf> {
         .find(|candidate| candidate.is_file())
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn resolve_finds_programs_and_paths() {
-        let sh = resolve(Path::new("sh")).expect("sh on PATH");
-        assert!(sh.is_absolute());
-        assert_eq!(resolve(&sh), Some(sh.clone()));
-        assert_eq!(resolve(Path::new("/no/such/program")), None);
-        assert_eq!(resolve(Path::new("headway-no-such-program")), None);
-    }
-}
-
 /// Runs `tests/py/SCRIPT` with `args` in the test venv's Python
 /// (`HEADWAY_PYTHON`) and returns its stdout. `None`, after
 /// [`skip_or_fail`], when there is no interpreter (`needs_python` says what
@@ -139,4 +125,18 @@ pub fn run_py_script(
         String::from_utf8_lossy(&out.stderr)
     );
     Some(out.stdout)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resolve_finds_programs_and_paths() {
+        let sh = resolve(Path::new("sh")).expect("sh on PATH");
+        assert!(sh.is_absolute());
+        assert_eq!(resolve(&sh), Some(sh.clone()));
+        assert_eq!(resolve(Path::new("/no/such/program")), None);
+        assert_eq!(resolve(Path::new("headway-no-such-program")), None);
+    }
 }

@@ -8,7 +8,6 @@
 //! passes, unless `CI=true`.
 
 use std::path::Path;
-use std::process::Command;
 
 use firmware::controller::{Controller, ControllerConfig, PolicyState};
 use firmware::envelope::Mode;

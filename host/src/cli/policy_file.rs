@@ -64,6 +64,27 @@ struct ActorFile {
     policy: Policy,
 }
 
+/// The training config recorded in an `actor.json` written by `headway
+/// train` (`run.config`); `None` for a bare policy file. Errors name the file.
+pub fn training_config(path: &Path) -> Result<Option<crate::rl::td3::Td3Config>> {
+    #[derive(serde::Deserialize)]
+    struct Run {
+        config: serde_json::Value,
+    }
+    #[derive(serde::Deserialize)]
+    struct WithRun {
+        run: Option<Run>,
+    }
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let Ok(WithRun { run: Some(run) }) = serde_json::from_str::<WithRun>(&text) else {
+        return Ok(None);
+    };
+    let cfg = serde_json::from_value(run.config)
+        .with_context(|| format!("{}: run.config is not a training config", path.display()))?;
+    Ok(Some(cfg))
+}
+
 /// Load `spec`: `idm`, or a path ending in `.json`, `.hwp` or `.onnx`.
 /// `idm_set` applies to `idm`. Errors name the file and what is wrong.
 ///

@@ -33,7 +33,7 @@ use crate::output::{OutDir, RunInfo};
 use crate::plot::{xy_chart, ChartSpec, Series};
 use crate::rl::env::CarFollowingEnv;
 use crate::rl::td3::{
-    evaluate, Checkpoint, EpisodeLog, EvalSummary, Policy, ReplayBuffer, Td3, Td3Config,
+    evaluate, Checkpoint, EpisodeLog, EvalNoise, EvalSummary, Policy, ReplayBuffer, Td3, Td3Config,
 };
 
 /// Episodes in the rolling window of the training curve (the paper's figure).
@@ -376,6 +376,13 @@ pub fn run(args: &Args) -> Result<()> {
             .context("progress bar template")?,
     );
     let eval_t = cfg.env.time_gaps_s.clone();
+    // The validation leaders get the training noise too (the same draws at
+    // every evaluation), so that the selected actor is the one that copes
+    // with noisy leaders.
+    let val_noise = cfg.leader_noise.enabled().then_some(EvalNoise {
+        noise: &cfg.leader_noise,
+        seed: cfg.seed,
+    });
     let config_json = serde_json::to_value(&cfg).context("serialising the config")?;
     while td3.episodes < cfg.episodes && (cfg.max_steps == 0 || td3.env_steps < cfg.max_steps) {
         let log = td3.run_episode(&mut env);
@@ -391,7 +398,7 @@ pub fn run(args: &Args) -> Result<()> {
             && td3.episodes % cfg.eval_every_episodes == 0
             && !validation.is_empty()
         {
-            let e = evaluate(&td3.actor, &validation, &cfg.env, &eval_t)?;
+            let e = evaluate(&td3.actor, &validation, &cfg.env, &eval_t, val_noise)?;
             let line = format!(
                 "episode {}: validation mean reward {:.1}, collisions {}/{}, min TTC {:.2} s, mean |jerk| {:.3} m/s³",
                 td3.episodes, e.mean_reward, e.collisions, e.episodes, e.min_ttc_s, e.mean_abs_jerk
@@ -426,7 +433,7 @@ pub fn run(args: &Args) -> Result<()> {
     let final_eval = if validation.is_empty() {
         None
     } else {
-        let e = evaluate(&td3.actor, &validation, &cfg.env, &eval_t)?;
+        let e = evaluate(&td3.actor, &validation, &cfg.env, &eval_t, val_noise)?;
         Some(EvalRow::of(td3.episodes, &e))
     };
     write_checkpoint(&out, &td3)?;
@@ -492,7 +499,12 @@ mod tests {
             mean_abs_jerk: 0.1,
         };
         assert!(best_evaluation(&[row(50, 900.0, 1)]).is_none());
-        let evals = [row(50, 800.0, 0), row(100, 950.0, 2), row(150, 850.0, 0), row(200, 850.0, 0)];
+        let evals = [
+            row(50, 800.0, 0),
+            row(100, 950.0, 2),
+            row(150, 850.0, 0),
+            row(200, 850.0, 0),
+        ];
         assert_eq!(best_evaluation(&evals).map(|b| b.episode), Some(150));
     }
 

@@ -4,12 +4,14 @@
 //! - [`cf_pairs`]: the TeRyZh leader/follower pairs (feet) converted to SI;
 //! - [`raw_ngsim`]: the official raw NGSIM trajectory files (US DOT columns, feet) and event extraction;
 //! - [`dataset`]: `headway data build`: merge, de-duplicate against the test set, split;
+//! - [`noise`]: leader speed noise for training episodes [choice];
 //! - [`ou`]: the seeded Ornstein-Uhlenbeck leader used for fundamental diagrams.
 
 pub mod cells;
 pub mod cf_pairs;
 pub mod dataset;
 pub mod events;
+pub mod noise;
 pub mod ou;
 pub mod raw_ngsim;
 

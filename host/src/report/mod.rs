@@ -114,6 +114,10 @@ pub struct Report {
     pub skipped: Vec<String>,
     /// Figures written next to the report.
     pub figures: Vec<String>,
+    /// How the policy's training departs from the paper's printed reward and
+    /// the TD3 reference (each a [choice] of `configs/td3.toml`).
+    #[serde(default)]
+    pub training_departures: Vec<crate::rl::departures::Departure>,
 }
 
 /// Decimals shown for a value in `unit` (flows whole, densities to 0.1,
@@ -138,7 +142,7 @@ impl Report {
     /// let r = Report {
     ///     run: host::output::RunInfo::new("reproduce", Some(1), serde_json::json!({})),
     ///     rows: vec![Row::measured("RL 0 % capacity", "veh/h", Some(1596.0), &[1500.0, 1510.0])],
-    ///     trends: vec![], skipped: vec![], figures: vec![],
+    ///     trends: vec![], skipped: vec![], figures: vec![], training_departures: vec![],
     /// };
     /// assert!(r.to_markdown().contains("| RL 0 % capacity | veh/h | 1596 | 1505"));
     /// ```
@@ -183,6 +187,16 @@ impl Report {
                 None => "not computed",
             };
             s.push_str(&format!("| {} | {} | {} |\n", t.name, h, t.evidence));
+        }
+        if !self.training_departures.is_empty() {
+            s.push_str(
+                "\n## The policy's training: departures from the printed reward and the TD3 reference\n\n\
+                 Each is a [choice] documented in `configs/td3.toml` (the policy's `actor.json` records its config).\n\n\
+                 | key | paper / TD3 reference | ours |\n|---|---|---|\n",
+            );
+            for d in &self.training_departures {
+                s.push_str(&format!("| `{}` | {} | {} |\n", d.key, d.reference, d.ours));
+            }
         }
         if !self.skipped.is_empty() {
             s.push_str("\n## Skipped in this run\n\n");

@@ -16,6 +16,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::fuel::vtcpfm::fuel_rate;
+use crate::leaders::noise::LeaderNoiseConfig;
 use crate::leaders::Event;
 use crate::reward::{reward, RewardConfig, RewardInputs, RewardTerms};
 
@@ -183,6 +184,9 @@ pub struct CarFollowingEnv {
     s: f64,
     t_gap: f64,
     prev_a: f64,
+    /// The leader speeds of the current episode: the event's, or a noisy
+    /// copy ([`Self::perturb_leader`]).
+    leader: Vec<f64>,
 }
 
 impl CarFollowingEnv {
@@ -213,7 +217,6 @@ impl CarFollowingEnv {
             );
         }
         Ok(Self {
-            events,
             cfg,
             event: 0,
             i: 0,
@@ -221,6 +224,8 @@ impl CarFollowingEnv {
             s: 0.0,
             t_gap: 1.0,
             prev_a: 0.0,
+            leader: events[0].leader_speed_mps.clone(),
+            events,
         })
     }
 
@@ -256,15 +261,40 @@ impl CarFollowingEnv {
         self.s = e.gap_m[0];
         self.t_gap = time_gap_s;
         self.prev_a = self.cfg.initial_accel_mps2;
+        self.leader.clear();
+        self.leader.extend_from_slice(&e.leader_speed_mps);
+        self.obs()
+    }
+
+    /// Replace the current episode's leader speeds by a noisy copy of the
+    /// event's (training augmentation, [`LeaderNoiseConfig`]); call right
+    /// after a reset. The first sample, and so the returned state, is
+    /// unchanged.
+    ///
+    /// ```
+    /// use host::leaders::{noise::LeaderNoiseConfig, Event};
+    /// use host::rl::env::{CarFollowingEnv, EnvConfig};
+    /// use rand::SeedableRng;
+    /// let e = Event { id: "c".into(), dt: 0.1, gap_m: vec![20.0; 50], follower_speed_mps: vec![10.0; 50],
+    ///     relative_speed_mps: vec![0.0; 50], leader_speed_mps: vec![10.0; 50] };
+    /// let mut env = CarFollowingEnv::new(vec![e], EnvConfig::default()).unwrap();
+    /// let o = env.reset_to(0, 1.5);
+    /// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    /// assert_eq!(env.perturb_leader(&LeaderNoiseConfig::default(), &mut rng), o);
+    /// for _ in 0..20 { env.step(0.0); }
+    /// assert_ne!(env.obs().rel_speed_mps, 0.0);
+    /// ```
+    pub fn perturb_leader(&mut self, noise: &LeaderNoiseConfig, rng: &mut impl Rng) -> Obs {
+        let e = &self.events[self.event];
+        self.leader = noise.perturb(&e.leader_speed_mps, self.cfg.reward.dt_s, rng);
         self.obs()
     }
 
     /// The current state.
     pub fn obs(&self) -> Obs {
-        let e = &self.events[self.event];
         Obs {
             speed_mps: self.v,
-            rel_speed_mps: e.leader_speed_mps[self.i] - self.v,
+            rel_speed_mps: self.leader[self.i] - self.v,
             gap_m: self.s,
             time_gap_s: self.t_gap,
         }
@@ -277,7 +307,7 @@ impl CarFollowingEnv {
         let a = accel_mps2.clamp(r.accel_min_mps2, r.accel_max_mps2);
         let e = &self.events[self.event];
         let dt = r.dt_s;
-        let vl1 = e.leader_speed_mps[self.i + 1];
+        let vl1 = self.leader[self.i + 1];
         let (v1, _dv1, s1, a_real) = step_dynamics(self.v, self.s, a, vl1, dt);
         let terms = reward(
             r,

@@ -3,6 +3,7 @@
 //!
 //! - [`nn`]: dense layers, ReLU, tanh head, MSE, forward and backward on `matrixmultiply`;
 //! - [`adam`]: the Adam optimiser;
+//! - [`departures`]: a training config's departures from the printed reward and the TD3 reference;
 //! - [`env`]: the car-following environment (state, update, reward, episodes);
 //! - [`model`]: a policy as a batched [`crate::models::CarFollowingModel`];
 //! - [`td3`]: the policy (normalisation, MLP, output map), TD3 learner, checkpoints, evaluation;
@@ -10,6 +11,7 @@
 
 pub mod actor_onnx;
 pub mod adam;
+pub mod departures;
 pub mod env;
 pub mod model;
 pub mod nn;

@@ -16,6 +16,7 @@
 //! and divided by the half-range. The observation normalisation and the
 //! output map are part of [`Policy`], which is what gets exported.
 
+use crate::leaders::noise::LeaderNoiseConfig;
 use crate::leaders::ou::OuTrainingConfig;
 use std::path::Path;
 
@@ -99,6 +100,48 @@ pub struct Td3Config {
     /// Synthetic OU-leader episodes mixed into the training events
     /// \[choice] (see [`OuTrainingConfig`]; `events = 0` trains on NGSIM only).
     pub ou_training: OuTrainingConfig,
+    /// Leader speed noise on every training episode and on the validation
+    /// events \[choice] ([`LeaderNoiseConfig`]; `accel_std_mps2 = 0`: none).
+    pub leader_noise: LeaderNoiseConfig,
+    /// Action smoothness regularisation of the actor \[choice] ([`SmoothnessConfig`]).
+    pub smoothness: SmoothnessConfig,
+}
+
+/// CAPS (Mysore et al. 2021, "Regularizing action policies for smooth
+/// control with reinforcement learning") on the actor loss \[choice]:
+/// `L = -Q1(s, π(s)) + λ_T |π(s) - π(s')| + λ_S |π(s) - π(s̃)|`, with `s'` the
+/// stored next state and `s̃ ~ N(s, σ_S)` in normalised state units; actions
+/// are normalised to [-1, 1]. The jerk term of the reward cannot teach
+/// smoothness on its own: the state (v, Δv, S, T) of spec §1 does not hold
+/// the previous action, so the critic only sees the jerk's average. The
+/// temporal term penalises the change of command along real transitions,
+/// the spatial term the policy's sensitivity to small state changes (the
+/// leader noise). Both zero: plain TD3.
+///
+/// ```
+/// let c = host::rl::td3::SmoothnessConfig::default();
+/// assert_eq!((c.temporal_weight, c.spatial_weight, c.spatial_sigma), (1.0, 0.5, 0.05));
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SmoothnessConfig {
+    /// λ_T, weight of `|π(s) - π(s')|`.
+    pub temporal_weight: f32,
+    /// λ_S, weight of `|π(s) - π(s̃)|`.
+    pub spatial_weight: f32,
+    /// σ_S, standard deviation of the state perturbation `s̃ - s`, in
+    /// normalised units (0.05 of (25 m/s, 10 m/s, 100 m, 2 s)).
+    pub spatial_sigma: f32,
+}
+
+impl Default for SmoothnessConfig {
+    fn default() -> Self {
+        Self {
+            temporal_weight: 1.0,
+            spatial_weight: 0.5,
+            spatial_sigma: 0.05,
+        }
+    }
 }
 
 impl Default for Td3Config {
@@ -128,6 +171,8 @@ impl Default for Td3Config {
             checkpoint_every_episodes: 100,
             env: EnvConfig::default(),
             ou_training: OuTrainingConfig::default(),
+            leader_noise: LeaderNoiseConfig::default(),
+            smoothness: SmoothnessConfig::default(),
         }
     }
 }
@@ -224,6 +269,18 @@ impl Td3Config {
             "obs_offset must be finite"
         );
         self.env.validate()?;
+        self.leader_noise.validate(self.env.reward.dt_s)?;
+        let m = &self.smoothness;
+        for (n, v) in [
+            ("smoothness.temporal_weight", m.temporal_weight),
+            ("smoothness.spatial_weight", m.spatial_weight),
+            ("smoothness.spatial_sigma", m.spatial_sigma),
+        ] {
+            ensure!(
+                v.is_finite() && v >= 0.0,
+                "{n} must be a non-negative number, got {v}"
+            );
+        }
         Ok(())
     }
 }
@@ -495,6 +552,9 @@ pub struct Losses {
     pub q2: f32,
     /// `-mean Q1(s, π(s))` when the actor was updated.
     pub actor: Option<f32>,
+    /// The CAPS terms `λ_T mean|π(s) - π(s')| + λ_S mean|π(s) - π(s̃)|`
+    /// when the actor was updated ([`SmoothnessConfig`]).
+    pub smoothness: Option<f32>,
 }
 
 /// Scratch buffers of an update (never serialised).
@@ -513,7 +573,11 @@ struct Scratch {
     grad_q: Vec<f32>,
     grad_q2: Vec<f32>,
     grad_a: Vec<f32>,
+    a_pi: Vec<f32>,
+    d_other: Vec<f32>,
+    perturbed: Vec<f32>,
     w_actor: MlpWork,
+    w_actor_other: MlpWork,
     w_actor_t: MlpWork,
     w_q1: MlpWork,
     w_q2: MlpWork,
@@ -766,6 +830,7 @@ impl Td3 {
             q1: l1,
             q2: l2,
             actor: None,
+            smoothness: None,
         };
         self.updates += 1;
         // Delayed actor and target updates.
@@ -786,6 +851,8 @@ impl Td3 {
             }
             s.grad_a.clear();
             s.grad_a.resize(self.actor.net.params.len(), 0.0);
+            losses.smoothness =
+                smoothness_step(&self.actor.net, &self.cfg.smoothness, s, b, &mut self.rng);
             self.actor
                 .net
                 .backward(&s.d_out, b, &mut s.w_actor, Some(&mut s.grad_a), false);
@@ -803,6 +870,9 @@ impl Td3 {
     /// transitions, update after the warm-up.
     pub fn run_episode(&mut self, env: &mut CarFollowingEnv) -> EpisodeLog {
         let mut obs = env.reset(&mut self.env_rng);
+        if self.cfg.leader_noise.enabled() {
+            obs = env.perturb_leader(&self.cfg.leader_noise, &mut self.env_rng);
+        }
         let t_gap = obs.time_gap_s;
         let mut stats = EpisodeStats::new();
         let (mut closs, mut nc, mut aloss, mut na) = (0.0f64, 0u64, 0.0f64, 0u64);
@@ -932,6 +1002,64 @@ fn join<RA: Send, RB: Send>(
     }
 }
 
+/// The CAPS terms of the actor loss ([`SmoothnessConfig`]), after the
+/// actor's forward pass on `s.obs` (in `s.w_actor`) and with `s.d_out`
+/// holding `∂L/∂π(s)` of the Q term: adds their gradient with respect to
+/// `π(s)` to `s.d_out`, accumulates the gradient through `π(s')` and
+/// `π(s̃)` into `s.grad_a`, and returns their value (`None` when both
+/// weights are 0). The gradient of `|x|` is `sign x` (0 at 0).
+fn smoothness_step(
+    actor: &Mlp,
+    cfg: &SmoothnessConfig,
+    s: &mut Scratch,
+    b: usize,
+    rng: &mut ChaCha8Rng,
+) -> Option<f32> {
+    if cfg.temporal_weight == 0.0 && cfg.spatial_weight == 0.0 {
+        return None;
+    }
+    let layers = actor.sizes.len() - 1;
+    s.a_pi.clear();
+    s.a_pi.extend_from_slice(&s.w_actor.acts[layers]);
+    let mut total = 0.0f32;
+    for (weight, temporal) in [(cfg.temporal_weight, true), (cfg.spatial_weight, false)] {
+        if weight == 0.0 {
+            continue;
+        }
+        let other_states = if temporal {
+            &s.next
+        } else {
+            s.perturbed.clear();
+            for &x in &s.obs {
+                let eps: f32 = rng.sample(StandardNormal);
+                s.perturbed.push(x + cfg.spatial_sigma * eps);
+            }
+            &s.perturbed
+        };
+        let a_other = actor.forward(other_states, b, &mut s.w_actor_other);
+        s.d_other.clear();
+        for k in 0..b {
+            let d = s.a_pi[k] - a_other[k];
+            total += weight * d.abs() / b as f32;
+            let g = if d == 0.0 {
+                0.0
+            } else {
+                weight * d.signum() / b as f32
+            };
+            s.d_out[k] += g;
+            s.d_other.push(-g);
+        }
+        actor.backward(
+            &s.d_other,
+            b,
+            &mut s.w_actor_other,
+            Some(&mut s.grad_a),
+            false,
+        );
+    }
+    Some(total)
+}
+
 /// One critic regression step: forward, MSE against `target`, backward,
 /// Adam. Returns the loss.
 #[allow(clippy::too_many_arguments)]
@@ -972,14 +1100,27 @@ pub struct EvalSummary {
     pub mean_abs_jerk: f64,
 }
 
+/// Leader noise of an evaluation: the same noise at every call with the same seed.
+#[derive(Debug, Clone, Copy)]
+pub struct EvalNoise<'a> {
+    /// The noise model.
+    pub noise: &'a LeaderNoiseConfig,
+    /// Seed of its draws (stream 2 of a ChaCha8 generator).
+    pub seed: u64,
+}
+
 /// Follow every event at every time gap in `time_gaps_s` with `policy`
-/// (deterministic) and summarise.
+/// (deterministic) and summarise; with `noise`, each episode's leader
+/// speeds get leader noise, drawn in episode order from `noise.seed`.
 pub fn evaluate(
     policy: &Policy,
     events: &[Event],
     env_cfg: &EnvConfig,
     time_gaps_s: &[f64],
+    noise: Option<EvalNoise<'_>>,
 ) -> Result<EvalSummary> {
+    let mut noise_rng = ChaCha8Rng::seed_from_u64(noise.map_or(0, |n| n.seed));
+    noise_rng.set_stream(2);
     let mut env = CarFollowingEnv::new(events.to_vec(), env_cfg.clone())?;
     let mut work = MlpWork::default();
     let (mut total, mut coll, mut n) = (0.0, 0, 0);
@@ -988,6 +1129,9 @@ pub fn evaluate(
     for e in 0..events.len() {
         for &t in time_gaps_s {
             let mut obs = env.reset_to(e, t);
+            if let Some(n) = noise {
+                obs = env.perturb_leader(n.noise, &mut noise_rng);
+            }
             let mut st = EpisodeStats::new();
             loop {
                 let s = env.step(policy.act_with(&obs.to_array(), &mut work));
@@ -1101,7 +1245,7 @@ mod tests {
         let first = losses[0];
         let last = *losses.last().unwrap();
         assert!(last < first, "critic loss did not fall: {losses:?}");
-        let trained = evaluate(&td3.actor, env.events(), &cfg.env, &[1.5]).unwrap();
+        let trained = evaluate(&td3.actor, env.events(), &cfg.env, &[1.5], None).unwrap();
         let random = random_return(&mut env);
         eprintln!("critic loss {first} -> {last}; trained {trained:?}, random return {random}");
         assert!(
@@ -1109,6 +1253,92 @@ mod tests {
             "trained {} vs random {random}",
             trained.mean_reward
         );
+    }
+
+    /// Mean |π(s) - π(s')| (m/s²) of `td3`'s actor over its replay buffer.
+    fn mean_command_change(td3: &Td3) -> f64 {
+        let n = td3.buffer.len();
+        let at = |v: &[f32], j: usize| -> [f64; OBS_DIM] {
+            std::array::from_fn(|i| f64::from(v[j * OBS_DIM + i]))
+        };
+        (0..n)
+            .map(|j| {
+                (td3.actor.act(&at(&td3.buffer.obs, j))
+                    - td3.actor.act(&at(&td3.buffer.next_obs, j)))
+                .abs()
+            })
+            .sum::<f64>()
+            / n as f64
+    }
+
+    #[test]
+    fn temporal_smoothness_term_shrinks_the_command_change_along_transitions() {
+        // The same buffer and seed, CAPS's temporal weight 0 or 5. The
+        // buffer pairs unrelated states (s' far from s) with zero reward, so
+        // the Q term gives the actor no reason to change and the weighted
+        // actor must flatten its command across each pair.
+        let train = |weight: f32| {
+            let mut cfg = tiny_cfg(2);
+            cfg.smoothness = SmoothnessConfig {
+                temporal_weight: weight,
+                spatial_weight: 0.0,
+                ..SmoothnessConfig::default()
+            };
+            let mut td3 = Td3::new(cfg).unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(9);
+            let mut state = |rng: &mut ChaCha8Rng| Obs {
+                speed_mps: rng.random_range(0.0..25.0),
+                rel_speed_mps: rng.random_range(-5.0..5.0),
+                gap_m: rng.random_range(2.0..80.0),
+                time_gap_s: 1.5,
+            };
+            for _ in 0..2_000 {
+                let (s0, s1) = (state(&mut rng), state(&mut rng));
+                let a: f32 = rng.random_range(-1.0..=1.0);
+                td3.buffer.push(&s0, a, 0.0, &s1, false);
+            }
+            let before = mean_command_change(&td3);
+            let mut smooth = None;
+            for _ in 0..200 {
+                smooth = td3.update().smoothness.or(smooth);
+            }
+            (before, mean_command_change(&td3), smooth)
+        };
+        let (b0, plain, none) = train(0.0);
+        let (b1, smooth, value) = train(5.0);
+        eprintln!("mean |π(s) - π(s')|: {b1:.4} before, {plain:.4} plain, {smooth:.4} smoothed");
+        assert_eq!(b0, b1, "same initial actor");
+        assert_eq!(none, None, "weight 0 reports no smoothness term");
+        assert!(value.is_some_and(|v| v > 0.0 && v.is_finite()));
+        assert!(
+            smooth < 0.5 * plain && smooth < 0.5 * b1,
+            "mean |π(s) - π(s')| (m/s²): {smooth:.4} with λ_T = 5, {plain:.4} without, {b1:.4} before"
+        );
+    }
+
+    #[test]
+    fn noisy_evaluation_repeats_and_differs_from_the_clean_one() {
+        let cfg = tiny_cfg(4);
+        let td3 = Td3::new(cfg.clone()).unwrap();
+        let ev = [sine_event()];
+        let noise = LeaderNoiseConfig::default();
+        let with = |seed| {
+            evaluate(
+                &td3.actor,
+                &ev,
+                &cfg.env,
+                &[1.0, 2.0],
+                Some(EvalNoise {
+                    noise: &noise,
+                    seed,
+                }),
+            )
+            .unwrap()
+        };
+        let clean = evaluate(&td3.actor, &ev, &cfg.env, &[1.0, 2.0], None).unwrap();
+        assert_eq!(with(3), with(3));
+        assert_ne!(with(3), clean);
+        assert_ne!(with(3), with(4));
     }
 
     #[test]

@@ -696,6 +696,7 @@ pub fn merge(dir: &Path) -> Result<Merged> {
         trends,
         skipped: h.skipped.clone(),
         figures,
+        training_departures: h.training_departures.clone(),
     };
     let fd: Vec<&FdRun> = r.by_key.values().flatten().copied().collect();
     out.write_json("runs.json", &fd)?;

@@ -19,6 +19,7 @@ use crate::fuel::{BinConfig, Units, VtCpfmParams};
 use crate::leaders::ou::OuConfig;
 use crate::models::idm::IdmParams;
 use crate::output::OutDir;
+use crate::rl::departures::{departures, Departure};
 
 /// Default folder of the shipped policy (`actor.json`, `policy.hwp`).
 pub const DEFAULT_POLICY_DIR: &str = "policies/td3-i80";
@@ -387,6 +388,10 @@ pub struct PlanHeader {
     pub firmware: Option<PolicyInfo>,
     /// The training curve of the policy, if found.
     pub training_curve: Option<String>,
+    /// How the policy's training config departs from the paper's printed
+    /// reward and the TD3 reference (from `actor.json`'s `run.config`).
+    #[serde(default)]
+    pub training_departures: Vec<Departure>,
     /// The test events file, if the data was found.
     pub events_file: Option<String>,
     /// Parts of the protocol not planned, with the reason.
@@ -419,7 +424,11 @@ impl Plan {
         let actor = args.policy_dir.join("actor.json");
         let blob = args.policy_dir.join("policy.hwp");
         let dir = args.policy_dir.display();
+        let mut training_departures = Vec::new();
         let td3 = if actor.is_file() {
+            if let Some(cfg) = policy_file::training_config(&actor)? {
+                training_departures = departures(&cfg);
+            }
             Some(policy_file::load_actor(&actor)?.info())
         } else {
             skipped.push(format!(
@@ -507,6 +516,7 @@ impl Plan {
             td3,
             firmware,
             training_curve,
+            training_departures,
             events_file,
             skipped,
             jobs: jobs.len(),

@@ -27,13 +27,17 @@ use serde::{Deserialize, Serialize};
 use super::DataArg;
 use crate::leaders::dataset::{build, DatasetConfig};
 use crate::leaders::events::read_events;
-use crate::leaders::ou::training_windows;
+use crate::leaders::ou::{self, training_windows, OuConfig};
 use crate::leaders::Event;
 use crate::output::{OutDir, RunInfo};
 use crate::plot::{xy_chart, ChartSpec, Series};
+use crate::models::CarFollowingModel;
 use crate::rl::env::CarFollowingEnv;
+use crate::rl::model::PolicyModel;
+use crate::sim::platoon::{simulate, PlatoonConfig};
+use std::sync::Arc;
 use crate::rl::td3::{
-    evaluate, Checkpoint, EpisodeLog, EvalNoise, EvalSummary, Policy, ReplayBuffer, Td3, Td3Config,
+    evaluate, Checkpoint, EpisodeLog, EvalNoise, EvalSummary, PlatoonValidationConfig, Policy, ReplayBuffer, Td3, Td3Config,
 };
 
 /// Episodes in the rolling window of the training curve (the paper's figure).
@@ -153,11 +157,15 @@ pub struct EvalRow {
     pub min_gap_m: f64,
     /// Mean |jerk|, m/s³.
     pub mean_abs_jerk: f64,
+    /// Collisions in the validation platoons (empty: not run).
+    #[serde(default)]
+    pub platoon_collisions: Option<usize>,
 }
 
 impl EvalRow {
-    fn of(episode: u64, e: &EvalSummary) -> Self {
+    fn of(episode: u64, e: &EvalSummary, platoon_collisions: Option<usize>) -> Self {
         Self {
+            platoon_collisions,
             episode,
             episodes: e.episodes,
             mean_reward: e.mean_reward,
@@ -305,11 +313,40 @@ fn write_curve(out: &OutDir, curve: &[CurveRow], evals: &[EvalRow]) -> Result<()
 fn best_evaluation(evals: &[EvalRow]) -> Option<&EvalRow> {
     evals
         .iter()
-        .filter(|e| e.collisions == 0)
+        .filter(|e| e.collisions == 0 && e.platoon_collisions.unwrap_or(0) == 0)
         .fold(None, |best: Option<&EvalRow>, e| match best {
             Some(b) if b.mean_reward >= e.mean_reward => Some(b),
             _ => Some(e),
         })
+}
+
+/// Collisions of `policy` in the validation platoons (one per T of
+/// `time_gaps_s`, [`PlatoonValidationConfig`]); `None` when switched off.
+fn platoon_collisions(
+    policy: &Policy,
+    cfg: &PlatoonValidationConfig,
+    time_gaps_s: &[f64],
+) -> Result<Option<usize>> {
+    if cfg.followers == 0 {
+        return Ok(None);
+    }
+    let ou_cfg = OuConfig {
+        total_s: cfg.duration_s,
+        ..OuConfig::default()
+    };
+    let leader = ou::generate(&ou_cfg, cfg.seed).context("the validation platoon's OU leader")?;
+    let shared = Arc::new(policy.clone());
+    let mut n = 0;
+    for &t in time_gaps_s {
+        let platoon = PlatoonConfig::uniform(cfg.followers, t, cfg.seed);
+        let mut model = PolicyModel::new(shared.clone());
+        let mut models: [&mut dyn CarFollowingModel; 1] = [&mut model];
+        n += simulate(&platoon, &leader.leader, &mut models)
+            .with_context(|| format!("validation platoon at T = {t} s"))?
+            .collisions
+            .len();
+    }
+    Ok(Some(n))
 }
 
 /// Write `checkpoint.json` and `replay.bin` (replay first, JSON last).
@@ -399,9 +436,11 @@ pub fn run(args: &Args) -> Result<()> {
             && !validation.is_empty()
         {
             let e = evaluate(&td3.actor, &validation, &cfg.env, &eval_t, val_noise)?;
+            let pc = platoon_collisions(&td3.actor, &cfg.platoon_validation, &eval_t)?;
             let line = format!(
-                "episode {}: validation mean reward {:.1}, collisions {}/{}, min TTC {:.2} s, mean |jerk| {:.3} m/s³",
-                td3.episodes, e.mean_reward, e.collisions, e.episodes, e.min_ttc_s, e.mean_abs_jerk
+                "episode {}: validation mean reward {:.1}, collisions {}/{}, min TTC {:.2} s, mean |jerk| {:.3} m/s³, platoon collisions {}",
+                td3.episodes, e.mean_reward, e.collisions, e.episodes, e.min_ttc_s, e.mean_abs_jerk,
+                pc.map_or("not run".into(), |n| n.to_string())
             );
             // A hidden bar (stderr not a terminal) drops println: log anyway.
             if bar.is_hidden() {
@@ -409,7 +448,7 @@ pub fn run(args: &Args) -> Result<()> {
             } else {
                 bar.println(line);
             }
-            evals.push(EvalRow::of(td3.episodes, &e));
+            evals.push(EvalRow::of(td3.episodes, &e, pc));
             if best_evaluation(&evals).map(|b| b.episode) == Some(td3.episodes) {
                 out.write_json(
                     "actor_best.json",
@@ -434,7 +473,8 @@ pub fn run(args: &Args) -> Result<()> {
         None
     } else {
         let e = evaluate(&td3.actor, &validation, &cfg.env, &eval_t, val_noise)?;
-        Some(EvalRow::of(td3.episodes, &e))
+        let pc = platoon_collisions(&td3.actor, &cfg.platoon_validation, &eval_t)?;
+        Some(EvalRow::of(td3.episodes, &e, pc))
     };
     write_checkpoint(&out, &td3)?;
     write_curve(&out, &curve, &evals)?;
@@ -497,6 +537,7 @@ mod tests {
             min_ttc_s: None,
             min_gap_m: 1.0,
             mean_abs_jerk: 0.1,
+            platoon_collisions: Some(0),
         };
         assert!(best_evaluation(&[row(50, 900.0, 1)]).is_none());
         let evals = [
@@ -506,6 +547,10 @@ mod tests {
             row(200, 850.0, 0),
         ];
         assert_eq!(best_evaluation(&evals).map(|b| b.episode), Some(150));
+        // A platoon collision rules an actor out as well.
+        let mut evals = evals.to_vec();
+        evals[2].platoon_collisions = Some(3);
+        assert_eq!(best_evaluation(&evals).map(|b| b.episode), Some(200));
     }
 
     fn sine_events(dir: &Path) -> PathBuf {

@@ -16,14 +16,14 @@ use crate::fuel::vtcpfm::{fuel_rate, VtCpfmParams};
 pub const PRINTED_JERK_EXPONENT: f64 = 0.25;
 
 /// Weights and constants of the reward (spec §2). `Default` is the spec's
-/// set with two departures of the jerk term, its weight and exponent (see
-/// [`Self::w_jerk`], [`Self::jerk_exponent`]); [`RewardConfig::as_printed`]
-/// is the reward exactly as printed.
+/// set with one departure, the jerk term's exponent
+/// ([`Self::jerk_exponent`]); [`RewardConfig::as_printed`] is the reward
+/// exactly as printed.
 ///
 /// ```
 /// let c = host::reward::RewardConfig::default();
 /// assert_eq!((c.collision_penalty, c.ttc_threshold_s, c.jerk_exponent), (-50.0, 4.0, 1.0));
-/// assert_eq!(c.w_jerk, 5.0);
+/// assert_eq!(c.w_jerk, 1.0);
 /// assert_eq!(host::reward::RewardConfig::as_printed().jerk_exponent, 0.25);
 /// assert_eq!(host::reward::jerk_normaliser(&c), 60.0);
 /// ```
@@ -34,9 +34,9 @@ pub struct RewardConfig {
     pub w_ttc: f64,
     /// w2, weight of f_Eff (1).
     pub w_eff: f64,
-    /// w3, weight of f_Jerk: 5 [choice]; the paper's weights are all 1.
-    /// With exponent 1 and weight 1, validation mean |jerk| still rose with
-    /// training length (0.3 m/s³ at episode 450, 0.7-1.6 by 700).
+    /// w3, weight of f_Jerk (1). Smoothness comes from the CAPS terms of
+    /// the actor loss (`rl::td3::SmoothnessConfig`), not from a larger
+    /// weight: 5 held the jerk down but the time gap stopped growing with T.
     pub w_jerk: f64,
     /// w4, weight of f_Speed (1).
     pub w_speed: f64,
@@ -81,11 +81,10 @@ impl RewardConfig {
     /// ```
     /// let p = host::reward::RewardConfig::as_printed();
     /// let d = host::reward::RewardConfig::default();
-    /// assert_eq!(p, host::reward::RewardConfig { w_jerk: 1.0, jerk_exponent: 0.25, ..d });
+    /// assert_eq!(p, host::reward::RewardConfig { jerk_exponent: 0.25, ..d });
     /// ```
     pub fn as_printed() -> Self {
         Self {
-            w_jerk: 1.0,
             jerk_exponent: PRINTED_JERK_EXPONENT,
             ..Self::default()
         }
@@ -97,7 +96,7 @@ impl Default for RewardConfig {
         Self {
             w_ttc: 1.0,
             w_eff: 1.0,
-            w_jerk: 5.0,
+            w_jerk: 1.0,
             w_speed: 1.0,
             w_fuel: 1.0,
             w_collision: 1.0,

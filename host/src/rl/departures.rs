@@ -127,7 +127,6 @@ mod tests {
         let keys: Vec<&str> = d.iter().map(|d| d.key.as_str()).collect();
         for k in [
             "critic_hidden",
-            "env.reward.w_jerk",
             "env.reward.jerk_exponent",
             "ou_training.events",
             "leader_noise.accel_std_mps2",

@@ -105,6 +105,41 @@ pub struct Td3Config {
     pub leader_noise: LeaderNoiseConfig,
     /// Action smoothness regularisation of the actor \[choice] ([`SmoothnessConfig`]).
     pub smoothness: SmoothnessConfig,
+    /// A platoon run at every validation \[choice] ([`PlatoonValidationConfig`]).
+    pub platoon_validation: PlatoonValidationConfig,
+}
+
+/// A platoon of the policy behind an OU leader (spec §4-§5), run at every
+/// validation for each T of `env.time_gaps_s` \[choice]. A single follower
+/// on the validation events does not show string instability: actors with
+/// no validation collision still let disturbances grow along a platoon
+/// until vehicles collide. `headway train` keeps as `actor_best` only an
+/// actor with no collision here either. The seed differs from the seeds
+/// `reproduce` uses (1-5) and from the OU training episodes (1000 on).
+///
+/// ```
+/// let c = host::rl::td3::PlatoonValidationConfig::default();
+/// assert_eq!((c.followers, c.duration_s, c.seed), (30, 900.0, 101));
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlatoonValidationConfig {
+    /// Followers of the platoon (0: no platoon validation).
+    pub followers: usize,
+    /// Length of the OU leader, s.
+    pub duration_s: f64,
+    /// Seed of the OU leader and of the initial gaps.
+    pub seed: u64,
+}
+
+impl Default for PlatoonValidationConfig {
+    fn default() -> Self {
+        Self {
+            followers: 30,
+            duration_s: 900.0,
+            seed: 101,
+        }
+    }
 }
 
 /// CAPS (Mysore et al. 2021, "Regularizing action policies for smooth
@@ -120,7 +155,7 @@ pub struct Td3Config {
 ///
 /// ```
 /// let c = host::rl::td3::SmoothnessConfig::default();
-/// assert_eq!((c.temporal_weight, c.spatial_weight, c.spatial_sigma), (1.0, 0.5, 0.05));
+/// assert_eq!((c.temporal_weight, c.spatial_weight, c.spatial_sigma), (3.0, 1.0, 0.05));
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -137,8 +172,8 @@ pub struct SmoothnessConfig {
 impl Default for SmoothnessConfig {
     fn default() -> Self {
         Self {
-            temporal_weight: 1.0,
-            spatial_weight: 0.5,
+            temporal_weight: 3.0,
+            spatial_weight: 1.0,
             spatial_sigma: 0.05,
         }
     }
@@ -173,6 +208,7 @@ impl Default for Td3Config {
             ou_training: OuTrainingConfig::default(),
             leader_noise: LeaderNoiseConfig::default(),
             smoothness: SmoothnessConfig::default(),
+            platoon_validation: PlatoonValidationConfig::default(),
         }
     }
 }

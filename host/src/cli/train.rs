@@ -29,16 +29,17 @@ use crate::leaders::dataset::{build, DatasetConfig};
 use crate::leaders::events::read_events;
 use crate::leaders::ou::{self, training_windows, OuConfig};
 use crate::leaders::Event;
+use crate::models::CarFollowingModel;
 use crate::output::{OutDir, RunInfo};
 use crate::plot::{xy_chart, ChartSpec, Series};
-use crate::models::CarFollowingModel;
 use crate::rl::env::CarFollowingEnv;
 use crate::rl::model::PolicyModel;
+use crate::rl::td3::{
+    evaluate, Checkpoint, EpisodeLog, EvalNoise, EvalSummary, PlatoonValidationConfig, Policy,
+    ReplayBuffer, Td3, Td3Config,
+};
 use crate::sim::platoon::{simulate, PlatoonConfig};
 use std::sync::Arc;
-use crate::rl::td3::{
-    evaluate, Checkpoint, EpisodeLog, EvalNoise, EvalSummary, PlatoonValidationConfig, Policy, ReplayBuffer, Td3, Td3Config,
-};
 
 /// Episodes in the rolling window of the training curve (the paper's figure).
 const ROLLING_WINDOW: usize = 100;

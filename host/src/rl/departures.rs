@@ -32,8 +32,8 @@ pub struct Departure {
 
 /// The config the paper and the TD3 reference describe: the reward as
 /// printed (spec §2: weights 1, the ¼-power jerk term), the TD3 paper's
-/// 256-256 critics, NGSIM training events only, no leader noise and no
-/// smoothness regulariser. Everything else is [`Td3Config::default`],
+/// 256-256 critics, NGSIM training events only, no leader noise, no
+/// smoothness regulariser and no platoon validation. Everything else is [`Td3Config::default`],
 /// which is spec §2b.
 ///
 /// ```
@@ -53,6 +53,7 @@ pub fn reference_config() -> Td3Config {
         spatial_weight: 0.0,
         ..SmoothnessConfig::default()
     };
+    c.platoon_validation.followers = 0;
     c
 }
 
@@ -131,6 +132,7 @@ mod tests {
             "ou_training.events",
             "leader_noise.accel_std_mps2",
             "smoothness.temporal_weight",
+            "platoon_validation.followers",
         ] {
             assert!(keys.contains(&k), "{k} missing from {keys:?}");
         }

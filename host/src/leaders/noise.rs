@@ -1,4 +1,4 @@
-//! Leader speed noise for training [choice]: the training leaders come from
+//! Leader speed noise for training \[choice]: the training leaders come from
 //! a reconstructed (smoothed) I-80 set, the test leaders from raw NGSIM
 //! positions (shared/data/README.md), and the two differ most in their
 //! high-frequency content. Over the leader speeds (first differences at

@@ -115,7 +115,7 @@ pub struct Report {
     /// Figures written next to the report.
     pub figures: Vec<String>,
     /// How the policy's training departs from the paper's printed reward and
-    /// the TD3 reference (each a [choice] of `configs/td3.toml`).
+    /// the TD3 reference (each a \[choice] of `configs/td3.toml`).
     #[serde(default)]
     pub training_departures: Vec<crate::rl::departures::Departure>,
 }

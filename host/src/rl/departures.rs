@@ -1,5 +1,5 @@
 //! The departures of a training config from the paper's printed reward and
-//! the TD3 reference (spec §2, §2b): every [choice] of `configs/td3.toml`
+//! the TD3 reference (spec §2, §2b): every \[choice] of `configs/td3.toml`
 //! listed by key, so that `reproduce`'s report shows them beside its numbers
 //! instead of leaving them in a config file.
 //!

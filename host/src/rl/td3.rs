@@ -9,10 +9,10 @@
 //!    (`done` is a collision only: the end of an event bootstraps);
 //! 4. both critics regress on `y` (MSE, Adam);
 //! 5. every `policy_delay` updates: the actor ascends `Q1(s, π(s))` minus
-//!    the CAPS smoothness terms ([`SmoothnessConfig`], a [choice]; Adam),
+//!    the CAPS smoothness terms ([`SmoothnessConfig`], a \[choice]; Adam),
 //!    then every target moves by `θ' ← τθ + (1-τ)θ'`.
 //!
-//! Training episodes get leader speed noise ([`LeaderNoiseConfig`], a [choice]).
+//! Training episodes get leader speed noise ([`LeaderNoiseConfig`], a \[choice]).
 //!
 //! The actor and critics see actions in the normalised range `[-1, 1]`
 //! (`a = centre + half · ã`); noise levels in [`Td3Config`] are in m/s²

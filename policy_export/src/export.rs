@@ -7,6 +7,7 @@ use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::actor::FloatActor;
+use crate::attrib::{attribute, sensitivity};
 use crate::calib::{Calibration, EventRow, GridConfig};
 use crate::onnx;
 use crate::quant::{calibration_maxima, open_loop, output_range, quantise, QuantConfig, Quantised};
@@ -114,6 +115,8 @@ pub fn export(
     let all_float: Vec<f64> = float_ngsim.iter().chain(&float_grid).copied().collect();
     let all = open_loop(&policy, &all_states, &all_float)?;
     let goal = cfg.quant.max_error_goal_mps2;
+    let error_sources = attribute(&actor, policy.header(), &all_states, &all_float);
+    let worst_state_gain_per_lsb_mps2 = sensitivity(&actor, &all.worst_state);
     let (max_in, max_out) = calibration_maxima(&actor, calib.all());
     let header = policy.header();
     let layers = actor
@@ -160,6 +163,8 @@ pub fn export(
             goal_met: all.max_abs_err_mps2 <= goal,
         },
         closed_loop: None,
+        error_sources,
+        worst_state_gain_per_lsb_mps2,
     };
     drop(policy);
     Ok(Exported {

@@ -13,6 +13,8 @@
 //!   open-loop error report;
 //! - [`calib`]: the calibration states (NGSIM test states and a grid over the
 //!   operating envelope);
+//! - [`attrib`]: where the open-loop error comes from (each rounding stage
+//!   alone, and the float policy's gain per wire LSB of each input);
 //! - [`report`]: `quant_report.json` / `.md`.
 //!
 //! ```
@@ -23,6 +25,7 @@
 //! ```
 
 pub mod actor;
+pub mod attrib;
 pub mod calib;
 pub mod export;
 pub mod onnx;

@@ -16,6 +16,18 @@
 //! tried and dropped: it saturated the controller's no-target state
 //! `Δv = 25 m/s, S = 200 m`, which the subsample had missed, at 0.065 m/s²
 //! error, while the calibrated scales keep every state near 0.001 m/s².)
+//!
+//! What limits the maximum error is measured, not assumed: the report's
+//! "where the error comes from" table ([`crate::attrib`]) gives the error
+//! of every rounding stage alone, and `examples/quant_study.rs` what other
+//! schemes would give, averaged over exact reparametrisations of the actor.
+//! For the shipped actor every stage alone is of the same order (input
+//! 0.013, weights of layers 0 and 1 0.016 and 0.017 m/s²) because the
+//! float policy is steep where the error peaks (0.26 m/s² per 0.01 m/s of
+//! v at the worst state); a sound per-input interval bound over the box the
+//! firmware admits wins under 1.2 bits on the hidden layers and none on the
+//! output layer, and even exact weights leave about 0.015 m/s² from the
+//! 16-bit inputs and activations alone.
 
 use anyhow::{bail, ensure, Context, Result};
 use firmware::policy::blob::{ACT_MAX, MAX_SHIFT, OUTPUT_LIMIT_MILLI};

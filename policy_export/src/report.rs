@@ -2,6 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::attrib::{StageError, WIRE_LSB};
 use crate::calib::GridConfig;
 use crate::quant::{ErrorStats, QuantConfig};
 
@@ -133,6 +134,14 @@ pub struct QuantReport {
     pub open_loop: OpenLoop,
     /// Float policy vs firmware controller in closed loop (host only).
     pub closed_loop: Option<ClosedLoop>,
+    /// Where the open-loop error comes from: every rounding stage alone
+    /// over all calibration states ([`crate::attrib::attribute`]).
+    #[serde(default)]
+    pub error_sources: Vec<StageError>,
+    /// How far the float command moves per wire LSB of `(v, Δv, S, T)`
+    /// ([`WIRE_LSB`]) at the worst state, m/s² ([`crate::attrib::sensitivity`]).
+    #[serde(default)]
+    pub worst_state_gain_per_lsb_mps2: [f64; 4],
 }
 
 impl QuantReport {
@@ -200,6 +209,20 @@ impl QuantReport {
             o.all.worst_float_mps2,
             o.all.worst_fixed_mps2
         ));
+        if !self.error_sources.is_empty() {
+            s.push_str("\n## Where the error comes from (each rounding stage alone, all states)\n\n| stage | max | mean | worst state (v, Δv, S, T) |\n|---|---|---|---|\n");
+            for e in &self.error_sources {
+                s.push_str(&format!(
+                    "| {} | {:.5} | {:.6} | {:?} |\n",
+                    e.stage, e.max_abs_err_mps2, e.mean_abs_err_mps2, e.worst_state
+                ));
+            }
+            let g = &self.worst_state_gain_per_lsb_mps2;
+            s.push_str(&format!(
+                "\nAt the worst state the float command moves by {:.4} / {:.4} / {:.4} / {:.4} m/s² per wire LSB of v / Δv / S / T ({:?} m/s, m/s, m, s).\n",
+                g[0], g[1], g[2], g[3], WIRE_LSB
+            ));
+        }
         match &self.closed_loop {
             None => s.push_str("\nClosed loop: not measured (`headway export` measures it with the environment of spec §1).\n"),
             Some(c) => s.push_str(&format!(

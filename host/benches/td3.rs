@@ -1,10 +1,12 @@
 //! TD3 speed (issue 4): one update at batch 256 with actor 64-64 and
 //! 256-256 (critics 256-256, and the 64-64 critics of the default config),
-//! and environment steps per second.
+//! environment steps per second, and one whole training step (explore,
+//! environment step, replay push, update) of the default config with the
+//! projected time of the 2000-episode recipe (1.3 M steps).
 //!
 //! The machine is shared, so besides criterion's wall-clock figures this
 //! prints the thread's CPU time per update (from
-//! `/proc/thread-self/schedstat`, Linux only).
+//! `/proc/thread-self/schedstat`, Linux only) as the median over blocks.
 //!
 //! `cargo bench -p host --bench td3`
 
@@ -28,6 +30,12 @@ fn process_cpu_ns() -> Option<u64> {
     let f: Vec<&str> = rest.split_whitespace().collect();
     let ticks: u64 = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
     Some(ticks * 10_000_000)
+}
+
+/// The median (sorts `v`; NaN when empty).
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
 /// A learner with a full batch's worth of random transitions.
@@ -67,6 +75,12 @@ fn bench_update(c: &mut Criterion) {
             false,
         ),
         (
+            "actor64-64_critic64-64_2threads",
+            vec![64, 64],
+            vec![64, 64],
+            true,
+        ),
+        (
             "actor64-64_critic256-256_1thread",
             vec![64, 64],
             vec![256, 256],
@@ -93,21 +107,34 @@ fn bench_update(c: &mut Criterion) {
     ];
     for (name, actor, critic, parallel) in cases {
         let mut t = learner(actor, critic, parallel);
-        // CPU time over a fixed number of updates (the machine is shared):
-        // this thread's, and the whole process's (both critic threads).
-        let n = 300;
-        if let (Some(c0), Some(p0)) = (thread_cpu_ns(), process_cpu_ns()) {
+        // CPU time over blocks of updates (the machine is shared): this
+        // thread's and wall time, each the median over the blocks, and the
+        // whole process's (both critic threads).
+        let (blocks, n) = (15, 20);
+        let (mut cpu, mut wall) = (Vec::new(), Vec::new());
+        let p0 = process_cpu_ns();
+        for _ in 0..blocks {
+            let Some(c0) = thread_cpu_ns() else {
+                break;
+            };
             let w0 = std::time::Instant::now();
             for _ in 0..n {
                 black_box(t.update());
             }
-            let cpu = thread_cpu_ns().unwrap_or(c0) - c0;
-            let pcpu = process_cpu_ns().unwrap_or(p0) - p0;
+            wall.push(w0.elapsed().as_secs_f64() * 1e3 / n as f64);
+            cpu.push((thread_cpu_ns().unwrap_or(c0) - c0) as f64 / n as f64 / 1e6);
+        }
+        // Process CPU in 10 ms ticks: the mean over all blocks.
+        let pcpu = match (p0, process_cpu_ns()) {
+            (Some(a), Some(b)) => (b - a) as f64 / (cpu.len() * n) as f64 / 1e6,
+            _ => f64::NAN,
+        };
+        if !cpu.is_empty() {
             println!(
-                "{name}: {:.3} ms main-thread CPU, {:.2} ms process CPU, {:.3} ms wall per update ({n} updates)",
-                cpu as f64 / n as f64 / 1e6,
-                pcpu as f64 / n as f64 / 1e6,
-                w0.elapsed().as_secs_f64() * 1e3 / n as f64
+                "{name}: {:.3} ms main-thread CPU, {pcpu:.2} ms process CPU (mean), {:.3} ms wall per update (median of {} blocks of {n})",
+                median(&mut cpu),
+                median(&mut wall),
+                cpu.len()
             );
         }
         g.bench_function(name, |b| b.iter(|| black_box(t.update())));
@@ -115,20 +142,24 @@ fn bench_update(c: &mut Criterion) {
     g.finish();
 }
 
-fn bench_env(c: &mut Criterion) {
+/// A 300 s sine-leader event (3001 samples at 10 Hz).
+fn sine_event() -> Event {
     let n = 3001;
     let vl: Vec<f64> = (0..n)
         .map(|i| 15.0 + 3.0 * (i as f64 * 0.04).sin())
         .collect();
-    let e = Event {
+    Event {
         id: "sine".into(),
         dt: 0.1,
         gap_m: vec![30.0; n],
         follower_speed_mps: vec![15.0; n],
         relative_speed_mps: vl.iter().map(|v| v - 15.0).collect(),
         leader_speed_mps: vl,
-    };
-    let mut env = CarFollowingEnv::new(vec![e], EnvConfig::default()).expect("env");
+    }
+}
+
+fn bench_env(c: &mut Criterion) {
+    let mut env = CarFollowingEnv::new(vec![sine_event()], EnvConfig::default()).expect("env");
     let mut g = c.benchmark_group("env");
     g.throughput(criterion::Throughput::Elements(1000));
     g.bench_function("1000_steps", |b| {
@@ -145,5 +176,36 @@ fn bench_env(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_update, bench_env);
+/// Whole training steps of the default config (explore, environment step,
+/// replay push, one update) after the warm-up, in both critic modes, and
+/// the recipe's projected time at that rate.
+fn bench_train_step(_c: &mut Criterion) {
+    for parallel in [false, true] {
+        let cfg = Td3Config {
+            parallel_critics: parallel,
+            learning_starts: 1000,
+            buffer_size: 100_000,
+            ..Td3Config::default()
+        };
+        let mut env = CarFollowingEnv::new(vec![sine_event()], cfg.env.clone()).expect("env");
+        let mut t = Td3::new(cfg).expect("config");
+        while t.env_steps < 2000 {
+            t.run_episode(&mut env);
+        }
+        let mut per_step = Vec::new();
+        for _ in 0..5 {
+            let (s0, w0) = (t.env_steps, std::time::Instant::now());
+            t.run_episode(&mut env);
+            per_step.push(w0.elapsed().as_secs_f64() * 1e3 / (t.env_steps - s0) as f64);
+        }
+        let ms = median(&mut per_step);
+        println!(
+            "train_step_default_{}: {ms:.3} ms wall per environment step with its update (median of 5 episodes); 1.3 M steps: {:.1} min",
+            if parallel { "2threads" } else { "1thread" },
+            ms * 1.3e6 / 1e3 / 60.0
+        );
+    }
+}
+
+criterion_group!(benches, bench_update, bench_env, bench_train_step);
 criterion_main!(benches);

@@ -38,19 +38,19 @@ fn median(v: &mut [f64]) -> f64 {
     v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
-/// A learner with a full batch's worth of random transitions.
-fn learner(actor: Vec<usize>, critic: Vec<usize>, parallel: bool) -> Td3 {
+/// A learner with `filled` random transitions in its replay buffer.
+fn learner(actor: Vec<usize>, critic: Vec<usize>, parallel: bool, filled: usize) -> Td3 {
     let cfg = Td3Config {
         parallel_critics: parallel,
         actor_hidden: actor,
         critic_hidden: critic,
         learning_starts: 0,
-        buffer_size: 100_000,
+        buffer_size: filled.max(100_000),
         ..Td3Config::default()
     };
     let mut t = Td3::new(cfg).expect("config");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-    for _ in 0..10_000 {
+    for _ in 0..filled {
         let o = Obs {
             speed_mps: rng.random_range(0.0..25.0),
             rel_speed_mps: rng.random_range(-5.0..5.0),
@@ -73,44 +73,66 @@ fn bench_update(c: &mut Criterion) {
             vec![64, 64],
             vec![64, 64],
             false,
+            10_000,
+        ),
+        // The same with a full 1e6 replay buffer (44 MB, past the caches),
+        // as in the recipe once it has run 1e6 steps.
+        (
+            "actor64-64_critic64-64_1thread_replay1M",
+            vec![64, 64],
+            vec![64, 64],
+            false,
+            1_000_000,
         ),
         (
             "actor64-64_critic64-64_2threads",
             vec![64, 64],
             vec![64, 64],
             true,
+            10_000,
         ),
         (
             "actor64-64_critic256-256_1thread",
             vec![64, 64],
             vec![256, 256],
             false,
+            10_000,
         ),
         (
             "actor64-64_critic256-256_2threads",
             vec![64, 64],
             vec![256, 256],
             true,
+            10_000,
         ),
         (
             "actor256-256_critic256-256_1thread",
             vec![256, 256],
             vec![256, 256],
             false,
+            10_000,
         ),
         (
             "actor256-256_critic256-256_2threads",
             vec![256, 256],
             vec![256, 256],
             true,
+            10_000,
         ),
     ];
-    for (name, actor, critic, parallel) in cases {
-        let mut t = learner(actor, critic, parallel);
+    for (name, actor, critic, parallel, filled) in cases {
+        let mut t = learner(actor, critic, parallel, filled);
         // CPU time over blocks of updates (the machine is shared): this
         // thread's and wall time, each the median over the blocks, and the
-        // whole process's (both critic threads).
-        let (blocks, n) = (15, 20);
+        // whole process's (both critic threads) over all of them.
+        // Blocks of about 100 ms: the thread's CPU clock moves in
+        // scheduler ticks (4 ms here).
+        let w0 = std::time::Instant::now();
+        for _ in 0..5 {
+            black_box(t.update());
+        }
+        let per = w0.elapsed().as_secs_f64() / 5.0;
+        let (blocks, n) = (15, ((0.1 / per) as usize).clamp(10, 1000));
         let (mut cpu, mut wall) = (Vec::new(), Vec::new());
         let p0 = process_cpu_ns();
         for _ in 0..blocks {
@@ -192,16 +214,21 @@ fn bench_train_step(_c: &mut Criterion) {
         while t.env_steps < 2000 {
             t.run_episode(&mut env);
         }
-        let mut per_step = Vec::new();
+        let (mut wall, mut cpu) = (Vec::new(), Vec::new());
         for _ in 0..5 {
-            let (s0, w0) = (t.env_steps, std::time::Instant::now());
+            let (s0, w0, c0) = (t.env_steps, std::time::Instant::now(), thread_cpu_ns());
             t.run_episode(&mut env);
-            per_step.push(w0.elapsed().as_secs_f64() * 1e3 / (t.env_steps - s0) as f64);
+            let steps = (t.env_steps - s0) as f64;
+            wall.push(w0.elapsed().as_secs_f64() * 1e3 / steps);
+            if let (Some(a), Some(b)) = (c0, thread_cpu_ns()) {
+                cpu.push((b - a) as f64 / 1e6 / steps);
+            }
         }
-        let ms = median(&mut per_step);
+        let ms = median(&mut wall);
         println!(
-            "train_step_default_{}: {ms:.3} ms wall per environment step with its update (median of 5 episodes); 1.3 M steps: {:.1} min",
+            "train_step_default_{}: {:.3} ms main-thread CPU, {ms:.3} ms wall per environment step with its update (median of 5 episodes); 1.3 M steps at that wall time: {:.1} min",
             if parallel { "2threads" } else { "1thread" },
+            median(&mut cpu),
             ms * 1.3e6 / 1e3 / 60.0
         );
     }

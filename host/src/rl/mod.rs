@@ -1,7 +1,7 @@
 //! Reinforcement learning: the car-following environment of spec §1-§2 and
 //! the TD3 trainer of spec §2b, on hand-written `f32` MLPs.
 //!
-//! - [`nn`]: dense layers, ReLU, tanh head, MSE, forward and backward on `matrixmultiply`;
+//! - [`nn`]: dense layers, ReLU, tanh head, MSE, forward and backward on its own AVX2/FMA GEMM;
 //! - [`adam`]: the Adam optimiser;
 //! - [`departures`]: a training config's departures from the printed reward and the TD3 reference;
 //! - [`env`]: the car-following environment (state, update, reward, episodes);

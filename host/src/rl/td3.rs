@@ -81,10 +81,10 @@ pub struct Td3Config {
     /// Hidden layer widths of the actor ([64, 64]: what the ECU runs).
     pub actor_hidden: Vec<usize>,
     /// Hidden layer widths of each critic: [64, 64] [choice, by measurement].
-    /// The TD3 paper's [256, 256] costs about 2.5 times the training time
-    /// here for no better policy: over 300k steps both reached zero
-    /// validation collisions and the same validation reward
-    /// (policies/td3-i80/README.md, `cargo bench -p host --bench td3`).
+    /// The TD3 paper's [256, 256] makes one update about 9 times dearer
+    /// here (4.55 against 0.50 ms CPU, `cargo bench -p host --bench td3`)
+    /// for no better policy: in an earlier comparison over 300k steps both
+    /// reached zero validation collisions and the same validation reward.
     pub critic_hidden: Vec<usize>,
     /// Adam of the actor (lr 3e-4).
     pub actor_adam: AdamConfig,

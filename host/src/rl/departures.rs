@@ -43,8 +43,10 @@ pub struct Departure {
 /// assert_eq!(r.ou_training.events, 0);
 /// ```
 pub fn reference_config() -> Td3Config {
-    let mut c = Td3Config::default();
-    c.critic_hidden = vec![256, 256];
+    let mut c = Td3Config {
+        critic_hidden: vec![256, 256],
+        ..Td3Config::default()
+    };
     c.env.reward = RewardConfig::as_printed();
     c.ou_training.events = 0;
     c.leader_noise = LeaderNoiseConfig::off();

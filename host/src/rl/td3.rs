@@ -1077,15 +1077,15 @@ fn smoothness_step(
         };
         let a_other = actor.forward(other_states, b, &mut s.w_actor_other);
         s.d_other.clear();
-        for k in 0..b {
-            let d = s.a_pi[k] - a_other[k];
+        for ((d_out, &a), &a_o) in s.d_out.iter_mut().zip(&s.a_pi).zip(a_other) {
+            let d = a - a_o;
             total += weight * d.abs() / b as f32;
             let g = if d == 0.0 {
                 0.0
             } else {
                 weight * d.signum() / b as f32
             };
-            s.d_out[k] += g;
+            *d_out += g;
             s.d_other.push(-g);
         }
         actor.backward(
@@ -1325,7 +1325,7 @@ mod tests {
             };
             let mut td3 = Td3::new(cfg).unwrap();
             let mut rng = ChaCha8Rng::seed_from_u64(9);
-            let mut state = |rng: &mut ChaCha8Rng| Obs {
+            let state = |rng: &mut ChaCha8Rng| Obs {
                 speed_mps: rng.random_range(0.0..25.0),
                 rel_speed_mps: rng.random_range(-5.0..5.0),
                 gap_m: rng.random_range(2.0..80.0),

@@ -121,7 +121,12 @@ fn bench_update(c: &mut Criterion) {
         ),
     ];
     for (name, actor, critic, parallel, filled) in cases {
+        if std::env::var("TD3_BENCH_CASE").is_ok_and(|c| !name.contains(&c)) {
+            continue;
+        }
         let mut t = learner(actor, critic, parallel, filled);
+        // Q2 on its own thread for the whole case when `parallel`.
+        t.with_parallel_critics(|t| {
         // CPU time over blocks of updates (the machine is shared): this
         // thread's and wall time, each the median over the blocks, and the
         // whole process's (both critic threads) over all of them.
@@ -160,6 +165,7 @@ fn bench_update(c: &mut Criterion) {
             );
         }
         g.bench_function(name, |b| b.iter(|| black_box(t.update())));
+        });
     }
     g.finish();
 }

@@ -204,6 +204,9 @@ struct TrainingJson {
     env_steps: u64,
     updates: u64,
     wall_s: f64,
+    /// Of `wall_s`, the time spent in validation (the periodic evaluations
+    /// and the final one, platoons included).
+    validation_s: f64,
     resumed_from_episode: Option<u64>,
     /// The evaluation whose actor is in `actor_best.json` (see [`best_evaluation`]).
     best_validation_episode: Option<u64>,
@@ -321,33 +324,56 @@ fn best_evaluation(evals: &[EvalRow]) -> Option<&EvalRow> {
         })
 }
 
-/// Collisions of `policy` in the validation platoons (one per T of
-/// `time_gaps_s`, [`PlatoonValidationConfig`]); `None` when switched off.
+/// The validation platoons ([`PlatoonValidationConfig`]): one per T of
+/// `time_gaps_s` behind the same OU leader, drawn once per run.
+struct ValidationPlatoons {
+    cfg: PlatoonValidationConfig,
+    time_gaps_s: Vec<f64>,
+    leader: ou::OuLeader,
+}
+
+impl ValidationPlatoons {
+    /// The platoons of `cfg`; `None` when switched off (no followers).
+    fn new(cfg: &PlatoonValidationConfig, time_gaps_s: &[f64]) -> Result<Option<Self>> {
+        if cfg.followers == 0 {
+            return Ok(None);
+        }
+        let ou_cfg = OuConfig {
+            total_s: cfg.duration_s,
+            ..OuConfig::default()
+        };
+        let leader =
+            ou::generate(&ou_cfg, cfg.seed).context("the validation platoon's OU leader")?;
+        Ok(Some(Self {
+            cfg: cfg.clone(),
+            time_gaps_s: time_gaps_s.to_vec(),
+            leader,
+        }))
+    }
+
+    /// Collisions of `policy` over all the platoons.
+    fn collisions(&self, policy: &Policy) -> Result<usize> {
+        let shared = Arc::new(policy.clone());
+        let mut n = 0;
+        for &t in &self.time_gaps_s {
+            let platoon = PlatoonConfig::uniform(self.cfg.followers, t, self.cfg.seed);
+            let mut model = PolicyModel::new(shared.clone());
+            let mut models: [&mut dyn CarFollowingModel; 1] = [&mut model];
+            n += simulate(&platoon, &self.leader.leader, &mut models)
+                .with_context(|| format!("validation platoon at T = {t} s"))?
+                .collisions
+                .len();
+        }
+        Ok(n)
+    }
+}
+
+/// Collisions of `policy` in `platoons`; `None` when there are none.
 fn platoon_collisions(
     policy: &Policy,
-    cfg: &PlatoonValidationConfig,
-    time_gaps_s: &[f64],
+    platoons: Option<&ValidationPlatoons>,
 ) -> Result<Option<usize>> {
-    if cfg.followers == 0 {
-        return Ok(None);
-    }
-    let ou_cfg = OuConfig {
-        total_s: cfg.duration_s,
-        ..OuConfig::default()
-    };
-    let leader = ou::generate(&ou_cfg, cfg.seed).context("the validation platoon's OU leader")?;
-    let shared = Arc::new(policy.clone());
-    let mut n = 0;
-    for &t in time_gaps_s {
-        let platoon = PlatoonConfig::uniform(cfg.followers, t, cfg.seed);
-        let mut model = PolicyModel::new(shared.clone());
-        let mut models: [&mut dyn CarFollowingModel; 1] = [&mut model];
-        n += simulate(&platoon, &leader.leader, &mut models)
-            .with_context(|| format!("validation platoon at T = {t} s"))?
-            .collisions
-            .len();
-    }
-    Ok(Some(n))
+    platoons.map(|p| p.collisions(policy)).transpose()
 }
 
 /// Write `checkpoint.json` and `replay.bin` (replay first, JSON last).
@@ -422,6 +448,8 @@ pub fn run(args: &Args) -> Result<()> {
         seed: cfg.seed,
     });
     let config_json = serde_json::to_value(&cfg).context("serialising the config")?;
+    let mut validation_s = 0.0;
+    let platoons = ValidationPlatoons::new(&cfg.platoon_validation, &eval_t)?;
     while td3.episodes < cfg.episodes && (cfg.max_steps == 0 || td3.env_steps < cfg.max_steps) {
         let log = td3.run_episode(&mut env);
         curve.push(CurveRow::of(&log));
@@ -436,8 +464,10 @@ pub fn run(args: &Args) -> Result<()> {
             && td3.episodes % cfg.eval_every_episodes == 0
             && !validation.is_empty()
         {
+            let t0 = std::time::Instant::now();
             let e = evaluate(&td3.actor, &validation, &cfg.env, &eval_t, val_noise)?;
-            let pc = platoon_collisions(&td3.actor, &cfg.platoon_validation, &eval_t)?;
+            let pc = platoon_collisions(&td3.actor, platoons.as_ref())?;
+            validation_s += t0.elapsed().as_secs_f64();
             let line = format!(
                 "episode {}: validation mean reward {:.1}, collisions {}/{}, min TTC {:.2} s, mean |jerk| {:.3} m/s³, platoon collisions {}",
                 td3.episodes, e.mean_reward, e.collisions, e.episodes, e.min_ttc_s, e.mean_abs_jerk,
@@ -473,8 +503,10 @@ pub fn run(args: &Args) -> Result<()> {
     let final_eval = if validation.is_empty() {
         None
     } else {
+        let t0 = std::time::Instant::now();
         let e = evaluate(&td3.actor, &validation, &cfg.env, &eval_t, val_noise)?;
-        let pc = platoon_collisions(&td3.actor, &cfg.platoon_validation, &eval_t)?;
+        let pc = platoon_collisions(&td3.actor, platoons.as_ref())?;
+        validation_s += t0.elapsed().as_secs_f64();
         Some(EvalRow::of(td3.episodes, &e, pc))
     };
     write_checkpoint(&out, &td3)?;
@@ -500,17 +532,19 @@ pub fn run(args: &Args) -> Result<()> {
             env_steps: td3.env_steps,
             updates: td3.updates,
             wall_s,
+            validation_s,
             resumed_from_episode: resumed,
             final_eval: final_eval.clone(),
             best_validation_episode: best_evaluation(&evals).map(|b| b.episode),
         },
     )?;
     println!(
-        "trained {} episodes, {} steps, {} updates in {:.1} s ({} training, {} validation events)",
+        "trained {} episodes, {} steps, {} updates in {:.1} s, of which {:.1} s validation ({} training, {} validation events)",
         td3.episodes,
         td3.env_steps,
         td3.updates,
         wall_s,
+        validation_s,
         train.len(),
         validation.len()
     );

@@ -94,7 +94,7 @@ pub struct FdConfig {
     pub min_per_speed: usize,
     /// Floor of the denominators in the score, m/s (spec: 1e-3).
     pub score_floor_mps: f64,
-    /// Order in which target speeds are processed ([choice]).
+    /// Order in which target speeds are processed (\[choice]).
     pub speed_order: SpeedOrder,
     /// Data window.
     pub window: WindowMode,

@@ -3,6 +3,9 @@
 //!
 //! - [`nn`]: dense layers, ReLU, tanh head, MSE, forward and backward on its own AVX2/FMA GEMM;
 //! - [`adam`]: the Adam optimiser;
+//! - [`caps`]: the CAPS smoothness terms of the actor loss;
+//! - [`critic`]: one of the twin critics (Q, Q', Adam);
+//! - [`worker`]: the second thread of an update (Q2 and the CAPS terms);
 //! - [`departures`]: a training config's departures from the printed reward and the TD3 reference;
 //! - [`env`]: the car-following environment (state, update, reward, episodes);
 //! - [`model`]: a policy as a batched [`crate::models::CarFollowingModel`];
@@ -11,8 +14,11 @@
 
 pub mod actor_onnx;
 pub mod adam;
+pub mod caps;
+pub mod critic;
 pub mod departures;
 pub mod env;
 pub mod model;
 pub mod nn;
 pub mod td3;
+pub mod worker;

@@ -30,8 +30,12 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use super::adam::{Adam, AdamConfig};
+pub use super::caps::SmoothnessConfig;
+use super::caps::{caps_terms, perturbed_states};
+use super::critic::Critic;
 use super::env::{CarFollowingEnv, EnvConfig, EpisodeStats, Obs};
-use super::nn::{mse, Head, Mlp, MlpWork};
+use super::nn::{Head, Mlp, MlpWork};
+use super::worker::{start_worker, UpdateWorker};
 use crate::leaders::Event;
 
 /// Width of the state `(v, Δv, S, T)`.
@@ -75,8 +79,9 @@ pub struct Td3Config {
     pub exploration_noise_mps2: f32,
     /// Critic updates per environment step after the warm-up (1).
     pub updates_per_step: u64,
-    /// Update Q1 and Q2 on two threads (true). They are independent, so the
-    /// weights are bit-identical to the single-thread run (tested).
+    /// Run Q2 and the CAPS terms on a second thread (true; see
+    /// [`super::worker`]). Neither reads what the other thread writes, so
+    /// the weights are bit-identical to the single-thread run (tested).
     pub parallel_critics: bool,
     /// Hidden layer widths of the actor ([64, 64]: what the ECU runs).
     pub actor_hidden: Vec<usize>,
@@ -141,43 +146,6 @@ impl Default for PlatoonValidationConfig {
             followers: 30,
             duration_s: 900.0,
             seed: 101,
-        }
-    }
-}
-
-/// CAPS (Mysore et al. 2021, "Regularizing action policies for smooth
-/// control with reinforcement learning") on the actor loss \[choice]:
-/// `L = -Q1(s, π(s)) + λ_T |π(s) - π(s')| + λ_S |π(s) - π(s̃)|`, with `s'` the
-/// stored next state and `s̃ ~ N(s, σ_S)` in normalised state units; actions
-/// are normalised to [-1, 1]. The jerk term of the reward cannot teach
-/// smoothness on its own: the state (v, Δv, S, T) of spec §1 does not hold
-/// the previous action, so the critic only sees the jerk's average. The
-/// temporal term penalises the change of command along real transitions,
-/// the spatial term the policy's sensitivity to small state changes (the
-/// leader noise). Both zero: plain TD3.
-///
-/// ```
-/// let c = host::rl::td3::SmoothnessConfig::default();
-/// assert_eq!((c.temporal_weight, c.spatial_weight, c.spatial_sigma), (3.0, 1.0, 0.05));
-/// ```
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SmoothnessConfig {
-    /// λ_T, weight of `|π(s) - π(s')|`.
-    pub temporal_weight: f32,
-    /// λ_S, weight of `|π(s) - π(s̃)|`.
-    pub spatial_weight: f32,
-    /// σ_S, standard deviation of the state perturbation `s̃ - s`, in
-    /// normalised units (0.05 of (25 m/s, 10 m/s, 100 m, 2 s)).
-    pub spatial_sigma: f32,
-}
-
-impl Default for SmoothnessConfig {
-    fn default() -> Self {
-        Self {
-            temporal_weight: 3.0,
-            spatial_weight: 1.0,
-            spatial_sigma: 0.05,
         }
     }
 }
@@ -608,26 +576,18 @@ struct Scratch {
     x_next: Vec<f32>,
     target: Vec<f32>,
     d_out: Vec<f32>,
-    d_out2: Vec<f32>,
-    grad_q: Vec<f32>,
-    grad_q2: Vec<f32>,
+    q2_next: Vec<f32>,
     grad_a: Vec<f32>,
-    a_pi: Vec<f32>,
-    d_other: Vec<f32>,
     perturbed: Vec<f32>,
     w_actor: MlpWork,
-    w_actor_other: MlpWork,
+    w_caps: MlpWork,
     w_actor_t: MlpWork,
-    w_q1: MlpWork,
-    w_q2: MlpWork,
-    w_q1_t: MlpWork,
-    w_q2_t: MlpWork,
     w_act: MlpWork,
 }
 
 /// The TD3 learner: actor, twin critics, their targets and optimisers, the
 /// replay buffer and the random streams.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Td3 {
     /// Hyperparameters.
     pub cfg: Td3Config,
@@ -635,20 +595,14 @@ pub struct Td3 {
     pub actor: Policy,
     /// Target policy π'.
     pub actor_target: Mlp,
-    /// Critic Q1 (input: normalised state and normalised action).
-    pub q1: Mlp,
-    /// Critic Q2.
-    pub q2: Mlp,
-    /// Target Q1'.
-    pub q1_target: Mlp,
-    /// Target Q2'.
-    pub q2_target: Mlp,
+    /// Critic Q1 with its target and Adam (input: normalised state and
+    /// normalised action).
+    pub q1: Critic,
+    /// Critic Q2 with its target and Adam (a placeholder while Q2 is on its
+    /// thread, inside [`Td3::with_parallel_critics`]).
+    pub q2: Critic,
     /// Adam of π.
     pub actor_opt: Adam,
-    /// Adam of Q1.
-    pub q1_opt: Adam,
-    /// Adam of Q2.
-    pub q2_opt: Adam,
     /// Replay buffer.
     pub buffer: ReplayBuffer,
     /// Critic updates done.
@@ -662,6 +616,8 @@ pub struct Td3 {
     /// Environment stream: which event and which T.
     env_rng: ChaCha8Rng,
     scratch: Scratch,
+    /// Q2's thread, inside [`Td3::with_parallel_critics`].
+    worker: Option<UpdateWorker>,
 }
 
 /// What [`Td3::run_episode`] reports.
@@ -718,7 +674,7 @@ impl Td3 {
     /// ```
     /// let cfg = host::rl::td3::Td3Config { actor_hidden: vec![8], critic_hidden: vec![8], ..Default::default() };
     /// let t = host::rl::td3::Td3::new(cfg).unwrap();
-    /// assert_eq!(t.q1.sizes, vec![5, 8, 1]);
+    /// assert_eq!(t.q1.net.sizes, vec![5, 8, 1]);
     /// ```
     pub fn new(cfg: Td3Config) -> Result<Self> {
         cfg.validate()?;
@@ -729,15 +685,11 @@ impl Td3 {
         let mut qs = vec![OBS_DIM + 1];
         qs.extend(&cfg.critic_hidden);
         qs.push(1);
-        let q1 = Mlp::new(&qs, Head::Linear, &mut rng)?;
-        let q2 = Mlp::new(&qs, Head::Linear, &mut rng)?;
+        let q1 = Critic::new(&qs, &mut rng)?;
+        let q2 = Critic::new(&qs, &mut rng)?;
         Ok(Self {
             actor_target: actor.net.clone(),
-            q1_target: q1.clone(),
-            q2_target: q2.clone(),
             actor_opt: Adam::new(actor.net.params.len()),
-            q1_opt: Adam::new(q1.params.len()),
-            q2_opt: Adam::new(q2.params.len()),
             buffer: ReplayBuffer::new(cfg.buffer_size),
             actor,
             q1,
@@ -748,6 +700,7 @@ impl Td3 {
             rng,
             env_rng,
             scratch: Scratch::default(),
+            worker: None,
             cfg,
         })
     }
@@ -806,18 +759,39 @@ impl Td3 {
                 .copy_from_slice(&s.next[k * OBS_DIM..(k + 1) * OBS_DIM]);
             s.x_next[k * (OBS_DIM + 1) + OBS_DIM] = a;
         }
-        // Clipped double-Q target.
-        let par = self.cfg.parallel_critics;
-        let (q1t, q2t) = (&self.q1_target, &self.q2_target);
-        let x_next = &s.x_next;
-        let (q1n, q2n) = join(
-            par,
-            || q1t.forward(x_next, b, &mut s.w_q1_t),
-            || q2t.forward(x_next, b, &mut s.w_q2_t),
-        );
+        // Clipped double-Q target; Q2's half, and on actor turns the CAPS
+        // terms, on the worker when there is one.
+        // `%` rather than `is_multiple_of`: the workspace's rust-version is 1.85.
+        #[allow(clippy::manual_is_multiple_of)]
+        let actor_turn = (self.updates + 1) % self.cfg.policy_delay == 0;
+        let tau = actor_turn.then_some(self.cfg.tau);
+        let caps = actor_turn && self.cfg.smoothness.enabled();
+        if caps {
+            perturbed_states(
+                &self.cfg.smoothness,
+                &s.obs,
+                &mut self.rng,
+                &mut s.perturbed,
+            );
+        }
+        if let Some(w) = self.worker.as_mut() {
+            w.send_target_values(&s.x_next, b);
+            if caps {
+                let sm = &self.cfg.smoothness;
+                w.send_caps(&self.actor.net, sm, &s.obs, &s.next, &s.perturbed, b);
+            }
+        } else {
+            s.q2_next.clear();
+            s.q2_next
+                .extend_from_slice(self.q2.target_values(&s.x_next, b));
+        }
+        let q1_next = self.q1.target_values(&s.x_next, b);
+        if let Some(w) = self.worker.as_mut() {
+            s.q2_next = w.target_values();
+        }
         s.target.resize(b, 0.0);
         for k in 0..b {
-            s.target[k] = s.rew[k] + self.cfg.gamma * s.not_done[k] * q1n[k].min(q2n[k]);
+            s.target[k] = s.rew[k] + self.cfg.gamma * s.not_done[k] * q1_next[k].min(s.q2_next[k]);
         }
         // Critic regression.
         s.x.resize(b * (OBS_DIM + 1), 0.0);
@@ -826,88 +800,113 @@ impl Td3 {
                 .copy_from_slice(&s.obs[k * OBS_DIM..(k + 1) * OBS_DIM]);
             s.x[k * (OBS_DIM + 1) + OBS_DIM] = s.act[k];
         }
-        s.d_out.resize(b, 0.0);
-        s.d_out2.resize(b, 0.0);
         let adam = &self.cfg.critic_adam;
-        let (x, target) = (&s.x, &s.target);
-        let (q1, q1_opt, q2, q2_opt) = (
-            &mut self.q1,
-            &mut self.q1_opt,
-            &mut self.q2,
-            &mut self.q2_opt,
-        );
-        let (l1, l2) = join(
-            par,
-            || {
-                critic_step(
-                    q1,
-                    q1_opt,
-                    adam,
-                    &mut s.w_q1,
-                    x,
-                    target,
-                    &mut s.d_out,
-                    &mut s.grad_q,
-                    b,
-                )
-            },
-            || {
-                critic_step(
-                    q2,
-                    q2_opt,
-                    adam,
-                    &mut s.w_q2,
-                    x,
-                    target,
-                    &mut s.d_out2,
-                    &mut s.grad_q2,
-                    b,
-                )
-            },
-        );
+        let l2_here = match self.worker.as_mut() {
+            Some(w) => {
+                w.send_regress(&s.x, &s.target, b, tau);
+                None
+            }
+            None => Some(self.q2.regress(adam, &s.x, &s.target, b)),
+        };
+        let l1 = self.q1.regress(adam, &s.x, &s.target, b);
         let mut losses = Losses {
             q1: l1,
-            q2: l2,
+            q2: f32::NAN,
             actor: None,
             smoothness: None,
         };
         self.updates += 1;
         // Delayed actor and target updates.
-        // `%` rather than `is_multiple_of`: the workspace's rust-version is 1.85.
-        #[allow(clippy::manual_is_multiple_of)]
-        let actor_turn = self.updates % self.cfg.policy_delay == 0;
-        if actor_turn {
+        if let Some(tau) = tau {
             let a = self.actor.net.forward(&s.obs, b, &mut s.w_actor);
             for k in 0..b {
                 s.x[k * (OBS_DIM + 1) + OBS_DIM] = a[k];
             }
-            let q = self.q1.forward(&s.x, b, &mut s.w_q1);
-            losses.actor = Some(-q.iter().sum::<f32>() / b as f32);
-            s.d_out.fill(-1.0 / b as f32);
-            self.q1.backward(&s.d_out, b, &mut s.w_q1, None, true);
-            for k in 0..b {
-                s.d_out[k] = s.w_q1.input_grad[k * (OBS_DIM + 1) + OBS_DIM];
-            }
+            losses.actor = Some(self.q1.actor_term(&s.x, b, &mut s.d_out));
             s.grad_a.clear();
-            s.grad_a.resize(self.actor.net.params.len(), 0.0);
-            losses.smoothness =
-                smoothness_step(&self.actor.net, &self.cfg.smoothness, s, b, &mut self.rng);
+            if caps {
+                let g = match self.worker.as_mut() {
+                    Some(w) => w.caps(),
+                    None => {
+                        let a_pi = &s.w_actor.acts[self.actor.net.sizes.len() - 1];
+                        let sm = &self.cfg.smoothness;
+                        caps_terms(
+                            &self.actor.net,
+                            sm,
+                            a_pi,
+                            &s.next,
+                            &s.perturbed,
+                            b,
+                            &mut s.w_caps,
+                        )
+                    }
+                };
+                for d_pi in &g.d_pi {
+                    for (d, g) in s.d_out.iter_mut().zip(d_pi) {
+                        *d += g;
+                    }
+                }
+                losses.smoothness = Some(g.value);
+                s.grad_a = g.grad;
+            } else {
+                s.grad_a.resize(self.actor.net.params.len(), 0.0);
+            }
             self.actor
                 .net
                 .backward(&s.d_out, b, &mut s.w_actor, Some(&mut s.grad_a), false);
             self.actor_opt
                 .step(&self.cfg.actor_adam, &mut self.actor.net.params, &s.grad_a);
-            let tau = self.cfg.tau;
             self.actor_target.soft_update_from(&self.actor.net, tau);
-            self.q1_target.soft_update_from(&self.q1, tau);
-            self.q2_target.soft_update_from(&self.q2, tau);
+            self.q1.soft_update(tau);
+            if self.worker.is_none() {
+                self.q2.soft_update(tau);
+            }
         }
+        losses.q2 = match (l2_here, self.worker.as_mut()) {
+            (Some(l), _) => l,
+            (None, Some(w)) => w.loss(),
+            (None, None) => f32::NAN,
+        };
         losses
     }
 
+    /// Run `f` with Q2 on a second thread when `cfg.parallel_critics` (else
+    /// on this one): every [`Td3::update`] inside hands Q2's half of the
+    /// update to that thread ([`super::critic`]). The weights are the same
+    /// bits either way. While `f` runs, `self.q2` is a placeholder.
+    ///
+    /// ```
+    /// let cfg = host::rl::td3::Td3Config { actor_hidden: vec![8], critic_hidden: vec![8], learning_starts: 0, ..Default::default() };
+    /// let mut t = host::rl::td3::Td3::new(cfg).unwrap();
+    /// let o = host::rl::env::Obs { speed_mps: 10.0, rel_speed_mps: 0.0, gap_m: 20.0, time_gap_s: 1.5 };
+    /// t.buffer.push(&o, 0.0, 1.0, &o, false);
+    /// let mut serial = host::rl::td3::Td3::new(t.cfg.clone()).unwrap();
+    /// serial.buffer.push(&o, 0.0, 1.0, &o, false);
+    /// let l = t.with_parallel_critics(|t| t.update());
+    /// assert_eq!(l, serial.update());
+    /// assert_eq!(t.q2.net, serial.q2.net);
+    /// ```
+    pub fn with_parallel_critics<R>(&mut self, f: impl FnOnce(&mut Self) -> R) -> R {
+        if !self.cfg.parallel_critics || self.worker.is_some() {
+            return f(self);
+        }
+        self.worker = Some(start_worker(&mut self.q2, self.cfg.critic_adam));
+        let r = f(self);
+        if let Some(w) = self.worker.take() {
+            self.q2 = w.finish();
+        }
+        r
+    }
+
     /// Run one training episode on `env`: draw an event and T, act, store
-    /// transitions, update after the warm-up.
+    /// transitions, update after the warm-up (Q2 on a second thread when
+    /// `cfg.parallel_critics`).
     pub fn run_episode(&mut self, env: &mut CarFollowingEnv) -> EpisodeLog {
+        self.with_parallel_critics(|t| t.episode(env))
+    }
+
+    /// [`Td3::run_episode`] on whichever thread Q2 is.
+    fn episode(&mut self, env: &mut CarFollowingEnv) -> EpisodeLog {
         let mut obs = env.reset(&mut self.env_rng);
         if self.cfg.leader_noise.enabled() {
             obs = env.perturb_leader(&self.cfg.leader_noise, &mut self.env_rng);
@@ -957,15 +956,15 @@ impl Td3 {
             actor: self.actor.clone(),
             actor_target: self.actor_target.clone(),
             critics: [
-                self.q1.clone(),
-                self.q2.clone(),
-                self.q1_target.clone(),
-                self.q2_target.clone(),
+                self.q1.net.clone(),
+                self.q2.net.clone(),
+                self.q1.target.clone(),
+                self.q2.target.clone(),
             ],
             opts: [
                 self.actor_opt.clone(),
-                self.q1_opt.clone(),
-                self.q2_opt.clone(),
+                self.q1.opt.clone(),
+                self.q2.opt.clone(),
             ],
             updates: self.updates,
             env_steps: self.env_steps,
@@ -1008,13 +1007,9 @@ impl Td3 {
         Ok(Self {
             actor: c.actor,
             actor_target: c.actor_target,
-            q1,
-            q2,
-            q1_target,
-            q2_target,
+            q1: Critic::from_parts(q1, q1_target, q1_opt),
+            q2: Critic::from_parts(q2, q2_target, q2_opt),
             actor_opt,
-            q1_opt,
-            q2_opt,
             buffer,
             updates: c.updates,
             env_steps: c.env_steps,
@@ -1022,104 +1017,10 @@ impl Td3 {
             rng: c.rng.restore()?,
             env_rng: c.env_rng.restore()?,
             scratch: Scratch::default(),
+            worker: None,
             cfg: c.cfg,
         })
     }
-}
-
-/// Run `a` and `b`, on two threads (rayon) when `parallel`. The two are
-/// independent (Q1 and Q2), so the result is the same either way.
-fn join<RA: Send, RB: Send>(
-    parallel: bool,
-    a: impl FnOnce() -> RA + Send,
-    b: impl FnOnce() -> RB + Send,
-) -> (RA, RB) {
-    if parallel {
-        rayon::join(a, b)
-    } else {
-        (a(), b())
-    }
-}
-
-/// The CAPS terms of the actor loss ([`SmoothnessConfig`]), after the
-/// actor's forward pass on `s.obs` (in `s.w_actor`) and with `s.d_out`
-/// holding `∂L/∂π(s)` of the Q term: adds their gradient with respect to
-/// `π(s)` to `s.d_out`, accumulates the gradient through `π(s')` and
-/// `π(s̃)` into `s.grad_a`, and returns their value (`None` when both
-/// weights are 0). The gradient of `|x|` is `sign x` (0 at 0).
-fn smoothness_step(
-    actor: &Mlp,
-    cfg: &SmoothnessConfig,
-    s: &mut Scratch,
-    b: usize,
-    rng: &mut ChaCha8Rng,
-) -> Option<f32> {
-    if cfg.temporal_weight == 0.0 && cfg.spatial_weight == 0.0 {
-        return None;
-    }
-    let layers = actor.sizes.len() - 1;
-    s.a_pi.clear();
-    s.a_pi.extend_from_slice(&s.w_actor.acts[layers]);
-    let mut total = 0.0f32;
-    for (weight, temporal) in [(cfg.temporal_weight, true), (cfg.spatial_weight, false)] {
-        if weight == 0.0 {
-            continue;
-        }
-        let other_states = if temporal {
-            &s.next
-        } else {
-            s.perturbed.clear();
-            for &x in &s.obs {
-                let eps: f32 = rng.sample(StandardNormal);
-                s.perturbed.push(x + cfg.spatial_sigma * eps);
-            }
-            &s.perturbed
-        };
-        let a_other = actor.forward(other_states, b, &mut s.w_actor_other);
-        s.d_other.clear();
-        for ((d_out, &a), &a_o) in s.d_out.iter_mut().zip(&s.a_pi).zip(a_other) {
-            let d = a - a_o;
-            total += weight * d.abs() / b as f32;
-            let g = if d == 0.0 {
-                0.0
-            } else {
-                weight * d.signum() / b as f32
-            };
-            *d_out += g;
-            s.d_other.push(-g);
-        }
-        actor.backward(
-            &s.d_other,
-            b,
-            &mut s.w_actor_other,
-            Some(&mut s.grad_a),
-            false,
-        );
-    }
-    Some(total)
-}
-
-/// One critic regression step: forward, MSE against `target`, backward,
-/// Adam. Returns the loss.
-#[allow(clippy::too_many_arguments)]
-fn critic_step(
-    q: &mut Mlp,
-    opt: &mut Adam,
-    adam: &AdamConfig,
-    work: &mut MlpWork,
-    x: &[f32],
-    target: &[f32],
-    d_out: &mut [f32],
-    grad: &mut Vec<f32>,
-    batch: usize,
-) -> f32 {
-    let y = q.forward(x, batch, work);
-    let loss = mse(y, target, d_out);
-    grad.clear();
-    grad.resize(q.params.len(), 0.0);
-    q.backward(d_out, batch, work, Some(grad), false);
-    opt.step(adam, &mut q.params, grad);
-    loss
 }
 
 /// Evaluation over a set of events (every event at every T, no noise).
@@ -1399,7 +1300,7 @@ mod tests {
         let a = run(2, None);
         let b = run(2, None);
         assert_eq!(a.actor, b.actor);
-        assert_eq!(a.q1.params, b.q1.params);
+        assert_eq!(a.q1.net.params, b.q1.net.params);
         // Single-thread mode gives the same bytes as the two-thread critics.
         let mut serial = Td3::new(Td3Config {
             parallel_critics: false,
@@ -1411,7 +1312,8 @@ mod tests {
             serial.run_episode(&mut env);
         }
         assert_eq!(serial.actor, a.actor);
-        assert_eq!(serial.q2.params, a.q2.params);
+        assert_eq!(serial.q2.net.params, a.q2.net.params);
+        assert_eq!(serial.q2.target.params, a.q2.target.params);
         let c = Td3::new(Td3Config {
             seed: 4,
             ..cfg.clone()
@@ -1426,7 +1328,7 @@ mod tests {
         let resumed = Td3::from_checkpoint(serde_json::from_str(&json).unwrap(), buf).unwrap();
         let two = run(2, Some(resumed));
         assert_eq!(two.actor, a.actor);
-        assert_eq!(two.q2_target.params, a.q2_target.params);
+        assert_eq!(two.q2.target.params, a.q2.target.params);
     }
 
     #[test]

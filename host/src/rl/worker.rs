@@ -1,0 +1,272 @@
+//! The second thread of a TD3 update ([`UpdateWorker`]): Q2's half of the
+//! critic work and the CAPS terms of the actor loss.
+//!
+//! Neither reads what the other thread writes during an update: Q2 never
+//! reads Q1, and the CAPS terms need only the actor's weights (unchanged
+//! until the end of the update) and the batch. So the weights come out
+//! bit-identical to the single-thread run: the same operations on the same
+//! values in the same order per network (tested in [`super::td3`]). Every
+//! random draw stays on the learner's thread.
+//!
+//! The worker lives for a stretch of updates (one training episode) and
+//! waits for its next job by spinning before it sleeps: an update at the
+//! default sizes takes well under a millisecond, and waking a sleeping
+//! thread on this machine costs about as much as the worker's whole share
+//! (rayon's `join`, which sleeps, made the two-thread update slower than
+//! one thread: 1.23 against 0.92 ms wall, `cargo bench -p host --bench td3`).
+
+use std::sync::mpsc::{channel, Receiver, RecvError, Sender, TryRecvError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use super::adam::AdamConfig;
+use super::caps::{caps_terms, CapsGrad, SmoothnessConfig};
+use super::critic::Critic;
+use super::nn::{Mlp, MlpWork};
+
+/// Work sent to an [`UpdateWorker`], answered in order.
+enum Job {
+    /// `Q2'(x_next)`: answered with [`Reply::TargetValues`].
+    TargetValues { x_next: Vec<f32>, batch: usize },
+    /// The CAPS terms of the actor in `actor` (π(s) computed there):
+    /// answered with [`Reply::Caps`].
+    Caps {
+        actor: Box<Mlp>,
+        cfg: SmoothnessConfig,
+        obs: Vec<f32>,
+        next: Vec<f32>,
+        perturbed: Vec<f32>,
+        batch: usize,
+    },
+    /// A regression step of Q2, then a soft update when `tau` is given:
+    /// answered with [`Reply::Loss`].
+    Regress {
+        x: Vec<f32>,
+        target: Vec<f32>,
+        batch: usize,
+        tau: Option<f32>,
+    },
+}
+
+/// A worker's answer.
+enum Reply {
+    TargetValues(Vec<f32>),
+    Caps(CapsGrad),
+    Loss(f32),
+}
+
+/// How long a waiting thread spins before it sleeps.
+const SPIN: Duration = Duration::from_millis(2);
+
+/// `rx.recv()`, spinning for up to [`SPIN`] first.
+fn recv_spinning<T>(rx: &Receiver<T>) -> Result<T, RecvError> {
+    let start = Instant::now();
+    let mut polls = 0u32;
+    loop {
+        match rx.try_recv() {
+            Ok(v) => return Ok(v),
+            Err(TryRecvError::Disconnected) => return Err(RecvError),
+            Err(TryRecvError::Empty) => {}
+        }
+        std::hint::spin_loop();
+        polls = polls.wrapping_add(1);
+        if polls & 63 == 0 && start.elapsed() > SPIN {
+            return rx.recv();
+        }
+    }
+}
+
+/// Q2 on its own thread, with the CAPS terms, driven by jobs in order.
+///
+/// ```
+/// use host::rl::{critic::Critic, worker::UpdateWorker};
+/// use rand::SeedableRng;
+/// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+/// let mut here = Critic::new(&[2, 4, 1], &mut rng).unwrap();
+/// let mut w = UpdateWorker::start(here.clone(), Default::default());
+/// let x = vec![0.3f32, -0.2];
+/// w.send_target_values(&x, 1);
+/// assert_eq!(w.target_values(), here.target_values(&x, 1));
+/// w.send_regress(&x, &[1.0], 1, Some(0.5));
+/// let loss = here.regress(&Default::default(), &x, &[1.0], 1);
+/// here.soft_update(0.5);
+/// assert_eq!(w.loss(), loss);
+/// let there = w.finish();
+/// assert_eq!((there.net, there.target), (here.net, here.target));
+/// ```
+pub struct UpdateWorker {
+    jobs: Sender<Job>,
+    replies: Receiver<Reply>,
+    /// `None` only after the thread was found gone.
+    thread: Option<JoinHandle<Critic>>,
+}
+
+impl std::fmt::Debug for UpdateWorker {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("UpdateWorker")
+    }
+}
+
+impl UpdateWorker {
+    /// Move `q2` onto a new thread; its regressions use `adam`.
+    pub fn start(q2: Critic, adam: AdamConfig) -> Self {
+        let (jobs, job_rx) = channel::<Job>();
+        let (reply_tx, replies) = channel();
+        let thread = std::thread::spawn(move || serve(q2, adam, &job_rx, &reply_tx));
+        Self {
+            jobs,
+            replies,
+            thread: Some(thread),
+        }
+    }
+
+    /// Ask for `Q2'(x_next)` (read it with [`Self::target_values`]).
+    pub fn send_target_values(&mut self, x_next: &[f32], batch: usize) {
+        // A send fails only when the thread has gone; the next reply says so.
+        let _ = self.jobs.send(Job::TargetValues {
+            x_next: x_next.to_vec(),
+            batch,
+        });
+    }
+
+    /// Ask for the CAPS terms of `actor` on this batch (read them with
+    /// [`Self::caps`]); the worker computes `π(s)` itself.
+    pub fn send_caps(
+        &mut self,
+        actor: &Mlp,
+        cfg: &SmoothnessConfig,
+        obs: &[f32],
+        next: &[f32],
+        perturbed: &[f32],
+        batch: usize,
+    ) {
+        let _ = self.jobs.send(Job::Caps {
+            actor: Box::new(actor.clone()),
+            cfg: *cfg,
+            obs: obs.to_vec(),
+            next: next.to_vec(),
+            perturbed: perturbed.to_vec(),
+            batch,
+        });
+    }
+
+    /// Ask for a regression step of Q2 on `target`, then a soft update with
+    /// `tau` when given (read the loss with [`Self::loss`]).
+    pub fn send_regress(&mut self, x: &[f32], target: &[f32], batch: usize, tau: Option<f32>) {
+        let _ = self.jobs.send(Job::Regress {
+            x: x.to_vec(),
+            target: target.to_vec(),
+            batch,
+            tau,
+        });
+    }
+
+    /// The answer to the oldest job, a [`Self::send_target_values`].
+    ///
+    /// # Panics
+    /// With the worker's panic, if it panicked; if the oldest job was another.
+    pub fn target_values(&mut self) -> Vec<f32> {
+        match self.reply() {
+            Reply::TargetValues(v) => v,
+            _ => panic!("update worker: replies out of order"),
+        }
+    }
+
+    /// The answer to the oldest job, a [`Self::send_caps`].
+    ///
+    /// # Panics
+    /// As [`Self::target_values`].
+    pub fn caps(&mut self) -> CapsGrad {
+        match self.reply() {
+            Reply::Caps(g) => g,
+            _ => panic!("update worker: replies out of order"),
+        }
+    }
+
+    /// The answer to the oldest job, a [`Self::send_regress`].
+    ///
+    /// # Panics
+    /// As [`Self::target_values`].
+    pub fn loss(&mut self) -> f32 {
+        match self.reply() {
+            Reply::Loss(l) => l,
+            _ => panic!("update worker: replies out of order"),
+        }
+    }
+
+    /// Stop the thread and take Q2 back.
+    ///
+    /// # Panics
+    /// With the worker's panic, if it panicked.
+    pub fn finish(self) -> Critic {
+        let Self { jobs, thread, .. } = self;
+        drop(jobs);
+        match thread.map(JoinHandle::join) {
+            Some(Ok(c)) => c,
+            Some(Err(panic)) => std::panic::resume_unwind(panic),
+            None => panic!("the update worker thread is gone"),
+        }
+    }
+
+    /// The next reply; when the thread stopped answering, its panic.
+    fn reply(&mut self) -> Reply {
+        match recv_spinning(&self.replies) {
+            Ok(r) => r,
+            Err(RecvError) => match self.thread.take().map(JoinHandle::join) {
+                Some(Err(panic)) => std::panic::resume_unwind(panic),
+                _ => panic!("the update worker thread stopped answering"),
+            },
+        }
+    }
+}
+
+/// The worker's loop: answer jobs until the sender is dropped.
+fn serve(
+    mut q2: Critic,
+    adam: AdamConfig,
+    jobs: &Receiver<Job>,
+    replies: &Sender<Reply>,
+) -> Critic {
+    let mut work = MlpWork::default();
+    while let Ok(job) = recv_spinning(jobs) {
+        let reply = match job {
+            Job::TargetValues { x_next, batch } => {
+                Reply::TargetValues(q2.target_values(&x_next, batch).to_vec())
+            }
+            Job::Caps {
+                actor,
+                cfg,
+                obs,
+                next,
+                perturbed,
+                batch,
+            } => {
+                let a_pi = actor.forward(&obs, batch, &mut work).to_vec();
+                Reply::Caps(caps_terms(
+                    &actor, &cfg, &a_pi, &next, &perturbed, batch, &mut work,
+                ))
+            }
+            Job::Regress {
+                x,
+                target,
+                batch,
+                tau,
+            } => {
+                let loss = q2.regress(&adam, &x, &target, batch);
+                if let Some(tau) = tau {
+                    q2.soft_update(tau);
+                }
+                Reply::Loss(loss)
+            }
+        };
+        if replies.send(reply).is_err() {
+            break;
+        }
+    }
+    q2
+}
+
+/// Move `slot`'s critic onto a worker, leaving a placeholder behind.
+pub(super) fn start_worker(slot: &mut Critic, adam: AdamConfig) -> UpdateWorker {
+    UpdateWorker::start(std::mem::replace(slot, Critic::placeholder()), adam)
+}

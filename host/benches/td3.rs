@@ -1,5 +1,6 @@
-//! TD3 speed (issue 4): one update at batch 256 with actor 64-64 and
-//! 256-256 (critics 256-256, and the 64-64 critics of the default config),
+//! TD3 speed (issue 4): one update at batch 256 with the default config
+//! (64-64, CAPS terms), and plain TD3 with actor 64-64 and 256-256 and
+//! critics 256-256 (the Stable-Baselines3 comparison),
 //! environment steps per second, and one whole training step (explore,
 //! environment step, replay push, update) of the default config with the
 //! projected time of the 2000-episode recipe (1.3 M steps).
@@ -13,7 +14,7 @@
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use host::leaders::Event;
 use host::rl::env::{CarFollowingEnv, EnvConfig, Obs};
-use host::rl::td3::{Td3, Td3Config};
+use host::rl::td3::{SmoothnessConfig, Td3, Td3Config};
 use rand::{Rng, SeedableRng};
 
 /// CPU time of this thread, ns (None off Linux).
@@ -39,8 +40,25 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 /// A learner with `filled` random transitions in its replay buffer.
-fn learner(actor: Vec<usize>, critic: Vec<usize>, parallel: bool, filled: usize) -> Td3 {
+/// `caps`: with the default config's CAPS terms (else plain TD3).
+fn learner(
+    actor: Vec<usize>,
+    critic: Vec<usize>,
+    parallel: bool,
+    filled: usize,
+    caps: bool,
+) -> Td3 {
+    let smoothness = if caps {
+        SmoothnessConfig::default()
+    } else {
+        SmoothnessConfig {
+            temporal_weight: 0.0,
+            spatial_weight: 0.0,
+            ..SmoothnessConfig::default()
+        }
+    };
     let cfg = Td3Config {
+        smoothness,
         parallel_critics: parallel,
         actor_hidden: actor,
         critic_hidden: critic,
@@ -65,66 +83,83 @@ fn learner(actor: Vec<usize>, critic: Vec<usize>, parallel: bool, filled: usize)
 
 fn bench_update(c: &mut Criterion) {
     let mut g = c.benchmark_group("td3_update_batch256");
+    // (name, actor, critics, second thread, replay transitions, CAPS terms).
+    // The default config (critics 64-64, chosen by measurement, with the
+    // CAPS terms: see configs/td3.toml), then plain TD3 at the TD3 paper's
+    // 256-256 (what Stable-Baselines3 runs), and 256-256 with CAPS.
     let cases = [
-        // The shipped default (critics 64-64, chosen by measurement: see
-        // configs/td3.toml) and the TD3 paper's 256-256 reference.
         (
             "actor64-64_critic64-64_1thread",
-            vec![64, 64],
-            vec![64, 64],
+            [64, 64],
+            [64, 64],
             false,
             10_000,
+            true,
         ),
-        // The same with a full 1e6 replay buffer (44 MB, past the caches),
-        // as in the recipe once it has run 1e6 steps.
+        // A full 1e6 replay buffer (44 MB, past the caches), as in the
+        // recipe once it has run 1e6 steps.
         (
             "actor64-64_critic64-64_1thread_replay1M",
-            vec![64, 64],
-            vec![64, 64],
+            [64, 64],
+            [64, 64],
             false,
             1_000_000,
+            true,
         ),
         (
             "actor64-64_critic64-64_2threads",
-            vec![64, 64],
-            vec![64, 64],
+            [64, 64],
+            [64, 64],
             true,
             10_000,
+            true,
         ),
         (
-            "actor64-64_critic256-256_1thread",
-            vec![64, 64],
-            vec![256, 256],
+            "plain_actor64-64_critic256-256_1thread",
+            [64, 64],
+            [256, 256],
             false,
             10_000,
+            false,
         ),
         (
-            "actor64-64_critic256-256_2threads",
-            vec![64, 64],
-            vec![256, 256],
+            "plain_actor64-64_critic256-256_2threads",
+            [64, 64],
+            [256, 256],
             true,
             10_000,
+            false,
         ),
         (
-            "actor256-256_critic256-256_1thread",
-            vec![256, 256],
-            vec![256, 256],
+            "plain_actor256-256_critic256-256_1thread",
+            [256, 256],
+            [256, 256],
             false,
             10_000,
+            false,
         ),
         (
-            "actor256-256_critic256-256_2threads",
-            vec![256, 256],
-            vec![256, 256],
+            "plain_actor256-256_critic256-256_2threads",
+            [256, 256],
+            [256, 256],
             true,
             10_000,
+            false,
+        ),
+        (
+            "caps_actor256-256_critic256-256_2threads",
+            [256, 256],
+            [256, 256],
+            true,
+            10_000,
+            true,
         ),
     ];
-    for (name, actor, critic, parallel, filled) in cases {
+    for (name, actor, critic, parallel, filled, caps) in cases {
         if std::env::var("TD3_BENCH_CASE").is_ok_and(|c| !name.contains(&c)) {
             continue;
         }
-        let mut t = learner(actor, critic, parallel, filled);
+        let mut t = learner(actor.to_vec(), critic.to_vec(), parallel, filled, caps);
         // Q2 on its own thread for the whole case when `parallel`.
         t.with_parallel_critics(|t| {
         // CPU time over blocks of updates (the machine is shared): this

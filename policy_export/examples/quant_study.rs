@@ -12,6 +12,13 @@
 //!    so the float network is unchanged and only where the values fall on
 //!    the fixed-point grid moves). One draw says little: the maximum error
 //!    of the same scheme moves by a factor two between draws.
+//! 3. The same schemes on the actor after per-unit equalisation
+//!    ([`equalise`]). For the shipped actor (all states): 0.0130 with
+//!    64-bit accumulation ("no accumulator bound") and the 0.99 target, but
+//!    0.0305 with 0.9 and 0.0295 with 0.999. So the maximum error still
+//!    depends on where the values fall on the grid, and with 16-bit weights and
+//!    activations no rescaling reliably meets 0.01. Under today's bound,
+//!    equalisation makes it worse (0.124): the scaled rows raise `Σ|w|`.
 //!
 //! ```text
 //! cargo run --release -p policy_export --example quant_study -- EVENTS.csv ACTOR.onnx [ACTOR.onnx ...]
@@ -140,6 +147,84 @@ fn draw(a: &FloatActor, rng: &mut Rng) -> FloatActor {
         }
         for w in &mut b.layers[l + 1].weights {
             *w = (f64::from(*w) / c) as f32;
+        }
+    }
+    b
+}
+
+/// Per-unit equalisation (the exact ReLU rescaling of Nagel et al. 2019,
+/// "Data-free quantization through weight equalization and bias
+/// correction", with calibration maxima): every input and hidden unit is
+/// scaled by its own factor, undone in the next layer's column, so that
+/// its calibrated maximum fills its layer's fixed-point range, but never so
+/// far that its weight row outgrows the layer's largest weight (which
+/// would cost the whole layer a bit of weight resolution).
+// Index loops: a unit's maximum, its weight row and its column together.
+#[allow(clippy::needless_range_loop)]
+fn equalise(a: &FloatActor, states: &[[f32; 4]]) -> FloatActor {
+    let mut b = a.clone();
+    // Just below the power of two above the largest maximum: the shift
+    // calibration then uses the range in full.
+    let target = |m: &[f64]| 0.99 * m.iter().copied().fold(0.0, f64::max).log2().ceil().exp2();
+    let n = b.n_inputs();
+    let mut mx = vec![0f64; n];
+    for s in states {
+        for (m, v) in mx.iter_mut().zip(b.normalise(s)) {
+            *m = m.max(f64::from(v.abs()));
+        }
+    }
+    let t = target(&mx);
+    for i in 0..n {
+        // Growing input i by c divides its weight column by c: no weight cap.
+        if mx[i] > 0.0 {
+            let c = t / mx[i];
+            b.obs_scale[i] = (f64::from(b.obs_scale[i]) / c) as f32;
+            let d = &mut b.layers[0];
+            for j in 0..d.n_out {
+                let w = &mut d.weights[j * d.n_in + i];
+                *w = (f64::from(*w) / c) as f32;
+            }
+        }
+    }
+    for l in 0..b.layers.len() - 1 {
+        let units = b.layers[l].n_out;
+        let mut mx = vec![0f64; units];
+        for s in states {
+            for (m, v) in mx.iter_mut().zip(&b.activations_f64(s)[l]) {
+                *m = m.max(v.abs());
+            }
+        }
+        let t = target(&mx);
+        let d = &b.layers[l];
+        let wmax = d
+            .weights
+            .iter()
+            .chain(&d.bias)
+            .fold(0f32, |m, w| m.max(w.abs()));
+        for j in 0..units {
+            if mx[j] == 0.0 {
+                continue;
+            }
+            let d = &b.layers[l];
+            let row = &d.weights[j * d.n_in..(j + 1) * d.n_in];
+            let rmax = row
+                .iter()
+                .chain(std::iter::once(&d.bias[j]))
+                .fold(0f32, |m, w| m.max(w.abs()));
+            let c = (t / mx[j]).min(f64::from(wmax) / f64::from(rmax.max(f32::MIN_POSITIVE)));
+            let d = &mut b.layers[l];
+            let n_in = d.n_in;
+            for w in d.weights[j * n_in..(j + 1) * n_in]
+                .iter_mut()
+                .chain(std::iter::once(&mut d.bias[j]))
+            {
+                *w = (f64::from(*w) * c) as f32;
+            }
+            let next = &mut b.layers[l + 1];
+            for k in 0..next.n_out {
+                let w = &mut next.weights[k * next.n_in + j];
+                *w = (f64::from(*w) / c) as f32;
+            }
         }
     }
     b
@@ -319,7 +404,15 @@ fn main() -> Result<()> {
                 }
             })
             .collect();
+        let eq = equalise(&a, &all);
         for (name, scheme) in schemes {
+            let net_eq = net(&eq, &calibrated_shifts(&eq, all.iter(), 1.0), scheme);
+            let (mut eq_max, mut eq_sum) = (0f64, 0f64);
+            for (s, &r) in states.iter().zip(&refs) {
+                let e = (command(&net_eq, &eq, s) - r).abs();
+                eq_max = eq_max.max(e);
+                eq_sum += e;
+            }
             let (mut maxes, mut means) = (Vec::new(), Vec::new());
             for d in &draws {
                 let net = net(d, &calibrated_shifts(d, all.iter(), 1.0), scheme);
@@ -336,10 +429,11 @@ fn main() -> Result<()> {
             let lo = maxes.iter().copied().fold(f64::MAX, f64::min);
             let hi = maxes.iter().copied().fold(0.0, f64::max);
             println!(
-                "  {name:<22} max: as trained {:.4}, over {DRAWS} draws mean {:.4} ({lo:.4}..{hi:.4}); mean error {:.5}",
+                "  {name:<22} max: as trained {:.4}, over {DRAWS} draws mean {:.4} ({lo:.4}..{hi:.4}); mean error {:.5}; equalised: max {eq_max:.4}, mean {:.5}",
                 maxes[0],
                 avg(&maxes),
-                avg(&means)
+                avg(&means),
+                eq_sum / states.len() as f64
             );
         }
     }

@@ -86,8 +86,9 @@ pub struct Td3Config {
     /// Hidden layer widths of the actor ([64, 64]: what the ECU runs).
     pub actor_hidden: Vec<usize>,
     /// Hidden layer widths of each critic: [64, 64] [choice, by measurement].
-    /// The TD3 paper's [256, 256] makes one update about 9 times dearer
-    /// here (4.55 against 0.50 ms CPU, `cargo bench -p host --bench td3`)
+    /// The TD3 paper's [256, 256] makes one update about 8 times dearer
+    /// here on one thread (6.3 ms for plain TD3 against 0.80 ms for the
+    /// default with its CAPS terms, `cargo bench -p host --bench td3`)
     /// for no better policy: in an earlier comparison over 300k steps both
     /// reached zero validation collisions and the same validation reward.
     pub critic_hidden: Vec<usize>,

@@ -16,7 +16,8 @@
 //! - `actor_best.json`, `actor_best.onnx`: the same for the validation evaluation with the
 //!   highest mean reward and no collision (see `best_evaluation`), rewritten
 //!   whenever a new best appears;
-//! - `training.json`: config, seed, data, counts, wall time, final evaluation.
+//! - `training.json`: config, seed, data, counts, wall time (and the part in validation),
+//!   final evaluation, and IDM on the same validation episodes (a baseline).
 
 use std::path::{Path, PathBuf};
 
@@ -29,14 +30,16 @@ use crate::leaders::dataset::{build, DatasetConfig};
 use crate::leaders::events::read_events;
 use crate::leaders::ou::{self, training_windows, OuConfig};
 use crate::leaders::Event;
+use crate::models::idm::{idm_accel, IdmParams};
 use crate::models::CarFollowingModel;
 use crate::output::{OutDir, RunInfo};
 use crate::plot::{xy_chart, ChartSpec, Series};
 use crate::rl::env::CarFollowingEnv;
+use crate::rl::env::EnvConfig;
 use crate::rl::model::PolicyModel;
 use crate::rl::td3::{
-    evaluate, Checkpoint, EpisodeLog, EvalNoise, EvalSummary, PlatoonValidationConfig, Policy,
-    ReplayBuffer, Td3, Td3Config,
+    evaluate, evaluate_with, Checkpoint, EpisodeLog, EvalNoise, EvalSummary,
+    PlatoonValidationConfig, Policy, ReplayBuffer, Td3, Td3Config,
 };
 use crate::sim::platoon::{simulate, PlatoonConfig};
 use std::sync::Arc;
@@ -210,6 +213,8 @@ struct TrainingJson {
     resumed_from_episode: Option<u64>,
     /// The evaluation whose actor is in `actor_best.json` (see [`best_evaluation`]).
     best_validation_episode: Option<u64>,
+    /// IDM on the validation events ([`idm_validation`]).
+    idm_validation: Option<EvalSummary>,
     final_eval: Option<EvalRow>,
 }
 
@@ -310,10 +315,15 @@ fn write_curve(out: &OutDir, curve: &[CurveRow], evals: &[EvalRow]) -> Result<()
 
 /// The validation evaluation whose actor `actor_best.json` holds
 /// \[choice]: the highest validation mean reward among evaluations with no
-/// collision (the first one on a tie). TD3's deterministic policy drifts
-/// between evaluations (validation mean |jerk| moved between 0.2 and 0.6 m/s³
-/// from one evaluation to the next), so the shipped actor is chosen on the
-/// validation events, never on the test events.
+/// collision, in the validation episodes or platoons (the first one on a
+/// tie). TD3's deterministic policy drifts between evaluations (validation
+/// mean |jerk| moved between 0.2 and 0.9 m/s³ from one evaluation to the
+/// next), so the shipped actor is chosen on the validation events, never on
+/// the test events. The rule does not look at jerk: the 2000-episode recipe
+/// kept an actor with 2.5 times IDM's jerk on the test events. Requiring
+/// less jerk than IDM on the validation episodes ([`idm_validation`]: 0.235
+/// m/s³) would have rejected the shipped actor too (0.239 there, though
+/// below IDM on every test T).
 fn best_evaluation(evals: &[EvalRow]) -> Option<&EvalRow> {
     evals
         .iter()
@@ -374,6 +384,22 @@ fn platoon_collisions(
     platoons: Option<&ValidationPlatoons>,
 ) -> Result<Option<usize>> {
     platoons.map(|p| p.collisions(policy)).transpose()
+}
+
+/// IDM (the spec's parameter set, within the action range) on the
+/// validation episodes, with the same leader noise: the baseline the
+/// validation figures are read against (`training.json`, the log).
+fn idm_validation(
+    validation: &[Event],
+    env: &EnvConfig,
+    time_gaps_s: &[f64],
+    noise: Option<EvalNoise<'_>>,
+) -> Result<EvalSummary> {
+    let p = IdmParams::spec();
+    evaluate_with(validation, env, time_gaps_s, noise, |o| {
+        idm_accel(&p, o.speed_mps, o.rel_speed_mps, o.gap_m, o.time_gap_s)
+    })
+    .context("IDM on the validation events")
 }
 
 /// Write `checkpoint.json` and `replay.bin` (replay first, JSON last).
@@ -450,6 +476,21 @@ pub fn run(args: &Args) -> Result<()> {
     let config_json = serde_json::to_value(&cfg).context("serialising the config")?;
     let mut validation_s = 0.0;
     let platoons = ValidationPlatoons::new(&cfg.platoon_validation, &eval_t)?;
+    let idm = if validation.is_empty() {
+        None
+    } else {
+        let s = idm_validation(&validation, &cfg.env, &eval_t, val_noise)?;
+        let line = format!(
+            "IDM on the validation events: mean reward {:.1}, collisions {}/{}, min TTC {:.2} s, mean |jerk| {:.3} m/s³",
+            s.mean_reward, s.collisions, s.episodes, s.min_ttc_s, s.mean_abs_jerk
+        );
+        if bar.is_hidden() {
+            eprintln!("{line}");
+        } else {
+            bar.println(line);
+        }
+        Some(s)
+    };
     while td3.episodes < cfg.episodes && (cfg.max_steps == 0 || td3.env_steps < cfg.max_steps) {
         let log = td3.run_episode(&mut env);
         curve.push(CurveRow::of(&log));
@@ -536,6 +577,7 @@ pub fn run(args: &Args) -> Result<()> {
             resumed_from_episode: resumed,
             final_eval: final_eval.clone(),
             best_validation_episode: best_evaluation(&evals).map(|b| b.episode),
+            idm_validation: idm,
         },
     )?;
     println!(
@@ -653,6 +695,12 @@ mod tests {
             Policy::load_onnx(&run_dir.join("actor.onnx")).unwrap(),
             straight.policy
         );
+        // The IDM baseline ran on the validation episodes (one event × 3 T).
+        let tj: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(run_dir.join("training.json")).unwrap()).unwrap();
+        assert_eq!(tj["idm_validation"]["episodes"], 3);
+        assert_eq!(tj["idm_validation"]["collisions"], 0);
+        assert!(tj["validation_s"].as_f64().is_some_and(|s| s >= 0.0));
         let curve: Vec<CurveRow> = read_rows(&run_dir.join("curve.csv")).unwrap();
         assert_eq!(curve.len(), 4);
         assert_eq!(

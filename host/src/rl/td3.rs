@@ -1060,10 +1060,31 @@ pub fn evaluate(
     time_gaps_s: &[f64],
     noise: Option<EvalNoise<'_>>,
 ) -> Result<EvalSummary> {
+    let mut work = MlpWork::default();
+    evaluate_with(events, env_cfg, time_gaps_s, noise, |obs| {
+        policy.act_with(&obs.to_array(), &mut work)
+    })
+}
+
+/// [`evaluate`] for any controller `accel(obs)` (m/s²), e.g. IDM.
+///
+/// ```
+/// # use host::rl::{env::EnvConfig, td3::evaluate_with};
+/// # let ev = host::leaders::Event { id: "e".into(), dt: 0.1, gap_m: vec![30.0; 50], follower_speed_mps: vec![10.0; 50], leader_speed_mps: vec![10.0; 50], relative_speed_mps: vec![0.0; 50] };
+/// // Holding speed behind a leader at the same speed: no jerk, no collision.
+/// let s = evaluate_with(&[ev], &EnvConfig::default(), &[1.5], None, |_| 0.0).unwrap();
+/// assert_eq!((s.collisions, s.mean_abs_jerk), (0, 0.0));
+/// ```
+pub fn evaluate_with(
+    events: &[Event],
+    env_cfg: &EnvConfig,
+    time_gaps_s: &[f64],
+    noise: Option<EvalNoise<'_>>,
+    mut accel: impl FnMut(&Obs) -> f64,
+) -> Result<EvalSummary> {
     let mut noise_rng = ChaCha8Rng::seed_from_u64(noise.map_or(0, |n| n.seed));
     noise_rng.set_stream(2);
     let mut env = CarFollowingEnv::new(events.to_vec(), env_cfg.clone())?;
-    let mut work = MlpWork::default();
     let (mut total, mut coll, mut n) = (0.0, 0, 0);
     let (mut min_ttc, mut min_gap, mut jerk, mut steps) =
         (f64::INFINITY, f64::INFINITY, 0.0, 0usize);
@@ -1075,7 +1096,7 @@ pub fn evaluate(
             }
             let mut st = EpisodeStats::new();
             loop {
-                let s = env.step(policy.act_with(&obs.to_array(), &mut work));
+                let s = env.step(accel(&obs));
                 st.add(&s);
                 obs = s.obs;
                 if s.terminated || s.truncated {

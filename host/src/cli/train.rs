@@ -34,8 +34,7 @@ use crate::models::idm::{idm_accel, IdmParams};
 use crate::models::CarFollowingModel;
 use crate::output::{OutDir, RunInfo};
 use crate::plot::{xy_chart, ChartSpec, Series};
-use crate::rl::env::CarFollowingEnv;
-use crate::rl::env::EnvConfig;
+use crate::rl::env::{CarFollowingEnv, EnvConfig};
 use crate::rl::model::PolicyModel;
 use crate::rl::td3::{
     evaluate, evaluate_with, Checkpoint, EpisodeLog, EvalNoise, EvalSummary,
@@ -206,9 +205,10 @@ struct TrainingJson {
     episodes: u64,
     env_steps: u64,
     updates: u64,
+    /// Wall time of this process (a resumed run counts from its resume).
     wall_s: f64,
     /// Of `wall_s`, the time spent in validation (the periodic evaluations
-    /// and the final one, platoons included).
+    /// and the final one, platoons included); this process only, like `wall_s`.
     validation_s: f64,
     resumed_from_episode: Option<u64>,
     /// The evaluation whose actor is in `actor_best.json` (see [`best_evaluation`]).

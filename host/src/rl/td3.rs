@@ -80,7 +80,9 @@ pub struct Td3Config {
     /// Critic updates per environment step after the warm-up (1).
     pub updates_per_step: u64,
     /// Run Q2 and the CAPS terms on a second thread (true; see
-    /// [`super::worker`]). Neither reads what the other thread writes, so
+    /// [`super::worker`]) inside [`Td3::run_episode`] and
+    /// [`Td3::with_parallel_critics`]; a bare [`Td3::update`] outside them
+    /// runs on one thread. Neither thread reads what the other writes, so
     /// the weights are bit-identical to the single-thread run (tested).
     pub parallel_critics: bool,
     /// Hidden layer widths of the actor ([64, 64]: what the ECU runs).
@@ -810,12 +812,7 @@ impl Td3 {
             None => Some(self.q2.regress(adam, &s.x, &s.target, b)),
         };
         let l1 = self.q1.regress(adam, &s.x, &s.target, b);
-        let mut losses = Losses {
-            q1: l1,
-            q2: f32::NAN,
-            actor: None,
-            smoothness: None,
-        };
+        let (mut actor_loss, mut smoothness) = (None, None);
         self.updates += 1;
         // Delayed actor and target updates.
         if let Some(tau) = tau {
@@ -823,8 +820,7 @@ impl Td3 {
             for k in 0..b {
                 s.x[k * (OBS_DIM + 1) + OBS_DIM] = a[k];
             }
-            losses.actor = Some(self.q1.actor_term(&s.x, b, &mut s.d_out));
-            s.grad_a.clear();
+            actor_loss = Some(self.q1.actor_term(&s.x, b, &mut s.d_out));
             if caps {
                 let g = match self.worker.as_mut() {
                     Some(w) => w.caps(),
@@ -847,9 +843,10 @@ impl Td3 {
                         *d += g;
                     }
                 }
-                losses.smoothness = Some(g.value);
+                smoothness = Some(g.value);
                 s.grad_a = g.grad;
             } else {
+                s.grad_a.clear();
                 s.grad_a.resize(self.actor.net.params.len(), 0.0);
             }
             self.actor
@@ -863,18 +860,29 @@ impl Td3 {
                 self.q2.soft_update(tau);
             }
         }
-        losses.q2 = match (l2_here, self.worker.as_mut()) {
-            (Some(l), _) => l,
-            (None, Some(w)) => w.loss(),
-            (None, None) => f32::NAN,
+        // Q2's loss: computed here, or the worker's reply (it sent a
+        // regression job above exactly when `l2_here` is `None`).
+        let q2 = match l2_here {
+            Some(l) => l,
+            None => self
+                .worker
+                .as_mut()
+                .expect("a regression job went to the worker")
+                .loss(),
         };
-        losses
+        Losses {
+            q1: l1,
+            q2,
+            actor: actor_loss,
+            smoothness,
+        }
     }
 
     /// Run `f` with Q2 on a second thread when `cfg.parallel_critics` (else
     /// on this one): every [`Td3::update`] inside hands Q2's half of the
-    /// update to that thread ([`super::critic`]). The weights are the same
-    /// bits either way. While `f` runs, `self.q2` is a placeholder.
+    /// update to that thread ([`super::worker`]). The weights are the same
+    /// bits either way. While `f` runs, `self.q2` is a placeholder; if `f`
+    /// panics, Q2 comes back from the worker before the panic goes on.
     ///
     /// ```
     /// let cfg = host::rl::td3::Td3Config { actor_hidden: vec![8], critic_hidden: vec![8], learning_starts: 0, ..Default::default() };
@@ -892,11 +900,11 @@ impl Td3 {
             return f(self);
         }
         self.worker = Some(start_worker(&mut self.q2, self.cfg.critic_adam));
-        let r = f(self);
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(self)));
         if let Some(w) = self.worker.take() {
             self.q2 = w.finish();
         }
-        r
+        r.unwrap_or_else(|p| std::panic::resume_unwind(p))
     }
 
     /// Run one training episode on `env`: draw an event and T, act, store
@@ -952,6 +960,12 @@ impl Td3 {
 
     /// The serialisable state (without the replay buffer).
     pub fn checkpoint(&self) -> Checkpoint {
+        // Inside `with_parallel_critics` Q2 lives on the worker and
+        // `self.q2` is a placeholder: a checkpoint then would lose it.
+        assert!(
+            self.worker.is_none(),
+            "checkpoint() inside with_parallel_critics: Q2 is on the worker"
+        );
         Checkpoint {
             cfg: self.cfg.clone(),
             actor: self.actor.clone(),

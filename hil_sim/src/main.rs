@@ -244,7 +244,10 @@ fn main() -> Result<()> {
 fn load_blob(path: Option<&Path>) -> Result<(Blob, String)> {
     Ok(match path {
         Some(p) => (Blob::from_file(p)?, p.display().to_string()),
-        None => (Blob::embedded(), "embedded policies/td3-i80/policy.hwp".into()),
+        None => (
+            Blob::embedded(),
+            "embedded policies/td3-i80/policy.hwp".into(),
+        ),
     })
 }
 

@@ -4,7 +4,7 @@
 //! 1. Interval bound propagation (IBP) over the input box the firmware
 //!    admits (plausibility limits and wire ranges): how many bits of weight
 //!    resolution a per-input, per-neuron accumulator bound would win over
-//!    the loader's `Σ|w|·ACT_MAX` bound, layer by layer.
+//!    blob format 1's `Σ|w|·ACT_MAX` bound, layer by layer.
 //! 2. Quantisation schemes, emulated in `f64` over exact dyadic values
 //!    (the same arithmetic as `policy_export::attrib`), averaged over random
 //!    exact reparametrisations of the actor ("draws": every input and every
@@ -17,8 +17,16 @@
 //!    64-bit accumulation ("no accumulator bound") and the 0.99 target, but
 //!    0.0305 with 0.9 and 0.0295 with 0.999. So the maximum error still
 //!    depends on where the values fall on the grid, and with 16-bit weights and
-//!    activations no rescaling reliably meets 0.01. Under today's bound,
+//!    activations no rescaling reliably meets 0.01. Under format 1's bound,
 //!    equalisation makes it worse (0.124): the scaled rows raise `Σ|w|`.
+//!
+//! Blob format 2 is the "no accumulator bound" scheme (64-bit SMLALD
+//! accumulation, same i16 weights and activations): on the shipped actor it
+//! took the report's maximum error from 0.053 to 0.034 m/s² and the mean
+//! from 0.0038 to 0.0013. What is left comes from layer 0's activations,
+//! the inputs and the weights of layers 0 and 1 at about 0.014-0.025 each
+//! (the report's per-stage table), so the 0.01 goal needs wider (two-limb or
+//! 32-bit) inputs and activations as well.
 //!
 //! ```text
 //! cargo run --release -p policy_export --example quant_study -- EVENTS.csv ACTOR.onnx [ACTOR.onnx ...]
@@ -233,11 +241,12 @@ fn equalise(a: &FloatActor, states: &[[f32; 4]]) -> FloatActor {
 /// A quantisation scheme.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Scheme {
-    /// Today's blob: one weight shift per layer under the `Σ|w|·ACT_MAX` bound.
+    /// Blob format 1: one weight shift per layer under the `Σ|w|·ACT_MAX` bound.
     Baseline,
     /// One weight shift per row (a format change).
     PerRow,
-    /// One weight shift per layer, no accumulator bound (64-bit accumulation).
+    /// One weight shift per layer, no accumulator bound (64-bit accumulation:
+    /// blob format 2, what the firmware runs).
     NoBound,
     /// Exact weights and biases: only inputs, activations and head rounded.
     FloatWeights,
@@ -372,7 +381,7 @@ fn main() -> Result<()> {
     let bx = envelope();
     println!("IBP box (v, Δv, S, T): {bx:?}");
     let schemes = [
-        ("baseline", Scheme::Baseline),
+        ("format 1 (32-bit bound)", Scheme::Baseline),
         ("per-row shifts", Scheme::PerRow),
         ("no accumulator bound", Scheme::NoBound),
         ("float weights", Scheme::FloatWeights),

@@ -8,8 +8,9 @@
 //!   [`QuantConfig::activation_headroom`], still fits `i16`
 //!   ([`shift_for`]);
 //! - every layer's `weight_shift` comes from the weights: the finest at
-//!   which weights fit `i16`, biases `i32` and every row meets the 32-bit
-//!   accumulator bound (`firmware::policy::BlobSpec::fit_shifts`).
+//!   which weights fit `i16` and biases `i32`
+//!   (`firmware::policy::BlobSpec::fit_shifts`; blob format 2 accumulates in
+//!   64 bits, so no row bound limits it).
 //!
 //! No calibration state saturates an activation. (A search that traded
 //! saturation of rare states for finer scales, measured on a subsample, was

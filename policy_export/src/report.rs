@@ -25,7 +25,7 @@ pub struct LayerQuant {
     pub in_shift: u8,
     /// Fractional bits of the output (12 = Q3.12 for the tanh argument z).
     pub out_shift: u8,
-    /// Right shift from the 32-bit accumulator to the output.
+    /// Right shift from the 64-bit accumulator to the output.
     pub requant_shift: u8,
     /// Largest |weight|.
     pub max_abs_weight: f32,

@@ -113,7 +113,7 @@ fn host_kernel_checksum() -> (u32, u32) {
                 &x[x_off..x_off + len],
             );
             vectors += 1;
-            checksum = checksum.rotate_left(5) ^ (p as u32);
+            checksum = checksum.rotate_left(5) ^ (p as u32) ^ ((p >> 32) as u32);
         }
     }
     (vectors, checksum)

@@ -1,6 +1,6 @@
 //! The `.hwp` policy blob: byte layout, limits and the validating loader.
 //!
-//! # Layout (format version 1)
+//! # Layout (format version 2)
 //!
 //! All integers little-endian. Offsets are relative to the start of the blob.
 //!
@@ -18,8 +18,8 @@
 //!   (`w[j][i]` multiplies input `i` for output `j`), where
 //!   `stride(n) = n` rounded up to a multiple of [`ROW_PAD`] (8); the padding
 //!   weights must be zero. Every row therefore starts at a multiple of 16 bytes
-//!   from `p` and holds an even number of `i16`, so the DSP kernel reads two
-//!   weights per aligned 32-bit load.
+//!   from `p` and holds a multiple of 8 `i16`, so the DSP kernel reads eight
+//!   weights per aligned `LDM`.
 //! - biases: `n_out` values, `i32` LE, in accumulator units (scale
 //!   `2^-(weight_shift + input activation shift)`).
 //!
@@ -41,26 +41,30 @@
 //! An activation `a` (i16) with shift `s` stands for the real value `a / 2^s`;
 //! a weight with shift `sw` for `w / 2^sw`. Layer `l` reads activations with
 //! shift `s_in` (the blob's `input_shift` for the first layer, the previous
-//! layer's `out_shift` after that), accumulates `Σ w·a` exactly in 32 bits
+//! layer's `out_shift` after that), accumulates `Σ w·a` exactly in 64 bits
 //! (scale `2^-(sw + s_in)`), adds the bias and shifts right by
 //! `r = sw + s_in - out_shift` (round half up) to its own `out_shift`. The last
 //! layer's `out_shift` must be [`Z_SHIFT`]: its output is the tanh argument `z`
 //! in Q3.12.
 //!
-//! # No overflow for any accepted blob
+//! # No overflow for any blob
 //!
 //! Activations are saturated to `[-ACT_MAX, ACT_MAX]` (ReLU outputs to
-//! `[0, ACT_MAX]`). The loader checks, for every row `j` of every layer, that
+//! `[0, ACT_MAX]`) and weights are `i16`, so every product is at most `2^30`
+//! in magnitude and a row of at most [`MAX_WIDTH`] = 256 terms sums to less
+//! than `2^38`; with the `i32` bias and the rounding constant `2^(r-1) ≤ 2^29`
+//! the accumulator stays below `2^40`. The kernels accumulate in 64 bits
+//! (SMLALD on the target), so no blob and no input can overflow them, and no
+//! per-row check is needed. The arithmetic is wrapping all the same, so no
+//! input can make it panic.
 //!
-//! ```text
-//! Σ_i |w_ji| · ACT_MAX + |b_j| + 2^(r-1) ≤ i32::MAX      (r = requantisation shift)
-//! ```
-//!
-//! Every partial sum of the dot product is bounded by `Σ|w|·ACT_MAX`, so the
-//! 32-bit accumulation of either kernel (defined as wrapping, like SMLAD)
-//! never wraps and never sets the Q flag for an accepted blob, and adding the
-//! bias and the rounding constant in `i32` cannot overflow either. The
-//! arithmetic is wrapping all the same, so no input can make it panic.
+//! Format version 1 accumulated in 32 bits (SMLAD) and its loader refused any
+//! row with `Σ|w|·ACT_MAX + |b| + 2^(r-1) > i32::MAX`; meeting that bound cost
+//! the shipped actor two bits of weight resolution in its 64-wide layer and
+//! put its open-loop error at 0.053 m/s² against the 0.01 goal. Version 2 has
+//! the same layout and drops the bound; this firmware refuses version 1 blobs
+//! (they would run correctly, but a version 2 blob must never reach a version
+//! 1 firmware, and one number per layout keeps that rule simple).
 
 use crc::{Crc, CRC_32_ISO_HDLC};
 use heapless::Vec;
@@ -76,9 +80,9 @@ pub const MAGIC: [u8; 4] = *b"HWP\x01";
 /// The blob format version this firmware reads.
 ///
 /// ```
-/// assert_eq!(firmware::policy::FORMAT_VERSION, 1);
+/// assert_eq!(firmware::policy::FORMAT_VERSION, 2);
 /// ```
-pub const FORMAT_VERSION: u16 = 1;
+pub const FORMAT_VERSION: u16 = 2;
 
 /// Most hidden layers a blob may have.
 ///
@@ -480,14 +484,6 @@ pub enum BlobError {
         /// Row index.
         row: usize,
     },
-    /// `Σ|w| · ACT_MAX + |bias| + 2^(r-1)` of a row exceeds `i32::MAX`: the
-    /// 32-bit accumulator could wrap.
-    AccumulatorBound {
-        /// Layer index.
-        layer: usize,
-        /// Row index.
-        row: usize,
-    },
 }
 
 impl core::fmt::Display for BlobError {
@@ -546,10 +542,6 @@ impl core::fmt::Display for BlobError {
                 f,
                 "policy blob: non-zero padding weight in layer {layer} row {row}"
             ),
-            Self::AccumulatorBound { layer, row } => write!(
-                f,
-                "policy blob: layer {layer} row {row} could overflow the 32-bit accumulator"
-            ),
         }
     }
 }
@@ -597,8 +589,8 @@ fn read_u32(bytes: &[u8], off: usize) -> Option<u32> {
 impl<'a> Policy<'a> {
     /// Validates `blob` and borrows it. Checks, in order: length, magic, CRC,
     /// version, header decoding, shapes and limits, shifts, normalisation,
-    /// output range, padding, exact length, alignment, weight padding and the
-    /// accumulator bound. Never panics.
+    /// output range, padding, exact length, alignment and weight padding.
+    /// Never panics.
     ///
     /// ```
     /// use firmware::policy::{BlobError, Policy};
@@ -799,7 +791,7 @@ pub(crate) fn validate_header(h: &BlobHeader) -> Result<(), BlobError> {
 }
 
 /// Splits the parameter section into per-layer slices and checks the weight
-/// padding and the accumulator bound of every row.
+/// padding of every row.
 fn split_layers<'a>(
     h: &BlobHeader,
     mut params: &'a [u8],
@@ -822,14 +814,9 @@ fn split_layers<'a>(
             .saturating_sub(spec.out_shift);
         let row_bytes = stride(n_in).saturating_mul(2);
         for (row, r) in weights.chunks_exact(row_bytes.max(2)).enumerate() {
-            let bias = read_i32_at(biases, row);
-            check_row(r, n_in, bias, requant_shift).map_err(|pad| {
-                if pad {
-                    BlobError::NonZeroWeightPadding { layer, row }
-                } else {
-                    BlobError::AccumulatorBound { layer, row }
-                }
-            })?;
+            if !row_padding_is_zero(r, n_in) {
+                return Err(BlobError::NonZeroWeightPadding { layer, row });
+            }
         }
         out.push(LayerView {
             n_in,
@@ -845,49 +832,10 @@ fn split_layers<'a>(
     Ok(out)
 }
 
-/// Checks one weight row: padding zero (`Err(true)`) and the accumulator
-/// bound (`Err(false)`, see [`row_bound`]).
-fn check_row(row: &[u8], n_in: usize, bias: i32, requant_shift: u8) -> Result<(), bool> {
-    let mut abs_sum: i64 = 0;
-    for (i, pair) in row.chunks_exact(2).enumerate() {
-        let w = i16::from_le_bytes([
-            pair.first().copied().unwrap_or(0),
-            pair.get(1).copied().unwrap_or(0),
-        ]);
-        if i >= n_in {
-            if w != 0 {
-                return Err(true);
-            }
-        } else {
-            abs_sum = abs_sum.saturating_add(i64::from(w.unsigned_abs()));
-        }
-    }
-    if row_bound(abs_sum, bias, requant_shift) > i64::from(i32::MAX) {
-        return Err(false);
-    }
-    Ok(())
-}
-
-/// The largest magnitude the 32-bit accumulator of a row can reach:
-/// `Σ|w|·ACT_MAX + |bias| + 2^(r-1)` (must not exceed `i32::MAX`).
-///
-/// ```
-/// use firmware::policy::blob::row_bound;
-/// assert_eq!(row_bound(2, -5, 3), 2 * 32767 + 5 + 4);
-/// assert_eq!(row_bound(0, 0, 0), 0);
-/// ```
-pub fn row_bound(abs_weight_sum: i64, bias: i32, requant_shift: u8) -> i64 {
-    let half = (1i64 << requant_shift.min(62)) >> 1;
-    abs_weight_sum
-        .saturating_mul(i64::from(ACT_MAX))
-        .saturating_add(i64::from(bias.unsigned_abs()))
-        .saturating_add(half)
-}
-
-/// Reads the `j`-th little-endian `i32` of `bytes` (0 when out of range,
-/// which a validated [`LayerView`] never is).
-pub(crate) fn read_i32_at(bytes: &[u8], j: usize) -> i32 {
-    j.checked_mul(4)
-        .and_then(|off| read_u32(bytes, off))
-        .map_or(0, |u| u as i32)
+/// `true` when every weight of `row` beyond its first `n_in` is zero.
+fn row_padding_is_zero(row: &[u8], n_in: usize) -> bool {
+    row.get(n_in.saturating_mul(2)..)
+        .unwrap_or(&[])
+        .iter()
+        .all(|&b| b == 0)
 }

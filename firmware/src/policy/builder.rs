@@ -3,9 +3,9 @@
 //! `policy_export`.
 
 use super::blob::{
-    row_bound, stride, validate_header, BlobError, BlobHeader, InputNorm, LayerSpec, OutputRange,
-    ACT_MAX, BLOB_CRC, FORMAT_VERSION, MAGIC, MAX_INPUTS, MAX_SHIFT, MAX_WIDTH, PARAMS_ALIGN,
-    PREAMBLE_LEN, WIRE_MAX_LAYERS, Z_SHIFT,
+    stride, validate_header, BlobError, BlobHeader, InputNorm, LayerSpec, OutputRange, ACT_MAX,
+    BLOB_CRC, FORMAT_VERSION, MAGIC, MAX_INPUTS, MAX_SHIFT, MAX_WIDTH, PARAMS_ALIGN, PREAMBLE_LEN,
+    WIRE_MAX_LAYERS, Z_SHIFT,
 };
 use heapless::Vec;
 use serde::{Deserialize, Serialize};
@@ -152,9 +152,9 @@ impl BlobSpec {
     }
 
     /// Sets every layer's `weight_shift` to the finest (largest) value at
-    /// which `layers` build: weights fit i16, biases fit i32, the
-    /// requantisation shift is in range and every row meets the accumulator
-    /// bound ([`super::blob::row_bound`]). Layers are fitted input side first
+    /// which `layers` build: weights fit i16, biases fit i32 and the
+    /// requantisation shift is in range (the 64-bit accumulator needs no
+    /// bound, see [`super::blob`], "No overflow"). Layers are fitted input side first
     /// (a layer's bias scale depends on the previous layer's `out_shift`, not
     /// on its `weight_shift`, so the order does not matter).
     ///
@@ -165,8 +165,8 @@ impl BlobSpec {
     /// let (w2, b2) = ([3.0f32; 2], [0.0f32; 1]);
     /// let l = [LayerParams { weights: &w1, biases: &b1 }, LayerParams { weights: &w2, biases: &b2 }];
     /// s.fit_shifts(&l).unwrap();
-    /// // Shift 15: 4 · 16384 · 32767 plus the bias 0.1 · 2^27 exceeds i32::MAX.
-    /// assert_eq!(s.layers[0].weight_shift, 14);
+    /// // Shift 15: 0.5 · 2^15 fits i16 and the bias 0.1 · 2^(15 + 12) fits i32.
+    /// assert_eq!(s.layers[0].weight_shift, 15);
     /// // Shift 14: 3.0 · 2^14 does not fit i16.
     /// assert_eq!(s.layers[1].weight_shift, 13);
     /// ```
@@ -194,22 +194,12 @@ impl BlobSpec {
                 if r > super::blob::MAX_REQUANT_SHIFT {
                     return false;
                 }
-                p.weights
-                    .chunks(n_in.max(1))
-                    .zip(p.biases)
-                    .all(|(row, &b)| {
-                        let Some(bq) = quantise(b, bias_shift, i64::from(i32::MAX)) else {
-                            return false;
-                        };
-                        let mut sum = 0i64;
-                        for &w in row {
-                            match quantise(w, ws, i64::from(ACT_MAX)) {
-                                Some(q) => sum = sum.saturating_add(q.abs()),
-                                None => return false,
-                            }
-                        }
-                        row_bound(sum, bq as i32, r) <= i64::from(i32::MAX)
-                    })
+                p.biases
+                    .iter()
+                    .all(|&b| quantise(b, bias_shift, i64::from(i32::MAX)).is_some())
+                    && p.weights
+                        .iter()
+                        .all(|&w| quantise(w, ws, i64::from(ACT_MAX)).is_some())
             };
             spec.weight_shift = (0..=MAX_SHIFT)
                 .rev()
@@ -286,15 +276,6 @@ pub enum BuildError {
         /// Layer index.
         layer: usize,
     },
-    /// A row breaks the accumulator bound
-    /// `Σ|w|·ACT_MAX + |bias| + 2^(r-1) ≤ i32::MAX` ([`super::blob::row_bound`];
-    /// lower the layer's `weight_shift`).
-    AccumulatorBound {
-        /// Layer index.
-        layer: usize,
-        /// Row index.
-        row: usize,
-    },
     /// The output buffer is too small.
     BufferTooSmall,
 }
@@ -312,10 +293,6 @@ impl core::fmt::Display for BuildError {
                 write!(f, "layer {layer}: weight out of i16 range at its shift")
             }
             Self::BiasRange { layer } => write!(f, "layer {layer}: bias out of i32 range"),
-            Self::AccumulatorBound { layer, row } => write!(
-                f,
-                "layer {layer} row {row}: Σ|w| too large for the 32-bit accumulator at this shift"
-            ),
             Self::BufferTooSmall => write!(f, "output buffer too small for the blob"),
         }
     }
@@ -336,29 +313,22 @@ fn quantise(x: f32, shift: u8, limit: i64) -> Option<i64> {
     (q.abs() <= limit).then_some(q)
 }
 
-/// The largest `weight_shift ≤ MAX_SHIFT` at which `weights` (rows of `n_in`)
-/// quantise into i16 and meet `Σ|w|·ACT_MAX ≤ i32::MAX`, biases and rounding
-/// ignored (see [`BlobSpec::fit_shifts`] for the full fit); `None` if none
-/// does or a weight is not finite.
+/// The largest `weight_shift ≤ MAX_SHIFT` at which every weight quantises
+/// into i16, biases ignored (see [`BlobSpec::fit_shifts`] for the full fit);
+/// `None` if none does or a weight is not finite.
 ///
 /// ```
 /// use firmware::policy::builder::fit_weight_shift;
-/// assert_eq!(fit_weight_shift(&[0.5, -0.25], 2), Some(15)); // (16384 + 8192) · 32767 ≤ i32::MAX
-/// assert_eq!(fit_weight_shift(&[1000.0], 1), Some(5));
-/// assert_eq!(fit_weight_shift(&[1.0e6], 1), None);
+/// assert_eq!(fit_weight_shift(&[0.5, -0.25]), Some(15)); // 0.5 · 2^15 = 16384
+/// assert_eq!(fit_weight_shift(&[5.68]), Some(12)); // 5.68 · 2^12 = 23265
+/// assert_eq!(fit_weight_shift(&[1000.0]), Some(5));
+/// assert_eq!(fit_weight_shift(&[1.0e6]), None);
 /// ```
-pub fn fit_weight_shift(weights: &[f32], n_in: usize) -> Option<u8> {
+pub fn fit_weight_shift(weights: &[f32]) -> Option<u8> {
     (0..=MAX_SHIFT).rev().find(|&s| {
-        weights.chunks(n_in.max(1)).all(|row| {
-            let mut sum = 0i64;
-            for &w in row {
-                match quantise(w, s, i64::from(ACT_MAX)) {
-                    Some(q) => sum = sum.saturating_add(q.abs()),
-                    None => return false,
-                }
-            }
-            sum.saturating_mul(i64::from(ACT_MAX)) <= i64::from(i32::MAX)
-        })
+        weights
+            .iter()
+            .all(|&w| quantise(w, s, i64::from(ACT_MAX)).is_some())
     })
 }
 
@@ -475,7 +445,6 @@ impl<'s> BlobBuilder<'s> {
             let bias_shift = spec
                 .weight_shift
                 .saturating_add(header.layer_in_shift(l).unwrap_or(0));
-            let requant_shift = bias_shift.saturating_sub(spec.out_shift);
             let mut bias_q = [0i32; MAX_WIDTH];
             for (slot, &b) in bias_q.iter_mut().zip(params.biases) {
                 if !b.is_finite() {
@@ -484,19 +453,14 @@ impl<'s> BlobBuilder<'s> {
                 *slot = quantise(b, bias_shift, i64::from(i32::MAX))
                     .ok_or(BuildError::BiasRange { layer: l })? as i32;
             }
-            for (row, (ws, &bq)) in params.weights.chunks(n_in.max(1)).zip(&bias_q).enumerate() {
-                let mut abs_sum = 0i64;
+            for ws in params.weights.chunks(n_in.max(1)) {
                 for &x in ws {
                     if !x.is_finite() {
                         return Err(BuildError::NonFinite { layer: l });
                     }
                     let q = quantise(x, spec.weight_shift, i64::from(ACT_MAX))
                         .ok_or(BuildError::WeightRange { layer: l })?;
-                    abs_sum = abs_sum.saturating_add(q.abs());
                     w.put(&(q as i16).to_le_bytes())?;
-                }
-                if row_bound(abs_sum, bq, requant_shift) > i64::from(i32::MAX) {
-                    return Err(BuildError::AccumulatorBound { layer: l, row });
                 }
                 for _ in n_in..stride(n_in) {
                     w.put(&[0, 0])?;

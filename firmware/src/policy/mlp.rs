@@ -4,8 +4,8 @@
 //! 1. normalise each physical input, `x_n = (x - offset) · scale` (f32,
 //!    IEEE, so the same bits everywhere), and quantise it,
 //!    `x_q = round(x_n · 2^input_shift)` saturated to `±ACT_MAX`;
-//! 2. per layer and output `j`: `acc = dot(w_j, a) + bias_j` (i32; cannot
-//!    wrap for an accepted blob), rounding right shift by
+//! 2. per layer and output `j`: `acc = dot(w_j, a) + bias_j` (exact in i64
+//!    for every blob and input), rounding right shift by
 //!    `weight_shift + in_shift - out_shift` (round half up), saturate to
 //!    `±ACT_MAX`; ReLU on hidden layers ([`requantise`]);
 //! 3. the last layer gives `z` in Q3.12; [`tanh_q15`] gives `tanh(z)` in Q15
@@ -211,8 +211,9 @@ pub fn quantise_input(x_n: f32, shift: u8) -> i16 {
 
 /// Requantises an accumulator: adds the rounding constant `2^(r-1)`, shifts
 /// right by `r` (round half up) and saturates to `[floor, ACT_MAX]` (`floor`
-/// is `-ACT_MAX`, or 0 for ReLU). All in `i32`, wrapping: for an accepted blob
-/// the sum cannot wrap (see [`super::blob`], "No overflow").
+/// is `-ACT_MAX`, or 0 for ReLU). All in `i64`, wrapping: the sum of a dot
+/// product, a bias and the rounding constant stays below `2^40` (see
+/// [`super::blob`], "No overflow"), so it never wraps.
 ///
 /// ```
 /// use firmware::policy::mlp::requantise;
@@ -220,25 +221,45 @@ pub fn quantise_input(x_n: f32, shift: u8) -> i16 {
 /// assert_eq!(requantise(-5, 1, -32767), -2);
 /// assert_eq!(requantise(-5, 1, 0), 0);
 /// assert_eq!(requantise(1 << 30, 3, -32767), i16::MAX);
+/// assert_eq!(requantise(3 << 33, 20, -32767), 24576); // beyond i32, exact
 /// ```
 #[inline]
-pub fn requantise(acc: i32, r: u8, floor: i16) -> i16 {
-    let r = u32::from(r.min(30));
-    let half = (1i32 << r) >> 1;
+pub fn requantise(acc: i64, r: u8, floor: i16) -> i16 {
+    let r = u32::from(r.min(62));
+    let half = (1i64 << r) >> 1;
     let v = acc.wrapping_add(half) >> r;
-    v.clamp(i32::from(floor), i32::from(ACT_MAX)) as i16
+    v.clamp(i64::from(floor), i64::from(ACT_MAX)) as i16
 }
 
 /// `outs[j] = requantise(accs[j] + bias j, r, floor)` with the biases as
-/// i32 little-endian bytes, over the rows all three hold.
+/// i32 little-endian bytes, over the rows all three hold; `accs` are dot
+/// products of one row each (`|acc| < 2^38`, see [`super::blob`],
+/// "No overflow").
+///
+/// Same bits as [`requantise`], cheaper on a 32-bit core: with the bias and
+/// the rounding constant the sum stays below `2^39` in magnitude, so
+/// `sum >> 8` fits `i32` (a constant 64-bit shift is two instructions) and
+/// the rest of the shift, `r - 8`, is one 32-bit `ASR` (floor division
+/// composes). Shifts under 8 take the general 64-bit path.
 #[inline(always)]
-fn bias_requantise(accs: &[i32], biases: &[u8], outs: &mut [i16], r: u8, floor: i16) {
-    for ((&acc, b), slot) in accs.iter().zip(biases.chunks_exact(4)).zip(outs) {
-        let bias = match *b {
-            [b0, b1, b2, b3] => i32::from_le_bytes([b0, b1, b2, b3]),
-            _ => 0,
-        };
-        *slot = requantise(acc.wrapping_add(bias), r, floor);
+pub(super) fn bias_requantise(accs: &[i64], biases: &[u8], outs: &mut [i16], r: u8, floor: i16) {
+    let rows = accs.iter().zip(biases.chunks_exact(4)).zip(outs);
+    let bias_of = |b: &[u8]| match *b {
+        [b0, b1, b2, b3] => i64::from(i32::from_le_bytes([b0, b1, b2, b3])),
+        _ => 0,
+    };
+    if r >= 8 {
+        let r = u32::from(r.min(30)) - 8;
+        let half = (1i64 << (r + 8)) >> 1;
+        for ((&acc, b), slot) in rows {
+            let sum = acc.wrapping_add(bias_of(b)).wrapping_add(half);
+            let v = ((sum >> 8) as i32) >> r;
+            *slot = v.clamp(i32::from(floor), i32::from(ACT_MAX)) as i16;
+        }
+    } else {
+        for ((&acc, b), slot) in rows {
+            *slot = requantise(acc.wrapping_add(bias_of(b)), r, floor);
+        }
     }
 }
 
@@ -246,12 +267,11 @@ fn bias_requantise(accs: &[i32], biases: &[u8], outs: &mut [i16], r: u8, floor: 
 /// function the loop keeps every value in a register (inlined into the
 /// forward pass it spilled three per row).
 #[inline(never)]
-fn bias_requantise_relu(accs: &[i32], biases: &[u8], outs: &mut [i16], r: u8) {
+fn bias_requantise_relu(accs: &[i64], biases: &[u8], outs: &mut [i16], r: u8) {
     bias_requantise(accs, biases, outs, r, 0);
 }
 
-/// Rows per kernel call of the forward pass (even, so the DSP kernel's row
-/// pairs never straddle two calls).
+/// Rows per kernel call of the forward pass.
 const ROW_CHUNK: usize = 64;
 
 /// A 4-byte aligned activation buffer (the DSP kernel's `LDM` needs it).
@@ -347,7 +367,7 @@ impl<'a> Policy<'a> {
         // Accumulators for ROW_CHUNK rows at a time: a small buffer instead
         // of MAX_WIDTH words (zeroing 1 KiB per inference cost more than the
         // extra kernel calls of wide layers).
-        let mut accs = [0i32; ROW_CHUNK];
+        let mut accs = [0i64; ROW_CHUNK];
         let layers = self.layers();
         let last = layers.len().saturating_sub(1);
         let mut z: i16 = 0;

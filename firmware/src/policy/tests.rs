@@ -4,9 +4,9 @@
 extern crate std;
 
 use super::blob::{stride, BLOB_CRC, CRC_LEN, OUTPUT_LIMIT_MILLI, PREAMBLE_LEN, ROW_PAD};
-use super::builder::{fit_weight_shift, BuildError};
+use super::builder::BuildError;
 use super::kernel::{model, portable};
-use super::mlp::{head_milli, tanh_q15, TANH_SEGMENTS};
+use super::mlp::{bias_requantise, head_milli, requantise, tanh_q15, TANH_SEGMENTS};
 use super::reference::{sample_state, TestNet, TestRng};
 use super::*;
 use proptest::prelude::*;
@@ -204,8 +204,8 @@ fn unsupported_version() {
     let (h, p) = small();
     assert!(raw_blob(FORMAT_VERSION, &h, &p, 0).load().is_ok());
     assert_eq!(
-        raw_blob(2, &h, &p, 0).load().unwrap_err(),
-        BlobError::UnsupportedVersion(2)
+        raw_blob(3, &h, &p, 0).load().unwrap_err(),
+        BlobError::UnsupportedVersion(3)
     );
     assert_eq!(
         raw_blob(0, &h, &p, 0).load().unwrap_err(),
@@ -427,9 +427,10 @@ fn weight_padding_must_be_zero() {
 }
 
 #[test]
-fn accumulator_bound_in_builder_and_loader() {
-    // Row of 3 weights: at shift 15 each 0.66 → 21627, Σ 64881 ≤ 65538 (ok);
-    // 0.67 → 21955, Σ 65865 > 65538 (too large).
+fn rows_past_the_version_1_bound_load_and_accumulate_exactly() {
+    // Row of 3 weights 0.99 at shift 15 (32440 each, Σ 97320): version 1's
+    // loader refused any row with Σ|w|·ACT_MAX > i32::MAX (Σ > 65538); the
+    // 64-bit accumulator takes it, and the largest bias that fits i32 too.
     let norm = [InputNorm {
         offset: 0.0,
         scale: 1.0,
@@ -438,63 +439,58 @@ fn accumulator_bound_in_builder_and_loader() {
     spec.layers[0].weight_shift = 15;
     spec.input_shift = 0;
     spec.layers[0].out_shift = 12;
+    let w = [0.99f32; 3];
+    let bias = [65_535.0f32]; // 65535 · 2^15 = 2 147 450 880 ≤ i32::MAX
     let mut buf = TestBlob::empty();
-    let ok = [0.66f32; 3];
-    let n = BlobBuilder::new(&spec)
+    buf.len = BlobBuilder::new(&spec)
         .build(
             &[LayerParams {
-                weights: &ok,
-                biases: &[0.0],
+                weights: &w,
+                biases: &bias,
             }],
             &mut buf.buf.0,
         )
         .unwrap();
-    buf.len = n;
-    {
-        let p = buf.load().expect("at the bound");
-        // Worst case input: every activation at ACT_MAX; no SMLAD wraps.
-        let row = p.layers()[0].weights;
-        let (acc, q) = model::dot_q(row, &[i16::MAX; 8]);
-        assert!(!q);
-        assert_eq!(i64::from(acc), 64881 * 32767);
+    let p = buf.load().expect("no per-row bound in version 2");
+    let row = p.layers()[0].weights;
+    let x = [i16::MAX; 8];
+    let exact = 3 * 32_440i64 * 32_767;
+    assert!(exact > i64::from(i32::MAX));
+    for k in [Kernel::Portable, Kernel::Dsp] {
+        assert_eq!(k.dot(row, &x), exact);
     }
-    let over = [0.67f32; 3];
-    assert_eq!(
-        BlobBuilder::new(&spec).build(
-            &[LayerParams {
-                weights: &over,
-                biases: &[0.0]
-            }],
-            &mut buf.buf.0
-        ),
-        Err(BuildError::AccumulatorBound { layer: 0, row: 0 })
-    );
-    // The loader refuses a blob edited past the bound, whoever wrote it:
-    // rebuild the accepted blob, then raise one weight (22500 + 2·21627 = 65754).
-    let ok_params = [LayerParams {
-        weights: &ok,
-        biases: &[0.0],
-    }];
-    assert_eq!(
-        BlobBuilder::new(&spec).build(&ok_params, &mut buf.buf.0),
-        Ok(n)
-    );
-    assert!(buf.load().is_ok());
-    let p0 = n - CRC_LEN - spec.header().params_len().unwrap();
-    assert_eq!(&buf.bytes()[p0..p0 + 2], &21_627i16.to_le_bytes());
-    buf.bytes_mut()[p0..p0 + 2].copy_from_slice(&22_500i16.to_le_bytes());
-    buf.fix_crc();
-    assert_eq!(
-        buf.load().unwrap_err(),
-        BlobError::AccumulatorBound { layer: 0, row: 0 }
-    );
-    assert_eq!(fit_weight_shift(&over, 3), Some(14));
+    assert_eq!(model::dot(row, &x), exact);
+    // The forward pass requantises the exact sum: inputs at ACT_MAX (shift 0)
+    // give (exact + bias) / 2^(15 - 12) saturated, here at +ACT_MAX.
+    let out = p.forward_quantised(Kernel::Portable, &[i16::MAX; 3]);
+    assert_eq!(out.z_q12, i16::MAX);
+    assert_eq!(out, p.forward_quantised(Kernel::Dsp, &[i16::MAX; 3]));
+    // The biggest sum any blob can produce (256 products of -2^15 · -2^15,
+    // which saturated activations never reach) is still exact.
+    let w_min: Vec<u8> = std::iter::repeat_n(i16::MIN.to_le_bytes(), 256)
+        .flatten()
+        .collect();
+    let x_min = [i16::MIN; 256];
+    for k in [Kernel::Portable, Kernel::Dsp] {
+        assert_eq!(k.dot(&w_min, &x_min), 1i64 << 38);
+    }
 }
 
 #[test]
-fn bias_counts_in_the_accumulator_bound() {
-    // One input, weight 0.999 at shift 15 (32735); Σ|w|·ACT_MAX = 1 072 627 745.
-    // A bias near 2^31 - that pushes the row past i32::MAX.
+fn a_blob_of_format_version_1_is_refused() {
+    let net = TestNet::generate(4, &[8], 3);
+    let mut blob = TestBlob::from_net(&net);
+    assert!(blob.load().is_ok());
+    blob.bytes_mut()[4..6].copy_from_slice(&1u16.to_le_bytes());
+    blob.fix_crc();
+    assert_eq!(blob.load().unwrap_err(), BlobError::UnsupportedVersion(1));
+}
+
+#[test]
+fn biases_must_fit_i32_and_fit_shifts_backs_off_for_them() {
+    // One input, weight 0.999 at shift 15; a bias of 70 000 needs
+    // 70 000 · 2^15 > i32::MAX, so the builder refuses it at shift 15 and
+    // fit_shifts backs the weight shift off to 14 (70 000 · 2^14 fits).
     let norm = [InputNorm {
         offset: 0.0,
         scale: 1.0,
@@ -504,63 +500,22 @@ fn bias_counts_in_the_accumulator_bound() {
     spec.layers[0].weight_shift = 15;
     spec.layers[0].out_shift = 12;
     let w = [0.999f32];
-    let mut buf = TestBlob::empty();
-    let ok_bias = [1000.0f32]; // 1000 · 2^15 = 32 768 000
-    buf.len = BlobBuilder::new(&spec)
-        .build(
-            &[LayerParams {
-                weights: &w,
-                biases: &ok_bias,
-            }],
-            &mut buf.buf.0,
-        )
-        .unwrap();
-    assert!(buf.load().is_ok());
-    let big_bias = [33_000.0f32]; // 33 000 · 2^15 = 1 081 344 000: sum > i32::MAX
-    assert_eq!(
-        BlobBuilder::new(&spec).build(
-            &[LayerParams {
-                weights: &w,
-                biases: &big_bias
-            }],
-            &mut buf.buf.0
-        ),
-        Err(BuildError::AccumulatorBound { layer: 0, row: 0 })
-    );
-    // The same edit made by hand in the blob's bias word is refused on load.
-    assert_eq!(
-        BlobBuilder::new(&spec).build(
-            &[LayerParams {
-                weights: &w,
-                biases: &ok_bias
-            }],
-            &mut buf.buf.0
-        ),
-        Ok(buf.len)
-    );
-    let bias_at = buf.len - CRC_LEN - 4;
-    buf.bytes_mut()[bias_at..bias_at + 4].copy_from_slice(&1_081_344_000i32.to_le_bytes());
-    buf.fix_crc();
-    assert_eq!(
-        buf.load().unwrap_err(),
-        BlobError::AccumulatorBound { layer: 0, row: 0 }
-    );
-    // fit_shifts backs off the weight shift until the row fits.
-    spec.fit_shifts(&[LayerParams {
+    let big_bias = [70_000.0f32];
+    let params = [LayerParams {
         weights: &w,
         biases: &big_bias,
-    }])
-    .unwrap();
+    }];
+    let mut buf = TestBlob::empty();
+    assert_eq!(
+        BlobBuilder::new(&spec).build(&params, &mut buf.buf.0),
+        Err(BuildError::BiasRange { layer: 0 })
+    );
+    spec.fit_shifts(&params).unwrap();
     assert_eq!(spec.layers[0].weight_shift, 14);
-    assert!(BlobBuilder::new(&spec)
-        .build(
-            &[LayerParams {
-                weights: &w,
-                biases: &big_bias
-            }],
-            &mut buf.buf.0
-        )
-        .is_ok());
+    buf.len = BlobBuilder::new(&spec)
+        .build(&params, &mut buf.buf.0)
+        .unwrap();
+    assert!(buf.load().is_ok());
 }
 
 #[test]
@@ -786,7 +741,23 @@ fn i16_extreme() -> impl Strategy<Value = i16> {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(512))]
 
-    /// The SMLAD semantic model equals the portable kernel for any lengths
+    /// The forward pass's requantisation (a 64-bit shift by 8, then a 32-bit
+    /// one) gives the bits of the general `requantise` for every dot product
+    /// a row can produce (|acc| < 2^38), every bias, shift and floor.
+    #[test]
+    fn fast_requantisation_equals_the_general_one(
+        acc in -(1i64 << 38) + 1..(1i64 << 38),
+        bias in any::<i32>(),
+        r in 0u8..=30,
+        relu in any::<bool>(),
+    ) {
+        let floor = if relu { 0 } else { -i16::MAX };
+        let mut out = [0i16; 1];
+        bias_requantise(&[acc], &bias.to_le_bytes(), &mut out, r, floor);
+        prop_assert_eq!(out[0], requantise(acc + i64::from(bias), r, floor));
+    }
+
+    /// The SMLALD semantic model equals the portable kernel for any lengths
     /// (odd ones included), any values (extremes and wrapping included) and
     /// any byte alignment of the weights.
     #[test]
@@ -806,7 +777,7 @@ proptest! {
             let n = w.len().min(xs.len());
             w.iter().zip(xs).take(n).fold(0i64, |a, (&p, &q)| a + i64::from(p) * i64::from(q))
         };
-        prop_assert_eq!(portable::dot(wb, xs), expect as i32);
+        prop_assert_eq!(portable::dot(wb, xs), expect);
         prop_assert_eq!(model::dot(wb, xs), portable::dot(wb, xs));
         prop_assert_eq!(Kernel::Dsp.dot(wb, xs), Kernel::Portable.dot(wb, xs));
     }
@@ -829,18 +800,18 @@ proptest! {
             bytes.extend_from_slice(&(rng.next_u64() as i16).to_le_bytes());
         }
         let wb = &bytes[offset..bytes.len() - short.min(bytes.len() - offset)];
-        let expect: Vec<i32> = (0..rows)
+        let expect: Vec<i64> = (0..rows)
             .map(|j| {
                 let row = wb.get(j * 2 * n..).unwrap_or(&[]);
                 portable::dot(&row[..(2 * n).min(row.len())], &x)
             })
             .collect();
         for k in [Kernel::Portable, Kernel::Dsp] {
-            let mut out = std::vec![0i32; rows];
+            let mut out = std::vec![0i64; rows];
             k.dot_rows(wb, &x, &mut out);
             prop_assert_eq!(&out, &expect);
         }
-        let mut out = std::vec![0i32; rows];
+        let mut out = std::vec![0i64; rows];
         model::dot_rows(wb, &x, &mut out);
         prop_assert_eq!(&out, &expect);
     }
@@ -861,23 +832,6 @@ proptest! {
         let b = p.forward_with(Kernel::Dsp, &input).unwrap();
         prop_assert_eq!(a, b);
         prop_assert!((-4000..=2000).contains(&a.accel_milli));
-    }
-
-    /// Quantised inputs at the extremes never make the model's SMLAD chain
-    /// wrap in an accepted blob (the loader's bound holds).
-    #[test]
-    fn no_accumulator_wrap_for_accepted_blobs(
-        seed in any::<u64>(),
-        x in proptest::collection::vec(prop_oneof![Just(i16::MAX), Just(-i16::MAX)], 8),
-    ) {
-        let net = TestNet::generate(4, &[8], seed);
-        let blob = TestBlob::from_net(&net);
-        let p = blob.load().unwrap();
-        let l = &p.layers()[0];
-        for row in l.weights.chunks_exact(stride(l.n_in) * 2) {
-            let (_, q) = model::dot_q(row, &x);
-            prop_assert!(!q);
-        }
     }
 
     /// The loader never panics, whatever the bytes (with and without a valid CRC).

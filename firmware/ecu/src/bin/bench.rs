@@ -154,9 +154,11 @@ fn main() -> ! {
 fn controller_cycle(tag: u32) -> bool {
     let mut ecu = Controller::new(ControllerConfig::default(), &BLOB_ECU.0);
     let macs = Policy::load(&BLOB_ECU.0).map(|p| p.macs()).unwrap_or(0);
+    // |RelSpeed| under 1 m/s: a constant gap with a faster closing speed
+    // trips the plausibility table's GapStuck rule and leaves Active.
     let radar = Message::RadarTarget(RadarTargetRepr {
         gap: Some(30.0),
-        rel_speed: -1.0,
+        rel_speed: -0.5,
         status: TargetStatus::Tracked,
     });
     let ego = Message::EgoMotion(EgoMotionRepr {

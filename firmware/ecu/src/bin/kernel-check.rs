@@ -1,10 +1,10 @@
-//! On-target check that the portable and SMLAD (DSP) dot-product kernels
+//! On-target check that the portable and SMLALD (DSP) dot-product kernels
 //! give identical results, run under QEMU by `tests/tests/qemu_ecu.rs`.
 //!
 //! It runs both kernels on deterministic pseudo-random vectors (xorshift32,
 //! seed [`SEED`]) of every length 0..=[`MAX_LEN`], with weight slices at
 //! byte offsets 0..4 and activation slices at element offsets 0..2 (so both
-//! the aligned SMLAD path and the unaligned fall-back run), every fourth
+//! the aligned SMLALD path and the unaligned fall-back run), every fourth
 //! vector at the i16 extremes; then the full forward pass of the embedded
 //! blob with both kernels on [`STATES`] states. It prints a summary and a
 //! checksum of the portable results over semihosting (the host test
@@ -76,7 +76,7 @@ fn main() -> ! {
                     );
                 }
             }
-            checksum = checksum.rotate_left(5) ^ (p as u32);
+            checksum = checksum.rotate_left(5) ^ (p as u32) ^ ((p >> 32) as u32);
         }
     }
     let mut forward_mismatches = 0u32;

@@ -3,24 +3,24 @@
 //! Every kernel computes the same function,
 //!
 //! ```text
-//! dot(w, x) = ( Σ_{i < n} w[i] · x[i] ) mod 2^32, as i32,   n = min(w.len() / 2, x.len())
+//! dot(w, x) = Σ_{i < n} w[i] · x[i], exactly, as i64,   n = min(w.len() / 2, x.len())
 //! ```
 //!
 //! where `w` holds `i16` weights little-endian (the blob's bytes, read in
-//! place) and `x` the `i16` activations. The accumulation is defined as
-//! *wrapping* at 32 bits because that is what SMLAD does (it keeps bits
-//! `31:0` and only sets the sticky Q flag); wrapping addition is associative,
-//! so the kernels agree bit for bit whatever order or pairing they use. For an
-//! accepted blob the accumulation never wraps (see [`crate::policy::blob`],
-//! "No overflow for any accepted blob").
+//! place) and `x` the `i16` activations. Each product is at most `2^30` in
+//! magnitude and `n ≤ MAX_WIDTH = 256`, so the sum stays below `2^38`: the
+//! 64-bit accumulation is exact for every input, and the kernels agree bit
+//! for bit whatever order or pairing they use. (Format version 1 accumulated
+//! in 32 bits with SMLAD and needed a per-row bound in the loader; see
+//! [`crate::policy::blob`], "No overflow".)
 //!
 //! - [`portable::dot`]: plain Rust, every platform.
-//! - `dsp::dot`: SMLAD through `core::arch::asm!`, only when compiled with
+//! - `dsp::dot`: SMLALD through `core::arch::asm!`, only when compiled with
 //!   `cfg(headway_dsp)`, which `firmware/build.rs` sets for thumbv7em targets
 //!   (Cortex-M4/M7) and any ARM target with the `dsp` feature (ARM target
 //!   features are not visible to `cfg(target_feature)` on stable Rust).
-//! - [`model::dot`]: a host-side model of `dsp::dot` that mimics SMLAD's
-//!   pairing and 32-bit truncation; property-tested against the portable one.
+//! - [`model::dot`]: a host-side model of `dsp::dot` that mimics SMLALD's
+//!   pairing; property-tested against the portable one.
 //!
 //! Calling them directly (as the on-target equivalence test does):
 //!
@@ -37,14 +37,14 @@
 //!
 //! Each kernel module also has `dot_rows(w, x, out)`, the matrix-vector
 //! product the forward pass uses (`out[j] = dot(row j, x)` over rows of
-//! `x.len()` i16 stored back to back); `dsp::dot_rows` handles two rows per
-//! pass and must equally match `portable::dot_rows` on the target.
+//! `x.len()` i16 stored back to back); `dsp::dot_rows` runs every row in one
+//! assembly block and must equally match `portable::dot_rows` on the target.
 //!
 //! The DSP kernel is fastest when both slices start at 4-byte aligned
 //! addresses (the blob's weight rows and the forward pass's scratch buffers
 //! do); it stays correct, only slower, otherwise.
 
-// The one module allowed `unsafe` (inline SMLAD assembly; each block has a
+// The one module allowed `unsafe` (inline SMLALD assembly; each block has a
 // `// SAFETY:` line); the crate root denies it everywhere else.
 #[cfg(headway_dsp)]
 #[allow(unsafe_code)]
@@ -89,11 +89,11 @@ impl Kernel {
         }
     }
 
-    /// `true` when [`Kernel::Dsp`] runs real SMLAD instructions (not the model).
+    /// `true` when [`Kernel::Dsp`] runs real SMLALD instructions (not the model).
     ///
     /// ```
     /// # use firmware::policy::Kernel;
-    /// // Only ARM targets with the DSP extension (thumbv7em) run real SMLAD.
+    /// // Only ARM targets with the DSP extension (thumbv7em) run real SMLALD.
     /// assert!(!Kernel::dsp_native() || cfg!(target_arch = "arm"));
     /// ```
     pub const fn dsp_native() -> bool {
@@ -106,13 +106,13 @@ impl Kernel {
     /// ```
     /// # use firmware::policy::Kernel;
     /// let w = [1u8, 0, 2, 0, 3, 0, 4, 0];
-    /// let (mut a, mut b) = ([0i32; 2], [0i32; 2]);
+    /// let (mut a, mut b) = ([0i64; 2], [0i64; 2]);
     /// Kernel::Portable.dot_rows(&w, &[5, 6], &mut a);
     /// Kernel::Dsp.dot_rows(&w, &[5, 6], &mut b);
     /// assert_eq!((a, b), ([17, 39], [17, 39]));
     /// ```
     #[inline]
-    pub fn dot_rows(self, w: &[u8], x: &[i16], out: &mut [i32]) {
+    pub fn dot_rows(self, w: &[u8], x: &[i16], out: &mut [i64]) {
         match self {
             Self::Portable => portable::dot_rows(w, x, out),
             #[cfg(headway_dsp)]
@@ -122,18 +122,18 @@ impl Kernel {
         }
     }
 
-    /// The wrapping dot product of `w` (i16 LE bytes) and `x` with this kernel.
+    /// The exact dot product of `w` (i16 LE bytes) and `x` with this kernel.
     ///
     /// ```
     /// # use firmware::policy::Kernel;
     /// let w = [0x00, 0x80, 0x00, 0x80]; // i16::MIN twice
     /// let x = [i16::MIN, i16::MIN];
-    /// // 2 · 2^30 = 2^31 wraps to i32::MIN in every kernel.
-    /// assert_eq!(Kernel::Portable.dot(&w, &x), i32::MIN);
-    /// assert_eq!(Kernel::Dsp.dot(&w, &x), i32::MIN);
+    /// // 2 · 2^30 = 2^31 does not fit i32; every kernel keeps it exactly.
+    /// assert_eq!(Kernel::Portable.dot(&w, &x), 1 << 31);
+    /// assert_eq!(Kernel::Dsp.dot(&w, &x), 1 << 31);
     /// ```
     #[inline]
-    pub fn dot(self, w: &[u8], x: &[i16]) -> i32 {
+    pub fn dot(self, w: &[u8], x: &[i16]) -> i64 {
         match self {
             Self::Portable => portable::dot(w, x),
             #[cfg(headway_dsp)]

@@ -1,7 +1,7 @@
-//! The portable dot-product kernel: plain Rust, i16 × i16 → i32, wrapping.
+//! The portable dot-product kernel: plain Rust, i16 × i16 summed exactly in i64.
 
-/// `Σ w[i]·x[i]` wrapping at 32 bits, `w` as i16 little-endian bytes,
-/// over `n = min(w.len() / 2, x.len())` terms (see [`super`]).
+/// `Σ w[i]·x[i]` exactly in `i64`, `w` as i16 little-endian bytes, over
+/// `n = min(w.len() / 2, x.len())` terms (see [`super`]).
 ///
 /// ```
 /// use firmware::policy::kernel::portable::dot;
@@ -10,19 +10,20 @@
 /// assert_eq!(dot(&w, &[100]), 300); // shorter x: fewer terms
 /// ```
 #[inline]
-pub fn dot(w: &[u8], x: &[i16]) -> i32 {
-    // Two terms per step from one 32-bit little-endian word of weights.
+pub fn dot(w: &[u8], x: &[i16]) -> i64 {
+    // Two terms per step from one 32-bit little-endian word of weights. Each
+    // pair sum is at most 2^31 in magnitude, so it is formed in i64 too.
     let wp = w.chunks_exact(4);
     let xp = x.chunks_exact(2);
-    let mut acc = 0i32;
+    let mut acc = 0i64;
     for (wc, xc) in wp.zip(xp) {
         if let ([a, b, c, d], [x0, x1]) = (wc, xc) {
             let word = u32::from_le_bytes([*a, *b, *c, *d]);
-            let w0 = i32::from(word as u16 as i16);
-            let w1 = i32::from((word >> 16) as u16 as i16);
+            let w0 = i64::from(word as u16 as i16);
+            let w1 = i64::from((word >> 16) as u16 as i16);
             acc = acc
-                .wrapping_add(w0.wrapping_mul(i32::from(*x0)))
-                .wrapping_add(w1.wrapping_mul(i32::from(*x1)));
+                .wrapping_add(w0 * i64::from(*x0))
+                .wrapping_add(w1 * i64::from(*x1));
         }
     }
     // At most one term left: an odd length of `w / 2` or `x`, or both.
@@ -34,8 +35,7 @@ pub fn dot(w: &[u8], x: &[i16]) -> i32 {
             (Some(&lo), Some(&hi)) => i16::from_le_bytes([lo, hi]),
             _ => 0,
         };
-        acc =
-            acc.wrapping_add(i32::from(wi).wrapping_mul(i32::from(x.get(i).copied().unwrap_or(0))));
+        acc = acc.wrapping_add(i64::from(wi) * i64::from(x.get(i).copied().unwrap_or(0)));
     }
     acc
 }
@@ -47,12 +47,12 @@ pub fn dot(w: &[u8], x: &[i16]) -> i32 {
 /// ```
 /// use firmware::policy::kernel::portable::dot_rows;
 /// let w = [1u8, 0, 2, 0, 3, 0, 4, 0]; // rows [1, 2] and [3, 4]
-/// let mut out = [0i32; 2];
+/// let mut out = [0i64; 2];
 /// dot_rows(&w, &[5, 6], &mut out);
 /// assert_eq!(out, [17, 39]);
 /// ```
 #[inline]
-pub fn dot_rows(w: &[u8], x: &[i16], out: &mut [i32]) {
+pub fn dot_rows(w: &[u8], x: &[i16], out: &mut [i64]) {
     let row_bytes = x.len().saturating_mul(2);
     for (j, o) in out.iter_mut().enumerate() {
         let row = w.get(j.saturating_mul(row_bytes)..).unwrap_or(&[]);

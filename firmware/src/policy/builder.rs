@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 /// assert_eq!(firmware::policy::builder::DEFAULT_INPUT_SHIFT, 12);
 /// ```
 pub const DEFAULT_INPUT_SHIFT: u8 = 12;
-/// Default fractional bits of weights (Q4.11: `|w| < 16`, `Σ|w| ≤ 32` per row).
+/// Default fractional bits of weights (Q4.11: `|w| < 16`).
 ///
 /// ```
 /// assert_eq!(firmware::policy::builder::DEFAULT_WEIGHT_SHIFT, 11);

@@ -20,8 +20,12 @@
 //! Why SMLALD and not SMLAD (format version 1): a 32-bit accumulator forced
 //! the loader to bound `Σ|w|·ACT_MAX` per row, which cost the shipped actor two
 //! bits of weight resolution and most of its quantisation error; the 64-bit
-//! one cannot overflow (see [`crate::policy::blob`], "No overflow"). Cycle
-//! counts are those of `cargo xtask bench-firmware` (instructions under QEMU).
+//! one cannot overflow (see [`crate::policy::blob`], "No overflow"). The
+//! price, measured under QEMU by `cargo xtask bench-firmware` (whole
+//! `Policy::forward_with`): 75 751 instructions for 4-256-256-1 (1.13 per
+//! MAC; format 1's row-pair SMLAD kernel took 61 776) and 9 410 for 4-64-64-1
+//! (7 326); two 64-bit accumulators plus their operands no longer fit the
+//! registers, so rows cannot share activation loads.
 
 use core::arch::asm;
 

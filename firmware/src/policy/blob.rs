@@ -53,7 +53,7 @@
 //! `[0, ACT_MAX]`) and weights are `i16`, so every product is at most `2^30`
 //! in magnitude and a row of at most [`MAX_WIDTH`] = 256 terms sums to less
 //! than `2^38`; with the `i32` bias and the rounding constant `2^(r-1) ≤ 2^29`
-//! the accumulator stays below `2^40`. The kernels accumulate in 64 bits
+//! the accumulator stays below `2^39`. The kernels accumulate in 64 bits
 //! (SMLALD on the target), so no blob and no input can overflow them, and no
 //! per-row check is needed. The arithmetic is wrapping all the same, so no
 //! input can make it panic.

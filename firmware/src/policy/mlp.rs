@@ -212,7 +212,7 @@ pub fn quantise_input(x_n: f32, shift: u8) -> i16 {
 /// Requantises an accumulator: adds the rounding constant `2^(r-1)`, shifts
 /// right by `r` (round half up) and saturates to `[floor, ACT_MAX]` (`floor`
 /// is `-ACT_MAX`, or 0 for ReLU). All in `i64`, wrapping: the sum of a dot
-/// product, a bias and the rounding constant stays below `2^40` (see
+/// product, a bias and the rounding constant stays below `2^39` (see
 /// [`super::blob`], "No overflow"), so it never wraps.
 ///
 /// ```

@@ -13,7 +13,7 @@
 //! 4. `a = centre + half_range · tanh(z)` in milli-m/s², rounded half up and
 //!    clamped to `[a_min, a_max]` ([`head_milli`]).
 
-use super::blob::{stride, Policy, ACT_MAX, MAX_WIDTH};
+use super::blob::{stride, Policy, ACT_MAX, MAX_REQUANT_SHIFT, MAX_WIDTH};
 use super::kernel::Kernel;
 
 /// Why a forward pass was refused.
@@ -249,7 +249,7 @@ pub(super) fn bias_requantise(accs: &[i64], biases: &[u8], outs: &mut [i16], r: 
         _ => 0,
     };
     if r >= 8 {
-        let r = u32::from(r.min(30)) - 8;
+        let r = u32::from(r.min(MAX_REQUANT_SHIFT)) - 8;
         let half = (1i64 << (r + 8)) >> 1;
         for ((&acc, b), slot) in rows {
             let sum = acc.wrapping_add(bias_of(b)).wrapping_add(half);

@@ -402,6 +402,16 @@ fn idm_validation(
     .context("IDM on the validation events")
 }
 
+/// Print `line` above the progress bar; a hidden bar (stderr not a
+/// terminal) drops `println`, so then it goes to stderr directly.
+fn log_line(bar: &ProgressBar, line: String) {
+    if bar.is_hidden() {
+        eprintln!("{line}");
+    } else {
+        bar.println(line);
+    }
+}
+
 /// Write `checkpoint.json` and `replay.bin` (replay first, JSON last).
 fn write_checkpoint(out: &OutDir, td3: &Td3) -> Result<()> {
     out.write_bytes("replay.bin", &td3.buffer.to_bytes())?;
@@ -484,11 +494,7 @@ pub fn run(args: &Args) -> Result<()> {
             "IDM on the validation events: mean reward {:.1}, collisions {}/{}, min TTC {:.2} s, mean |jerk| {:.3} m/s³",
             s.mean_reward, s.collisions, s.episodes, s.min_ttc_s, s.mean_abs_jerk
         );
-        if bar.is_hidden() {
-            eprintln!("{line}");
-        } else {
-            bar.println(line);
-        }
+        log_line(&bar, line);
         Some(s)
     };
     while td3.episodes < cfg.episodes && (cfg.max_steps == 0 || td3.env_steps < cfg.max_steps) {
@@ -514,12 +520,7 @@ pub fn run(args: &Args) -> Result<()> {
                 td3.episodes, e.mean_reward, e.collisions, e.episodes, e.min_ttc_s, e.mean_abs_jerk,
                 pc.map_or("not run".into(), |n| n.to_string())
             );
-            // A hidden bar (stderr not a terminal) drops println: log anyway.
-            if bar.is_hidden() {
-                eprintln!("{line}");
-            } else {
-                bar.println(line);
-            }
+            log_line(&bar, line);
             evals.push(EvalRow::of(td3.episodes, &e, pc));
             if best_evaluation(&evals).map(|b| b.episode) == Some(td3.episodes) {
                 out.write_json(

@@ -22,8 +22,8 @@
 //! bits of weight resolution and most of its quantisation error; the 64-bit
 //! one cannot overflow (see [`crate::policy::blob`], "No overflow"). The
 //! price, measured under QEMU by `cargo xtask bench-firmware` (whole
-//! `Policy::forward_with`): 75 751 instructions for 4-256-256-1 (1.13 per
-//! MAC; format 1's row-pair SMLAD kernel took 61 776) and 9 410 for 4-64-64-1
+//! `Policy::forward_with`): 75 778 instructions for 4-256-256-1 (1.13 per
+//! MAC; format 1's row-pair SMLAD kernel took 61 776) and 9 419 for 4-64-64-1
 //! (7 326); two 64-bit accumulators plus their operands no longer fit the
 //! registers, so rows cannot share activation loads.
 
@@ -188,11 +188,8 @@ pub fn dot_rows(w: &[u8], x: &[i16], out: &mut [i64]) {
         && w.len() >= rows.saturating_mul(row_bytes);
     if fast {
         rows8(w, x, out);
-        return;
-    }
-    for (j, o) in out.iter_mut().enumerate() {
-        let row = w.get(j.saturating_mul(row_bytes)..).unwrap_or(&[]);
-        *o = dot(row.get(..row_bytes.min(row.len())).unwrap_or(&[]), x);
+    } else {
+        super::each_row(w, x, out, dot);
     }
 }
 

@@ -52,6 +52,19 @@ pub mod dsp;
 pub mod model;
 pub mod portable;
 
+/// `out[j] = dot(row j, x)` for every `j < out.len()`, row `j` being bytes
+/// `2·x.len()·j ..` of `w` (a row cut short by the end of `w` gets fewer
+/// terms): the matrix-vector product every kernel's `dot_rows` is, written
+/// once.
+#[inline(always)]
+fn each_row(w: &[u8], x: &[i16], out: &mut [i64], dot: impl Fn(&[u8], &[i16]) -> i64) {
+    let row_bytes = x.len().saturating_mul(2);
+    for (j, o) in out.iter_mut().enumerate() {
+        let row = w.get(j.saturating_mul(row_bytes)..).unwrap_or(&[]);
+        *o = dot(row.get(..row_bytes.min(row.len())).unwrap_or(&[]), x);
+    }
+}
+
 /// Which dot-product kernel the forward pass uses.
 ///
 /// ```

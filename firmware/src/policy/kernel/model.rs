@@ -78,9 +78,5 @@ pub fn dot(w: &[u8], x: &[i16]) -> i64 {
 /// assert_eq!(out, [17, 39]);
 /// ```
 pub fn dot_rows(w: &[u8], x: &[i16], out: &mut [i64]) {
-    let row_bytes = x.len().saturating_mul(2);
-    for (j, o) in out.iter_mut().enumerate() {
-        let row = w.get(j.saturating_mul(row_bytes)..).unwrap_or(&[]);
-        *o = dot(row.get(..row_bytes.min(row.len())).unwrap_or(&[]), x);
-    }
+    super::each_row(w, x, out, dot);
 }

@@ -37,6 +37,9 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use firmware::controller::ControllerConfig;
 use firmware::policy::blob::{ACT_MAX, Z_SHIFT};
+
+/// Largest 16-bit activation or weight (blob formats 1 and 2).
+const A16: f64 = 32767.0;
 use firmware::policy::mlp::{head_milli, tanh_q15};
 use policy_export::calib::{read_event_rows, Calibration, GridConfig};
 use policy_export::quant::{calibrated_shifts, Shifts};
@@ -84,7 +87,7 @@ fn envelope() -> [(f64, f64); 4] {
 /// `Σ|w|·m` (m: the interval magnitude of each input, saturated like the
 /// firmware) against `Σ|w|·ACT_MAX`, as bits.
 fn ibp_bits(a: &FloatActor, sh: &Shifts, bx: &[(f64, f64); 4]) -> Vec<f64> {
-    let am = f64::from(ACT_MAX);
+    let am = A16;
     let sat_in = am / 2f64.powi(i32::from(sh.input));
     let (mut lo, mut hi): (Vec<f64>, Vec<f64>) = bx
         .iter()
@@ -252,6 +255,20 @@ enum Scheme {
     FloatWeights,
     /// Inputs, weights and activations with 2 more bits, no bound (18-bit).
     TwoMoreBits,
+    /// Blob format 3, what the firmware runs: 24-bit inputs and activations,
+    /// 32-bit weights, 64-bit accumulation.
+    Format3,
+}
+
+/// The 16-bit shifts of formats 1 and 2 from the firmware's 24-bit ones
+/// (`shift_for` against `2^15 - 1` instead of `2^23 - 1`: 8 bits fewer, at
+/// most 15).
+fn shifts16(sh: &Shifts) -> Shifts {
+    let f = |s: u8| s.saturating_sub(8).min(15);
+    Shifts {
+        input: f(sh.input),
+        hidden_out: sh.hidden_out.iter().map(|&s| f(s)).collect(),
+    }
 }
 
 /// Fixed-point description: per-input quantum of the normalised input,
@@ -266,7 +283,7 @@ struct Net {
 /// `s_in` and output shift `o`: i16 weights and, if `bound`, the loader's
 /// accumulator bound.
 fn fits(row: &[f32], b: f32, ws: i32, s_in: i32, o: i32, bound: bool) -> bool {
-    let am = f64::from(ACT_MAX);
+    let am = A16;
     let r = ws + s_in - o;
     if !(0..=30).contains(&r) {
         return false;
@@ -285,7 +302,11 @@ fn fits(row: &[f32], b: f32, ws: i32, s_in: i32, o: i32, bound: bool) -> bool {
     !bound || sum * am + bq + half <= I32_MAX
 }
 
-fn net(a: &FloatActor, sh: &Shifts, scheme: Scheme) -> Net {
+fn net(a: &FloatActor, sh24: &Shifts, scheme: Scheme) -> Net {
+    if scheme == Scheme::Format3 {
+        return net_format3(a, sh24);
+    }
+    let sh = &shifts16(sh24);
     let extra = if scheme == Scheme::TwoMoreBits { 2 } else { 0 };
     let bound = matches!(scheme, Scheme::Baseline | Scheme::PerRow);
     let n = a.layers.len();
@@ -334,7 +355,56 @@ fn net(a: &FloatActor, sh: &Shifts, scheme: Scheme) -> Net {
     Net {
         in_quantum: vec![2f64.powi(-i32::from(sh.input) - extra); a.n_inputs()],
         layers,
-        clamp: f64::from(ACT_MAX) * 2f64.powi(extra),
+        clamp: A16 * 2f64.powi(extra),
+    }
+}
+
+/// Blob format 3: the calibrated 24-bit shifts, every layer's weights at the
+/// finest shift where they fit `i32` and the biases `±2^61`.
+fn net_format3(a: &FloatActor, sh: &Shifts) -> Net {
+    let n = a.layers.len();
+    let mut layers = Vec::new();
+    for (l, d) in a.layers.iter().enumerate() {
+        let s_in = i32::from(if l == 0 {
+            sh.input
+        } else {
+            sh.hidden_out[l - 1]
+        });
+        let o = i32::from(sh.hidden_out.get(l).copied().unwrap_or(Z_SHIFT));
+        let ws = (0..=31)
+            .rev()
+            .find(|&ws| {
+                d.weights
+                    .iter()
+                    .all(|&w| round_away(f64::from(w) * 2f64.powi(ws)).abs() <= I32_MAX)
+                    && d.bias.iter().all(|&b| {
+                        round_away(f64::from(b) * 2f64.powi(ws + s_in)).abs() <= 2f64.powi(61)
+                    })
+                    && ws + s_in >= o
+            })
+            .unwrap_or(0);
+        let (w_scale, b_scale) = (2f64.powi(ws), 2f64.powi(ws + s_in));
+        let w = d
+            .weights
+            .iter()
+            .map(|&x| round_away(f64::from(x) * w_scale) / w_scale)
+            .collect();
+        let b = d
+            .bias
+            .iter()
+            .map(|&x| round_away(f64::from(x) * b_scale) / b_scale)
+            .collect();
+        let quantum = if l + 1 == n {
+            2f64.powi(-i32::from(Z_SHIFT))
+        } else {
+            2f64.powi(-o)
+        };
+        layers.push((d.n_in, w, b, quantum));
+    }
+    Net {
+        in_quantum: vec![2f64.powi(-i32::from(sh.input)); a.n_inputs()],
+        layers,
+        clamp: f64::from(ACT_MAX),
     }
 }
 
@@ -363,7 +433,7 @@ fn command(net: &Net, a: &FloatActor, x: &[f32; 4]) -> f64 {
             })
             .collect();
     }
-    let zq = (h[0] * 2f64.powi(i32::from(Z_SHIFT))).clamp(-32767.0, 32767.0) as i16;
+    let zq = (h[0] * 2f64.powi(i32::from(Z_SHIFT))).clamp(-am, am) as i32;
     let lo = (a.output.min() * 1000.0).round() as i32;
     let hi = (a.output.max() * 1000.0).round() as i32;
     f64::from(head_milli(tanh_q15(zq), lo, hi)) / 1000.0
@@ -386,11 +456,12 @@ fn main() -> Result<()> {
         ("no accumulator bound", Scheme::NoBound),
         ("float weights", Scheme::FloatWeights),
         ("+2 bits, no bound", Scheme::TwoMoreBits),
+        ("format 3 (24/32-bit)", Scheme::Format3),
     ];
     for path in &args[1..] {
         let a = onnx::read(Path::new(path)).with_context(|| path.clone())?;
         let sh = calibrated_shifts(&a, all.iter(), 1.0);
-        let bits: Vec<String> = ibp_bits(&a, &sh, &bx)
+        let bits: Vec<String> = ibp_bits(&a, &shifts16(&sh), &bx)
             .iter()
             .map(|b| format!("{b:.2}"))
             .collect();

@@ -244,7 +244,7 @@ impl<'a> Emulation<'a> {
         }
         let z = cur[0];
         if self.stages.head {
-            let zq = (z * 2f64.powi(i32::from(Z_SHIFT))).clamp(-am, am) as i16;
+            let zq = (z * 2f64.powi(i32::from(Z_SHIFT))).clamp(-am, am) as i32;
             let r = self.header.output;
             f64::from(head_milli(tanh_q15(zq), r.min_milli, r.max_milli)) / 1000.0
         } else {

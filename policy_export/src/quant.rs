@@ -5,30 +5,25 @@
 //! - the input shift and every hidden layer's `out_shift` come from the
 //!   calibration states: the finest shift at which the largest normalised
 //!   input (or ReLU activation) over the states, times
-//!   [`QuantConfig::activation_headroom`], still fits `i16`
-//!   ([`shift_for`]);
+//!   [`QuantConfig::activation_headroom`], still fits the 24-bit activation
+//!   range `±ACT_MAX` ([`shift_for`]);
 //! - every layer's `weight_shift` comes from the weights: the finest at
-//!   which weights fit `i16` and biases `i32`
-//!   (`firmware::policy::BlobSpec::fit_shifts`; blob format 2 accumulates in
-//!   64 bits, so no row bound limits it).
+//!   which weights fit `i32` and biases `±2^61`
+//!   (`firmware::policy::BlobSpec::fit_shifts`).
 //!
-//! No calibration state saturates an activation. (A search that traded
-//! saturation of rare states for finer scales, measured on a subsample, was
-//! tried and dropped: it saturated the controller's no-target state
-//! `Δv = 25 m/s, S = 200 m`, which the subsample had missed, at 0.065 m/s²
-//! error, while the calibrated scales keep every state near 0.001 m/s².)
+//! No calibration state saturates an activation.
 //!
 //! What limits the maximum error is measured, not assumed: the report's
 //! "where the error comes from" table ([`crate::attrib`]) gives the error
 //! of every rounding stage alone, and `examples/quant_study.rs` what other
 //! schemes would give, averaged over exact reparametrisations of the actor.
-//! For the shipped actor every stage alone is of the same order (input
-//! 0.013, weights of layers 0 and 1 0.016 and 0.017 m/s²) because the
-//! float policy is steep where the error peaks (0.26 m/s² per 0.01 m/s of
-//! v at the worst state); a sound per-input interval bound over the box the
-//! firmware admits wins under 1.2 bits on the hidden layers and none on the
-//! output layer, and even exact weights leave about 0.015 m/s² from the
-//! 16-bit inputs and activations alone.
+//! With blob format 2's 16-bit inputs, weights and activations every stage
+//! alone was of the same order on the shipped actor (inputs, layer-0
+//! activations and the weights of layers 0 and 1 at 0.014-0.025 m/s², 0.034
+//! together) because the float policy is steep where the error peaks; no
+//! 16-bit rescaling met 0.01. Format 3's 24-bit activations and 32-bit
+//! weights leave the tanh head (its Q12 argument, its table and the
+//! 0.001 m/s² command grid) as the only stage that matters.
 
 use anyhow::{bail, ensure, Context, Result};
 use firmware::policy::blob::{ACT_MAX, MAX_SHIFT, OUTPUT_LIMIT_MILLI};
@@ -89,13 +84,13 @@ impl QuantConfig {
     }
 }
 
-/// The finest shift `s ≤ MAX_SHIFT` with `max_abs · 2^s ≤ ACT_MAX` (15 for 0).
+/// The finest shift `s ≤ MAX_SHIFT` with `max_abs · 2^s ≤ ACT_MAX` (31 for 0).
 ///
 /// ```
 /// use policy_export::quant::shift_for;
-/// assert_eq!(shift_for(1.0), 14);   // 1.0 · 2^14 = 16384 ≤ 32767 < 2^15
-/// assert_eq!(shift_for(7.9), 12);   // Q3.12
-/// assert_eq!(shift_for(0.0), 15);
+/// assert_eq!(shift_for(1.0), 22);   // 1.0 · 2^22 ≤ ACT_MAX = 2^23 - 1
+/// assert_eq!(shift_for(7.9), 20);   // Q3.20
+/// assert_eq!(shift_for(0.0), 31);
 /// assert_eq!(shift_for(1.0e9), 0);
 /// ```
 pub fn shift_for(max_abs: f64) -> u8 {

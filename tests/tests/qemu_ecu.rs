@@ -93,10 +93,11 @@ impl XorShift {
 /// The checksum `kernel-check` prints, computed on the host with the
 /// portable kernel over the same vectors.
 fn host_kernel_checksum() -> (u32, u32) {
+    use firmware::policy::blob::ACT_MAX;
     const MAX_LEN: usize = 300;
     let mut rng = XorShift(0x1234_5678);
-    let mut w = [0u8; 2 * MAX_LEN + 8];
-    let mut x = [0i16; MAX_LEN + 2];
+    let mut w = [0u8; 4 * MAX_LEN + 8];
+    let mut x = [0i32; MAX_LEN + 2];
     let (mut vectors, mut checksum) = (0u32, 0u32);
     for len in 0..=MAX_LEN {
         for w_off in 0..4usize {
@@ -106,10 +107,10 @@ fn host_kernel_checksum() -> (u32, u32) {
                 *b = if extreme { 0x80 } else { rng.next() as u8 };
             }
             for v in x.iter_mut() {
-                *v = if extreme { i16::MIN } else { rng.next() as i16 };
+                *v = if extreme { -ACT_MAX } else { rng.next() as i32 };
             }
             let p = firmware::policy::kernel::portable::dot(
-                &w[w_off..w_off + 2 * len],
+                &w[w_off..w_off + 4 * len],
                 &x[x_off..x_off + len],
             );
             vectors += 1;

@@ -1,6 +1,6 @@
 //! The `.hwp` policy blob: byte layout, limits and the validating loader.
 //!
-//! # Layout (format version 2)
+//! # Layout (format version 3)
 //!
 //! All integers little-endian. Offsets are relative to the start of the blob.
 //!
@@ -14,14 +14,15 @@
 //! | `p+L..p+L+4` | CRC-32/ISO-HDLC of bytes `0..p+L`, `u32` LE (the `PolicyId`) |
 //!
 //! Parameter section, for each layer in order (input layer first):
-//! - weights: `n_out` rows of `stride(n_in)` `i16` LE values, row-major
+//! - weights: `n_out` rows of `stride(n_in)` `i32` LE values, row-major
 //!   (`w[j][i]` multiplies input `i` for output `j`), where
-//!   `stride(n) = n` rounded up to a multiple of [`ROW_PAD`] (8); the padding
-//!   weights must be zero. Every row therefore starts at a multiple of 16 bytes
-//!   from `p` and holds a multiple of 8 `i16`, so the DSP kernel reads eight
-//!   weights per aligned `LDM`.
-//! - biases: `n_out` values, `i32` LE, in accumulator units (scale
-//!   `2^-(weight_shift + input activation shift)`).
+//!   `stride(n) = n` rounded up to a multiple of [`ROW_PAD`] (4); the padding
+//!   weights must be zero. Every row therefore starts 4-byte aligned and
+//!   holds a multiple of 16 bytes, so the DSP kernel reads four weights per
+//!   aligned `LDM`.
+//! - biases: `n_out` values, `i64` LE, in accumulator units (scale
+//!   `2^-(weight_shift + input activation shift)`), each at most
+//!   [`BIAS_MAX`] in magnitude ([`BlobError::BiasRange`] otherwise).
 //!
 //! # Alignment
 //!
@@ -38,33 +39,39 @@
 //!
 //! # Fixed-point scales
 //!
-//! An activation `a` (i16) with shift `s` stands for the real value `a / 2^s`;
-//! a weight with shift `sw` for `w / 2^sw`. Layer `l` reads activations with
-//! shift `s_in` (the blob's `input_shift` for the first layer, the previous
-//! layer's `out_shift` after that), accumulates `Σ w·a` exactly in 64 bits
-//! (scale `2^-(sw + s_in)`), adds the bias and shifts right by
-//! `r = sw + s_in - out_shift` (round half up) to its own `out_shift`. The last
-//! layer's `out_shift` must be [`Z_SHIFT`]: its output is the tanh argument `z`
-//! in Q3.12.
+//! An activation `a` (an `i32` within `±ACT_MAX`, 24 bits) with shift `s`
+//! stands for the real value `a / 2^s`; a weight (`i32`) with shift `sw` for
+//! `w / 2^sw`. Layer `l` reads activations with shift `s_in` (the blob's
+//! `input_shift` for the first layer, the previous layer's `out_shift` after
+//! that), accumulates `Σ w·a` exactly in 64 bits (scale `2^-(sw + s_in)`),
+//! adds the bias and shifts right by `r = sw + s_in - out_shift` (round half
+//! up) to its own `out_shift`. The last layer's `out_shift` must be
+//! [`Z_SHIFT`]: its output is the tanh argument `z` in Q12.
 //!
 //! # No overflow for any blob
 //!
 //! Activations are saturated to `[-ACT_MAX, ACT_MAX]` (ReLU outputs to
-//! `[0, ACT_MAX]`) and weights are `i16`, so every product is at most `2^30`
-//! in magnitude and a row of at most [`MAX_WIDTH`] = 256 terms sums to less
-//! than `2^38`; with the `i32` bias and the rounding constant `2^(r-1) ≤ 2^29`
-//! the accumulator stays below `2^39`. The kernels accumulate in 64 bits
-//! (SMLALD on the target), so no blob and no input can overflow them, and no
-//! per-row check is needed. The arithmetic is wrapping all the same, so no
-//! input can make it panic.
+//! `[0, ACT_MAX]`, `ACT_MAX = 2^23 - 1`) and weights are `i32`, so every
+//! product is below `2^54` in magnitude and a row of at most [`MAX_WIDTH`] =
+//! 256 terms sums to less than `2^62`; with the bias (at most [`BIAS_MAX`] =
+//! `2^61`, checked by the loader) and the rounding constant `2^(r-1) ≤ 2^61`
+//! the accumulator stays below `2^63`. The kernels accumulate in 64 bits
+//! (SMLAL on the target), so no blob and no input can overflow them. The
+//! arithmetic is wrapping all the same, so no input can make it panic.
 //!
-//! Format version 1 accumulated in 32 bits (SMLAD) and its loader refused any
-//! row with `Σ|w|·ACT_MAX + |b| + 2^(r-1) > i32::MAX`; meeting that bound cost
-//! the shipped actor two bits of weight resolution in its 64-wide layer and
-//! put its open-loop error at 0.053 m/s² against the 0.01 goal. Version 2 has
-//! the same layout and drops the bound; this firmware refuses version 1 blobs
-//! (they would run correctly, but a version 2 blob must never reach a version
-//! 1 firmware, and one number per layout keeps that rule simple).
+//! # Why 24-bit values (format history)
+//!
+//! Format version 1 had `i16` weights and activations and accumulated in 32
+//! bits (SMLAD, two MACs per instruction), which needed a per-row bound in the
+//! loader; version 2 kept the 16-bit values and accumulated in 64 bits
+//! (SMLALD). On the shipped actor they left 0.053 and 0.034 m/s² of open-loop
+//! error against the 0.01 goal, and the quantisation study
+//! (`policy_export/examples/quant_study.rs`) found that with 16-bit inputs,
+//! activations and weights no rescaling meets it: the float policy is too
+//! steep where the error peaks. Version 3 stores `i32` weights and `i64`
+//! biases and carries 24-bit activations, which takes the error down to the
+//! tanh head's 0.001 m/s², at one SMLAL per MAC. This firmware refuses
+//! versions 1 and 2 ([`BlobError::UnsupportedVersion`]): their layout differs.
 
 use crc::{Crc, CRC_32_ISO_HDLC};
 use heapless::Vec;
@@ -80,9 +87,9 @@ pub const MAGIC: [u8; 4] = *b"HWP\x01";
 /// The blob format version this firmware reads.
 ///
 /// ```
-/// assert_eq!(firmware::policy::FORMAT_VERSION, 2);
+/// assert_eq!(firmware::policy::FORMAT_VERSION, 3);
 /// ```
-pub const FORMAT_VERSION: u16 = 2;
+pub const FORMAT_VERSION: u16 = 3;
 
 /// Most hidden layers a blob may have.
 ///
@@ -123,44 +130,55 @@ pub const MAX_INPUTS: usize = 16;
 /// ```
 pub const WIRE_MAX_LAYERS: usize = 16;
 
-/// Rows of the weight matrix are padded to a multiple of this many `i16`.
+/// Rows of the weight matrix are padded to a multiple of this many `i32`
+/// (one 16-byte `LDM` of the DSP kernel).
 ///
 /// ```
-/// assert_eq!(firmware::policy::blob::stride(4), 8);
-/// assert_eq!(firmware::policy::blob::stride(64), 64);
+/// assert_eq!(firmware::policy::blob::stride(4), 4);
+/// assert_eq!(firmware::policy::blob::stride(5), 8);
 /// ```
-pub const ROW_PAD: usize = 8;
+pub const ROW_PAD: usize = 4;
 
 /// Largest shift (fractional bits) allowed for weights and activations.
 ///
 /// ```
-/// assert_eq!(firmware::policy::blob::MAX_SHIFT, 15); // Q0.15 at most
+/// assert_eq!(firmware::policy::blob::MAX_SHIFT, 31); // Q0.31 at most
 /// ```
-pub const MAX_SHIFT: u8 = 15;
+pub const MAX_SHIFT: u8 = 31;
 
-/// Largest requantisation shift `weight_shift + in_shift - out_shift`.
+/// Largest requantisation shift `weight_shift + in_shift - out_shift`
+/// (every pair of shifts up to [`MAX_SHIFT`] is within it; the rounding
+/// constant `2^(r-1)` stays at most `2^61`).
 ///
 /// ```
 /// use firmware::policy::blob::{MAX_REQUANT_SHIFT, MAX_SHIFT};
-/// assert!(MAX_REQUANT_SHIFT <= 2 * MAX_SHIFT);
+/// assert_eq!(MAX_REQUANT_SHIFT, 2 * MAX_SHIFT);
 /// ```
-pub const MAX_REQUANT_SHIFT: u8 = 30;
+pub const MAX_REQUANT_SHIFT: u8 = 62;
 
 /// Fractional bits of the tanh argument `z` (the last layer's `out_shift`):
-/// Q3.12, so `z ∈ [-8, 8)`.
+/// Q12; the head saturates beyond `|z| = 8`.
 ///
 /// ```
 /// assert_eq!(1i32 << firmware::policy::blob::Z_SHIFT, 4096); // z = 1.0
 /// ```
 pub const Z_SHIFT: u8 = 12;
 
-/// Largest magnitude of an activation; `i16::MIN` is never produced, so the
-/// activation range is symmetric.
+/// Largest magnitude of an activation, `2^23 - 1`: activations are 24-bit
+/// signed values held in `i32`, symmetric around 0.
 ///
 /// ```
-/// assert_eq!(-firmware::policy::blob::ACT_MAX, i16::MIN + 1);
+/// assert_eq!(firmware::policy::blob::ACT_MAX, (1 << 23) - 1);
 /// ```
-pub const ACT_MAX: i16 = i16::MAX;
+pub const ACT_MAX: i32 = (1 << 23) - 1;
+
+/// Largest magnitude of a bias in accumulator units, `2^61` (see "No
+/// overflow for any blob" above).
+///
+/// ```
+/// assert_eq!(firmware::policy::blob::BIAS_MAX, 1i64 << 61);
+/// ```
+pub const BIAS_MAX: i64 = 1 << 61;
 
 /// Largest magnitude of an output range bound, milli-m/s² (±20 m/s²).
 ///
@@ -199,12 +217,12 @@ pub const CRC_LEN: usize = 4;
 /// ```
 pub const BLOB_CRC: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
 
-/// `n` rounded up to a multiple of [`ROW_PAD`]: the row stride in `i16`.
+/// `n` rounded up to a multiple of [`ROW_PAD`]: the row stride in `i32`.
 ///
 /// ```
 /// use firmware::policy::blob::stride;
-/// assert_eq!(stride(1), 8);
-/// assert_eq!(stride(9), 16);
+/// assert_eq!(stride(1), 4);
+/// assert_eq!(stride(9), 12);
 /// ```
 pub const fn stride(n: usize) -> usize {
     n.div_ceil(ROW_PAD).saturating_mul(ROW_PAD)
@@ -374,7 +392,7 @@ impl BlobHeader {
     /// # let mut h = BlobHeader { n_inputs: 4, input_shift: 0, norm: Default::default(),
     /// #     layers: Default::default(), output: OutputRange::default() };
     /// h.layers.push(LayerSpec { n_out: 2, weight_shift: 0, out_shift: 12 }).unwrap();
-    /// assert_eq!(h.params_len(), Some(2 * 8 * 2 + 2 * 4));
+    /// assert_eq!(h.params_len(), Some(2 * 4 * 4 + 2 * 8));
     /// ```
     pub fn params_len(&self) -> Option<usize> {
         let mut total = 0usize;
@@ -389,8 +407,8 @@ impl BlobHeader {
     fn layer_lens(&self, l: usize) -> Option<(usize, usize)> {
         let n_in = self.layer_inputs(l)?;
         let n_out = usize::from(self.layers.get(l)?.n_out);
-        let w = n_out.checked_mul(stride(n_in))?.checked_mul(2)?;
-        let b = n_out.checked_mul(4)?;
+        let w = n_out.checked_mul(stride(n_in))?.checked_mul(4)?;
+        let b = n_out.checked_mul(8)?;
         Some((w, b))
     }
 }
@@ -484,6 +502,13 @@ pub enum BlobError {
         /// Row index.
         row: usize,
     },
+    /// A bias is beyond ±[`BIAS_MAX`].
+    BiasRange {
+        /// Layer index.
+        layer: usize,
+        /// Row (output) index.
+        row: usize,
+    },
 }
 
 impl core::fmt::Display for BlobError {
@@ -542,6 +567,10 @@ impl core::fmt::Display for BlobError {
                 f,
                 "policy blob: non-zero padding weight in layer {layer} row {row}"
             ),
+            Self::BiasRange { layer, row } => write!(
+                f,
+                "policy blob: bias of layer {layer} row {row} beyond ±2^61"
+            ),
         }
     }
 }
@@ -555,9 +584,9 @@ pub(crate) struct LayerView<'a> {
     pub spec: LayerSpec,
     /// Right shift from accumulator to output activation.
     pub requant_shift: u8,
-    /// `n_out` rows of `stride(n_in)` i16 LE (4-byte aligned rows).
+    /// `n_out` rows of `stride(n_in)` i32 LE (4-byte aligned rows).
     pub weights: &'a [u8],
-    /// `n_out` i32 LE biases.
+    /// `n_out` i64 LE biases, each within ±[`BIAS_MAX`].
     pub biases: &'a [u8],
 }
 
@@ -579,6 +608,11 @@ pub struct Policy<'a> {
     blob: &'a [u8],
 }
 
+/// The little-endian `i64` in `b` (0 unless `b` has exactly 8 bytes).
+pub(crate) fn read_i64(b: &[u8]) -> i64 {
+    <[u8; 8]>::try_from(b).map_or(0, i64::from_le_bytes)
+}
+
 /// Reads a little-endian `u32` at `off` (`None` out of range).
 fn read_u32(bytes: &[u8], off: usize) -> Option<u32> {
     let b = bytes.get(off..off.checked_add(4)?)?;
@@ -589,7 +623,8 @@ fn read_u32(bytes: &[u8], off: usize) -> Option<u32> {
 impl<'a> Policy<'a> {
     /// Validates `blob` and borrows it. Checks, in order: length, magic, CRC,
     /// version, header decoding, shapes and limits, shifts, normalisation,
-    /// output range, padding, exact length, alignment and weight padding.
+    /// output range, padding, exact length, alignment, weight padding and
+    /// bias range.
     /// Never panics.
     ///
     /// ```
@@ -791,7 +826,7 @@ pub(crate) fn validate_header(h: &BlobHeader) -> Result<(), BlobError> {
 }
 
 /// Splits the parameter section into per-layer slices and checks the weight
-/// padding of every row.
+/// padding and the bias of every row.
 fn split_layers<'a>(
     h: &BlobHeader,
     mut params: &'a [u8],
@@ -812,10 +847,15 @@ fn split_layers<'a>(
             .weight_shift
             .saturating_add(s_in)
             .saturating_sub(spec.out_shift);
-        let row_bytes = stride(n_in).saturating_mul(2);
-        for (row, r) in weights.chunks_exact(row_bytes.max(2)).enumerate() {
+        let row_bytes = stride(n_in).saturating_mul(4);
+        for (row, r) in weights.chunks_exact(row_bytes.max(4)).enumerate() {
             if !row_padding_is_zero(r, n_in) {
                 return Err(BlobError::NonZeroWeightPadding { layer, row });
+            }
+        }
+        for (row, b) in biases.chunks_exact(8).enumerate() {
+            if read_i64(b).unsigned_abs() > BIAS_MAX.unsigned_abs() {
+                return Err(BlobError::BiasRange { layer, row });
             }
         }
         out.push(LayerView {
@@ -834,7 +874,7 @@ fn split_layers<'a>(
 
 /// `true` when every weight of `row` beyond its first `n_in` is zero.
 fn row_padding_is_zero(row: &[u8], n_in: usize) -> bool {
-    row.get(n_in.saturating_mul(2)..)
+    row.get(n_in.saturating_mul(4)..)
         .unwrap_or(&[])
         .iter()
         .all(|&b| b == 0)

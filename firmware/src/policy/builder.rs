@@ -3,32 +3,33 @@
 //! `policy_export`.
 
 use super::blob::{
-    stride, validate_header, BlobError, BlobHeader, InputNorm, LayerSpec, OutputRange, ACT_MAX,
+    stride, validate_header, BlobError, BlobHeader, InputNorm, LayerSpec, OutputRange, BIAS_MAX,
     BLOB_CRC, FORMAT_VERSION, MAGIC, MAX_INPUTS, MAX_SHIFT, MAX_WIDTH, PARAMS_ALIGN, PREAMBLE_LEN,
     WIRE_MAX_LAYERS, Z_SHIFT,
 };
 use heapless::Vec;
 use serde::{Deserialize, Serialize};
 
-/// Default fractional bits of the quantised network input (Q3.12: normalised
-/// inputs in `[-8, 8)`).
+/// Default fractional bits of the quantised network input (Q3.20 in 24
+/// bits: normalised inputs in `[-8, 8)`).
 ///
 /// ```
-/// assert_eq!(firmware::policy::builder::DEFAULT_INPUT_SHIFT, 12);
+/// assert_eq!(firmware::policy::builder::DEFAULT_INPUT_SHIFT, 20);
 /// ```
-pub const DEFAULT_INPUT_SHIFT: u8 = 12;
-/// Default fractional bits of weights (Q4.11: `|w| < 16`).
+pub const DEFAULT_INPUT_SHIFT: u8 = 20;
+/// Default fractional bits of weights (Q4.27 in `i32`: `|w| < 16`).
 ///
 /// ```
-/// assert_eq!(firmware::policy::builder::DEFAULT_WEIGHT_SHIFT, 11);
+/// assert_eq!(firmware::policy::builder::DEFAULT_WEIGHT_SHIFT, 27);
 /// ```
-pub const DEFAULT_WEIGHT_SHIFT: u8 = 11;
-/// Default fractional bits of hidden activations (Q5.10: `[0, 32)`).
+pub const DEFAULT_WEIGHT_SHIFT: u8 = 27;
+/// Default fractional bits of hidden activations (Q5.18 in 24 bits:
+/// `[0, 32)`).
 ///
 /// ```
-/// assert_eq!(firmware::policy::builder::DEFAULT_HIDDEN_SHIFT, 10);
+/// assert_eq!(firmware::policy::builder::DEFAULT_HIDDEN_SHIFT, 18);
 /// ```
-pub const DEFAULT_HIDDEN_SHIFT: u8 = 10;
+pub const DEFAULT_HIDDEN_SHIFT: u8 = 18;
 
 /// Everything about a blob except its parameters: normalisation, shapes,
 /// shifts and the output range.
@@ -152,9 +153,8 @@ impl BlobSpec {
     }
 
     /// Sets every layer's `weight_shift` to the finest (largest) value at
-    /// which `layers` build: weights fit i16, biases fit i32 and the
-    /// requantisation shift is in range (the 64-bit accumulator needs no
-    /// bound, see [`super::blob`], "No overflow"). Layers are fitted input side first
+    /// which `layers` build: weights fit i32, biases fit ±[`BIAS_MAX`] and the
+    /// requantisation shift is in range (see [`super::blob`], "No overflow"). Layers are fitted input side first
     /// (a layer's bias scale depends on the previous layer's `out_shift`, not
     /// on its `weight_shift`, so the order does not matter).
     ///
@@ -165,10 +165,10 @@ impl BlobSpec {
     /// let (w2, b2) = ([3.0f32; 2], [0.0f32; 1]);
     /// let l = [LayerParams { weights: &w1, biases: &b1 }, LayerParams { weights: &w2, biases: &b2 }];
     /// s.fit_shifts(&l).unwrap();
-    /// // Shift 15: 0.5 · 2^15 fits i16 and the bias 0.1 · 2^(15 + 12) fits i32.
-    /// assert_eq!(s.layers[0].weight_shift, 15);
-    /// // Shift 14: 3.0 · 2^14 does not fit i16.
-    /// assert_eq!(s.layers[1].weight_shift, 13);
+    /// // Shift 31: 0.5 · 2^31 fits i32 and the bias 0.1 · 2^(31 + 20) fits ±2^61.
+    /// assert_eq!(s.layers[0].weight_shift, 31);
+    /// // Shift 30: 3.0 · 2^30 does not fit i32.
+    /// assert_eq!(s.layers[1].weight_shift, 29);
     /// ```
     pub fn fit_shifts(&mut self, layers: &[LayerParams<'_>]) -> Result<(), BuildError> {
         let header = self.header();
@@ -196,10 +196,10 @@ impl BlobSpec {
                 }
                 p.biases
                     .iter()
-                    .all(|&b| quantise(b, bias_shift, i64::from(i32::MAX)).is_some())
+                    .all(|&b| quantise(b, bias_shift, BIAS_MAX).is_some())
                     && p.weights
                         .iter()
-                        .all(|&w| quantise(w, ws, i64::from(ACT_MAX)).is_some())
+                        .all(|&w| quantise(w, ws, i64::from(i32::MAX)).is_some())
             };
             spec.weight_shift = (0..=MAX_SHIFT)
                 .rev()
@@ -266,12 +266,12 @@ pub enum BuildError {
         /// Layer index.
         layer: usize,
     },
-    /// A weight does not fit i16 at the layer's `weight_shift`.
+    /// A weight does not fit i32 at the layer's `weight_shift`.
     WeightRange {
         /// Layer index.
         layer: usize,
     },
-    /// A bias does not fit i32 in accumulator units.
+    /// A bias is beyond ±[`BIAS_MAX`] in accumulator units.
     BiasRange {
         /// Layer index.
         layer: usize,
@@ -290,9 +290,9 @@ impl core::fmt::Display for BuildError {
             Self::ParamCount { layer } => write!(f, "layer {layer}: wrong weight or bias count"),
             Self::NonFinite { layer } => write!(f, "layer {layer}: non-finite weight or bias"),
             Self::WeightRange { layer } => {
-                write!(f, "layer {layer}: weight out of i16 range at its shift")
+                write!(f, "layer {layer}: weight out of i32 range at its shift")
             }
-            Self::BiasRange { layer } => write!(f, "layer {layer}: bias out of i32 range"),
+            Self::BiasRange { layer } => write!(f, "layer {layer}: bias beyond ±2^61"),
             Self::BufferTooSmall => write!(f, "output buffer too small for the blob"),
         }
     }
@@ -301,7 +301,8 @@ impl core::fmt::Display for BuildError {
 /// `round(x · 2^shift)` half away from zero, in `f64` (`None` if not finite
 /// or outside `[-limit, limit]`).
 fn quantise(x: f32, shift: u8, limit: i64) -> Option<i64> {
-    let s = f64::from(x) * f64::from(1u32 << shift.min(31));
+    // A power of two converts to f64 exactly.
+    let s = f64::from(x) * (1u64 << shift.min(63)) as f64;
     if !s.is_finite() {
         return None;
     }
@@ -314,21 +315,21 @@ fn quantise(x: f32, shift: u8, limit: i64) -> Option<i64> {
 }
 
 /// The largest `weight_shift ≤ MAX_SHIFT` at which every weight quantises
-/// into i16, biases ignored (see [`BlobSpec::fit_shifts`] for the full fit);
+/// into i32, biases ignored (see [`BlobSpec::fit_shifts`] for the full fit);
 /// `None` if none does or a weight is not finite.
 ///
 /// ```
 /// use firmware::policy::builder::fit_weight_shift;
-/// assert_eq!(fit_weight_shift(&[0.5, -0.25]), Some(15)); // 0.5 · 2^15 = 16384
-/// assert_eq!(fit_weight_shift(&[5.68]), Some(12)); // 5.68 · 2^12 = 23265
-/// assert_eq!(fit_weight_shift(&[1000.0]), Some(5));
-/// assert_eq!(fit_weight_shift(&[1.0e6]), None);
+/// assert_eq!(fit_weight_shift(&[0.5, -0.25]), Some(31)); // 0.5 · 2^31 = 2^30
+/// assert_eq!(fit_weight_shift(&[5.68]), Some(28)); // 5.68 · 2^28 ≈ 1.52e9
+/// assert_eq!(fit_weight_shift(&[1000.0]), Some(21));
+/// assert_eq!(fit_weight_shift(&[1.0e10]), None);
 /// ```
 pub fn fit_weight_shift(weights: &[f32]) -> Option<u8> {
     (0..=MAX_SHIFT).rev().find(|&s| {
         weights
             .iter()
-            .all(|&w| quantise(w, s, i64::from(ACT_MAX)).is_some())
+            .all(|&w| quantise(w, s, i64::from(i32::MAX)).is_some())
     })
 }
 
@@ -386,7 +387,7 @@ impl<'s> BlobBuilder<'s> {
     /// ```
     /// let s = firmware::policy::BlobSpec::spec_default(&[64, 64]).unwrap();
     /// let n = firmware::policy::BlobBuilder::new(&s).blob_len().unwrap();
-    /// assert!(n > 2 * (64 * 8 + 64 * 64 + 64));
+    /// assert!(n > 4 * (64 * 4 + 64 * 64 + 64));
     /// ```
     pub fn blob_len(&self) -> Result<usize, BuildError> {
         let header = self.spec.header();
@@ -445,25 +446,24 @@ impl<'s> BlobBuilder<'s> {
             let bias_shift = spec
                 .weight_shift
                 .saturating_add(header.layer_in_shift(l).unwrap_or(0));
-            let mut bias_q = [0i32; MAX_WIDTH];
+            let mut bias_q = [0i64; MAX_WIDTH];
             for (slot, &b) in bias_q.iter_mut().zip(params.biases) {
                 if !b.is_finite() {
                     return Err(BuildError::NonFinite { layer: l });
                 }
-                *slot = quantise(b, bias_shift, i64::from(i32::MAX))
-                    .ok_or(BuildError::BiasRange { layer: l })? as i32;
+                *slot = quantise(b, bias_shift, BIAS_MAX).ok_or(BuildError::BiasRange { layer: l })?;
             }
             for ws in params.weights.chunks(n_in.max(1)) {
                 for &x in ws {
                     if !x.is_finite() {
                         return Err(BuildError::NonFinite { layer: l });
                     }
-                    let q = quantise(x, spec.weight_shift, i64::from(ACT_MAX))
+                    let q = quantise(x, spec.weight_shift, i64::from(i32::MAX))
                         .ok_or(BuildError::WeightRange { layer: l })?;
-                    w.put(&(q as i16).to_le_bytes())?;
+                    w.put(&(q as i32).to_le_bytes())?;
                 }
                 for _ in n_in..stride(n_in) {
-                    w.put(&[0, 0])?;
+                    w.put(&[0; 4])?;
                 }
             }
             for q in bias_q.iter().take(n_out) {

@@ -3,17 +3,18 @@
 //! Pipeline (spec §2b actor, integer from the quantised input on):
 //! 1. normalise each physical input, `x_n = (x - offset) · scale` (f32,
 //!    IEEE, so the same bits everywhere), and quantise it,
-//!    `x_q = round(x_n · 2^input_shift)` saturated to `±ACT_MAX`;
+//!    `x_q = round(x_n · 2^input_shift)` saturated to `±ACT_MAX` (24 bits);
 //! 2. per layer and output `j`: `acc = dot(w_j, a) + bias_j` (exact in i64
 //!    for every blob and input), rounding right shift by
 //!    `weight_shift + in_shift - out_shift` (round half up), saturate to
 //!    `±ACT_MAX`; ReLU on hidden layers ([`requantise`]);
-//! 3. the last layer gives `z` in Q3.12; [`tanh_q15`] gives `tanh(z)` in Q15
-//!    from a 513-point table with linear interpolation;
+//! 3. the last layer gives `z` in Q12; [`tanh_q15`] gives `tanh(z)` in Q15
+//!    from a 513-point table with linear interpolation (saturating beyond
+//!    `|z| = 8`);
 //! 4. `a = centre + half_range · tanh(z)` in milli-m/s², rounded half up and
 //!    clamped to `[a_min, a_max]` ([`head_milli`]).
 
-use super::blob::{stride, Policy, ACT_MAX, MAX_REQUANT_SHIFT, MAX_WIDTH};
+use super::blob::{read_i64, stride, Policy, ACT_MAX, MAX_WIDTH};
 use super::kernel::Kernel;
 
 /// Why a forward pass was refused.
@@ -64,8 +65,8 @@ pub struct PolicyOutput {
     /// The commanded acceleration in milli-m/s² (the `AccelCmd` resolution),
     /// within the blob's output range.
     pub accel_milli: i32,
-    /// The tanh argument `z` (Q3.12).
-    pub z_q12: i16,
+    /// The tanh argument `z` (Q12, within `±ACT_MAX`).
+    pub z_q12: i32,
     /// `tanh(z)` (Q15).
     pub tanh_q15: i16,
 }
@@ -142,10 +143,11 @@ pub const TANH_TABLE: [i16; TANH_SEGMENTS + 1] = {
     t
 };
 
-/// Fixed-point `tanh`: `z` in Q3.12 to `tanh(z)` in Q15, odd-symmetric, by
-/// linear interpolation in [`TANH_TABLE`] (max error against f64 tanh is
-/// measured over every Q3.12 input in the tests: below 5e-5, i.e. below
-/// 1.5e-4 m/s² on the ±3 m/s² half-range).
+/// Fixed-point `tanh`: `z` in Q12 to `tanh(z)` in Q15, odd-symmetric, by
+/// linear interpolation in [`TANH_TABLE`], saturated for `|z| ≥ 8` (max
+/// error against f64 tanh is measured over every Q12 input in `[-8, 8]` in
+/// the tests: below 5e-5, i.e. below 1.5e-4 m/s² on the ±3 m/s²
+/// half-range).
 ///
 /// ```
 /// use firmware::policy::mlp::tanh_q15;
@@ -153,9 +155,10 @@ pub const TANH_TABLE: [i16; TANH_SEGMENTS + 1] = {
 /// let t = tanh_q15(4096) as f64 / 32768.0; // tanh(1)
 /// assert!((t - 0.761_594_155_955_764_9).abs() < 1e-4);
 /// assert_eq!(tanh_q15(-4096), -tanh_q15(4096));
+/// assert_eq!(tanh_q15(1 << 22), i16::MAX); // z = 1024: saturated
 /// ```
-pub fn tanh_q15(z_q12: i16) -> i16 {
-    let mag = i32::from(z_q12.unsigned_abs()).min(i32::from(i16::MAX));
+pub fn tanh_q15(z_q12: i32) -> i16 {
+    let mag = z_q12.unsigned_abs().min(i16::MAX as u32) as i32;
     let idx = (mag >> TANH_STEP_BITS) as usize;
     let frac = mag & (TANH_STEP_Q12 - 1);
     let lo = i32::from(TANH_TABLE.get(idx).copied().unwrap_or(i16::MAX));
@@ -196,9 +199,9 @@ pub fn head_milli(tanh_q15: i16, min_milli: i32, max_milli: i32) -> i32 {
 /// ```
 /// use firmware::policy::mlp::quantise_input;
 /// assert_eq!(quantise_input(0.5, 12), 2048);
-/// assert_eq!(quantise_input(-100.0, 12), -32767);
+/// assert_eq!(quantise_input(-100.0, 20), -8_388_607); // -ACT_MAX
 /// ```
-pub fn quantise_input(x_n: f32, shift: u8) -> i16 {
+pub fn quantise_input(x_n: f32, shift: u8) -> i32 {
     let scaled = x_n * (1u32 << shift.min(31)) as f32;
     let r = if scaled >= 0.0 {
         scaled + 0.5
@@ -206,60 +209,39 @@ pub fn quantise_input(x_n: f32, shift: u8) -> i16 {
         scaled - 0.5
     };
     // `as` saturates at the i32 range and truncates toward zero.
-    (r as i32).clamp(-i32::from(ACT_MAX), i32::from(ACT_MAX)) as i16
+    (r as i32).clamp(-ACT_MAX, ACT_MAX)
 }
 
 /// Requantises an accumulator: adds the rounding constant `2^(r-1)`, shifts
 /// right by `r` (round half up) and saturates to `[floor, ACT_MAX]` (`floor`
 /// is `-ACT_MAX`, or 0 for ReLU). All in `i64`, wrapping: the sum of a dot
-/// product, a bias and the rounding constant stays below `2^39` (see
+/// product, a bias and the rounding constant stays below `2^63` (see
 /// [`super::blob`], "No overflow"), so it never wraps.
 ///
 /// ```
 /// use firmware::policy::mlp::requantise;
-/// assert_eq!(requantise(5, 1, -32767), 3);
-/// assert_eq!(requantise(-5, 1, -32767), -2);
+/// const M: i32 = (1 << 23) - 1; // ACT_MAX
+/// assert_eq!(requantise(5, 1, -M), 3);
+/// assert_eq!(requantise(-5, 1, -M), -2);
 /// assert_eq!(requantise(-5, 1, 0), 0);
-/// assert_eq!(requantise(1 << 30, 3, -32767), i16::MAX);
-/// assert_eq!(requantise(3 << 33, 20, -32767), 24576); // beyond i32, exact
+/// assert_eq!(requantise(1 << 40, 3, -M), M);
+/// assert_eq!(requantise(3 << 50, 30, -M), 3 << 20); // beyond i32, exact
 /// ```
 #[inline]
-pub fn requantise(acc: i64, r: u8, floor: i16) -> i16 {
+pub fn requantise(acc: i64, r: u8, floor: i32) -> i32 {
     let r = u32::from(r.min(62));
     let half = (1i64 << r) >> 1;
     let v = acc.wrapping_add(half) >> r;
-    v.clamp(i64::from(floor), i64::from(ACT_MAX)) as i16
+    v.clamp(i64::from(floor), i64::from(ACT_MAX)) as i32
 }
 
 /// `outs[j] = requantise(accs[j] + bias j, r, floor)` with the biases as
-/// i32 little-endian bytes, over the rows all three hold; `accs` are dot
-/// products of one row each (`|acc| < 2^38`, see [`super::blob`],
-/// "No overflow").
-///
-/// Same bits as [`requantise`], cheaper on a 32-bit core: with the bias and
-/// the rounding constant the sum stays below `2^39` in magnitude, so
-/// `sum >> 8` fits `i32` (a constant 64-bit shift is two instructions) and
-/// the rest of the shift, `r - 8`, is one 32-bit `ASR` (floor division
-/// composes). Shifts under 8 take the general 64-bit path.
+/// i64 little-endian bytes, over the rows all three hold; `accs` are dot
+/// products of one row each.
 #[inline(always)]
-pub(super) fn bias_requantise(accs: &[i64], biases: &[u8], outs: &mut [i16], r: u8, floor: i16) {
-    let rows = accs.iter().zip(biases.chunks_exact(4)).zip(outs);
-    let bias_of = |b: &[u8]| match *b {
-        [b0, b1, b2, b3] => i64::from(i32::from_le_bytes([b0, b1, b2, b3])),
-        _ => 0,
-    };
-    if r >= 8 {
-        let r = u32::from(r.min(MAX_REQUANT_SHIFT)) - 8;
-        let half = (1i64 << (r + 8)) >> 1;
-        for ((&acc, b), slot) in rows {
-            let sum = acc.wrapping_add(bias_of(b)).wrapping_add(half);
-            let v = ((sum >> 8) as i32) >> r;
-            *slot = v.clamp(i32::from(floor), i32::from(ACT_MAX)) as i16;
-        }
-    } else {
-        for ((&acc, b), slot) in rows {
-            *slot = requantise(acc.wrapping_add(bias_of(b)), r, floor);
-        }
+fn bias_requantise(accs: &[i64], biases: &[u8], outs: &mut [i32], r: u8, floor: i32) {
+    for ((&acc, b), slot) in accs.iter().zip(biases.chunks_exact(8)).zip(outs) {
+        *slot = requantise(acc.wrapping_add(read_i64(b)), r, floor);
     }
 }
 
@@ -267,7 +249,7 @@ pub(super) fn bias_requantise(accs: &[i64], biases: &[u8], outs: &mut [i16], r: 
 /// function the loop keeps every value in a register (inlined into the
 /// forward pass it spilled three per row).
 #[inline(never)]
-fn bias_requantise_relu(accs: &[i64], biases: &[u8], outs: &mut [i16], r: u8) {
+fn bias_requantise_relu(accs: &[i64], biases: &[u8], outs: &mut [i32], r: u8) {
     bias_requantise(accs, biases, outs, r, 0);
 }
 
@@ -276,7 +258,7 @@ const ROW_CHUNK: usize = 64;
 
 /// A 4-byte aligned activation buffer (the DSP kernel's `LDM` needs it).
 #[repr(C, align(4))]
-struct Acts([i16; MAX_WIDTH]);
+struct Acts([i32; MAX_WIDTH]);
 
 impl<'a> Policy<'a> {
     /// Runs the network on physical inputs (for the car-following actor
@@ -337,7 +319,8 @@ impl<'a> Policy<'a> {
     }
 
     /// Runs the integer network on already quantised inputs (Q`input_shift`,
-    /// one per input; missing ones count as 0, extra ones are ignored).
+    /// one per input, clamped to `±ACT_MAX`; missing ones count as 0, extra
+    /// ones are ignored).
     ///
     /// ```
     /// # use firmware::policy::{reference::TestNet, Kernel, Policy};
@@ -347,7 +330,7 @@ impl<'a> Policy<'a> {
     /// let out = p.forward_quantised(Kernel::Portable, &[100, -20, 3000, 1500]);
     /// assert!((-4000..=2000).contains(&out.accel_milli));
     /// ```
-    pub fn forward_quantised(&self, kernel: Kernel, input_q: &[i16]) -> PolicyOutput {
+    pub fn forward_quantised(&self, kernel: Kernel, input_q: &[i32]) -> PolicyOutput {
         let mut a = Acts([0; MAX_WIDTH]);
         for (dst, &src) in
             a.0.iter_mut()
@@ -370,22 +353,22 @@ impl<'a> Policy<'a> {
         let mut accs = [0i64; ROW_CHUNK];
         let layers = self.layers();
         let last = layers.len().saturating_sub(1);
-        let mut z: i16 = 0;
+        let mut z: i32 = 0;
         for (l, layer) in layers.iter().enumerate() {
             let st = stride(layer.n_in);
             let xs = cur.0.get(..st).unwrap_or(&[]);
-            let row_bytes = st.saturating_mul(2);
+            let row_bytes = st.saturating_mul(4);
             let n_out = usize::from(layer.spec.n_out);
             let floor = if l == last { -ACT_MAX } else { 0 };
             let r = layer.requant_shift;
             let outs = next.0.get_mut(..n_out).unwrap_or(&mut []);
             for (c, (outs, biases)) in outs
                 .chunks_mut(ROW_CHUNK)
-                .zip(layer.biases.chunks(4 * ROW_CHUNK))
+                .zip(layer.biases.chunks(8 * ROW_CHUNK))
                 .enumerate()
             {
                 // Rows c·ROW_CHUNK.. of the matrix; the offset is a multiple
-                // of 4 bytes, so aligned weights stay aligned, and a row cut
+                // of 16 bytes, so aligned weights stay aligned, and a row cut
                 // short (or missing) is cut the same way as in one call.
                 let w = layer
                     .weights
@@ -394,9 +377,8 @@ impl<'a> Policy<'a> {
                 let accs = accs.get_mut(..outs.len()).unwrap_or(&mut []);
                 kernel.dot_rows(w, xs, accs);
                 // Two copies of the loop, one with the ReLU floor as a
-                // constant: its clamp to [0, ACT_MAX] then compiles to one
-                // USAT per row instead of two compares and selects (same
-                // function, so bit-identical).
+                // constant (same function, so bit-identical), which lets the
+                // compiler fold the clamp's lower bound.
                 if floor == 0 {
                     bias_requantise_relu(accs, biases, outs, r);
                 } else {

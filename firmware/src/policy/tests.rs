@@ -3,18 +3,21 @@
 
 extern crate std;
 
-use super::blob::{stride, BLOB_CRC, CRC_LEN, OUTPUT_LIMIT_MILLI, PREAMBLE_LEN, ROW_PAD};
+use super::blob::{
+    stride, ACT_MAX, BIAS_MAX, BLOB_CRC, CRC_LEN, MAX_SHIFT, OUTPUT_LIMIT_MILLI, PREAMBLE_LEN,
+    ROW_PAD,
+};
 use super::builder::BuildError;
 use super::kernel::{model, portable};
-use super::mlp::{bias_requantise, head_milli, requantise, tanh_q15, TANH_SEGMENTS};
+use super::mlp::{head_milli, tanh_q15, TANH_SEGMENTS};
 use super::reference::{sample_state, TestNet, TestRng};
 use super::*;
 use proptest::prelude::*;
 use std::boxed::Box;
 use std::vec::Vec;
 
-/// Capacity of a test blob buffer (a 4-256-256-1 blob is about 137 KiB).
-const CAP: usize = 1 << 18;
+/// Capacity of a test blob buffer (a 4-256-256-1 blob is about 270 KiB).
+const CAP: usize = 1 << 19;
 
 /// A 4-byte aligned heap buffer holding one blob.
 struct TestBlob {
@@ -137,8 +140,9 @@ fn weights_are_read_in_place() {
         );
         assert_eq!(
             l.weights.len(),
-            usize::from(l.spec.n_out) * stride(l.n_in) * 2
+            usize::from(l.spec.n_out) * stride(l.n_in) * 4
         );
+        assert_eq!(l.biases.len(), usize::from(l.spec.n_out) * 8);
     }
 }
 
@@ -203,10 +207,12 @@ fn crc_flip_at_every_byte_and_bit() {
 fn unsupported_version() {
     let (h, p) = small();
     assert!(raw_blob(FORMAT_VERSION, &h, &p, 0).load().is_ok());
-    assert_eq!(
-        raw_blob(3, &h, &p, 0).load().unwrap_err(),
-        BlobError::UnsupportedVersion(3)
-    );
+    for v in [1, 2, 4] {
+        assert_eq!(
+            raw_blob(v, &h, &p, 0).load().unwrap_err(),
+            BlobError::UnsupportedVersion(v)
+        );
+    }
     assert_eq!(
         raw_blob(0, &h, &p, 0).load().unwrap_err(),
         BlobError::UnsupportedVersion(0)
@@ -320,13 +326,18 @@ fn widths_over_limits() {
 fn shifts_out_of_range() {
     let (h0, _) = small();
     let mut h = h0.clone();
-    h.input_shift = 16;
+    h.input_shift = MAX_SHIFT + 1;
     assert_eq!(load_header(&h), Err(BlobError::BadShift { layer: None }));
     let mut h = h0.clone();
-    h.layers[0].weight_shift = 16;
+    h.layers[0].weight_shift = MAX_SHIFT + 1;
     assert_eq!(load_header(&h), Err(BlobError::BadShift { layer: Some(0) }));
     let mut h = h0.clone();
-    h.layers[0].out_shift = 16;
+    h.layers[0].weight_shift = MAX_SHIFT;
+    h.input_shift = MAX_SHIFT;
+    h.layers[0].out_shift = 0;
+    assert_eq!(load_header(&h), Ok(()), "the largest shifts load");
+    let mut h = h0.clone();
+    h.layers[0].out_shift = MAX_SHIFT + 1;
     assert_eq!(load_header(&h), Err(BlobError::BadShift { layer: Some(0) }));
     // Negative requantisation: out_shift above weight_shift + in_shift.
     let mut h = h0.clone();
@@ -413,11 +424,12 @@ fn length_padding_and_alignment() {
 
 #[test]
 fn weight_padding_must_be_zero() {
-    let net = TestNet::generate(4, &[2], 8);
+    // Three inputs, padded to a row of ROW_PAD = 4: weight 3 of each row is padding.
+    let net = TestNet::generate(3, &[2], 8);
     let mut blob = TestBlob::from_net(&net);
+    assert!(blob.load().is_ok());
     let p0 = blob.len - CRC_LEN - net.spec.header().params_len().unwrap();
-    // Layer 0 has 4 inputs padded to 8: weight 4 of row 1 is padding.
-    let off = p0 + (ROW_PAD + 4) * 2;
+    let off = p0 + (ROW_PAD + 3) * 4;
     blob.bytes_mut()[off] = 1;
     blob.fix_crc();
     assert_eq!(
@@ -426,21 +438,74 @@ fn weight_padding_must_be_zero() {
     );
 }
 
+/// Byte offset of layer `l`'s bias `row` in a blob of `net`.
+fn bias_offset(net: &TestNet, blob: &TestBlob, l: usize, row: usize) -> usize {
+    let h = net.spec.header();
+    let mut off = blob.len - CRC_LEN - h.params_len().unwrap();
+    for k in 0..=l {
+        let n_out = usize::from(h.layers[k].n_out);
+        off += n_out * stride(h.layer_inputs(k).unwrap()) * 4;
+        if k < l {
+            off += n_out * 8;
+        }
+    }
+    off + row * 8
+}
+
 #[test]
-fn rows_past_the_version_1_bound_load_and_accumulate_exactly() {
-    // Row of 3 weights 0.99 at shift 15 (32440 each, Σ 97320): version 1's
-    // loader refused any row with Σ|w|·ACT_MAX > i32::MAX (Σ > 65538); the
-    // 64-bit accumulator takes it, and the largest bias that fits i32 too.
+fn biases_beyond_bias_max_are_refused() {
+    let net = TestNet::generate(4, &[3], 8);
+    let clean = TestBlob::from_net(&net);
+    for (l, row) in [(0, 2), (1, 0)] {
+        let off = bias_offset(&net, &clean, l, row);
+        for (v, ok) in [
+            (BIAS_MAX, true),
+            (-BIAS_MAX, true),
+            (BIAS_MAX + 1, false),
+            (-BIAS_MAX - 1, false),
+            (i64::MIN, false),
+        ] {
+            let mut blob = TestBlob::from_bytes(clean.bytes());
+            blob.bytes_mut()[off..off + 8].copy_from_slice(&v.to_le_bytes());
+            blob.fix_crc();
+            let got = blob.load().map(|_| ());
+            if ok {
+                assert_eq!(got, Ok(()), "layer {l} row {row} bias {v}");
+            } else {
+                assert_eq!(got, Err(BlobError::BiasRange { layer: l, row }), "bias {v}");
+            }
+        }
+    }
+}
+
+#[test]
+fn the_largest_sums_accumulate_exactly() {
+    // The biggest dot product any blob and input can produce: 256 weights
+    // i32::MIN against activations at -ACT_MAX, 2^62 - 2^39, exact in every
+    // kernel (a 32-bit accumulator would have wrapped many times over).
+    let w_min: Vec<u8> = std::iter::repeat_n(i32::MIN.to_le_bytes(), 256)
+        .flatten()
+        .collect();
+    let x_min = [-ACT_MAX; 256];
+    let exact = 256 * (1i64 << 31) * i64::from(ACT_MAX);
+    assert_eq!(exact, (1i64 << 62) - (1i64 << 39));
+    for k in [Kernel::Portable, Kernel::Dsp] {
+        assert_eq!(k.dot(&w_min, &x_min), exact);
+    }
+    assert_eq!(model::dot(&w_min, &x_min), exact);
+    // Through the forward pass: weights 0.99 at shift 31 (about 2^30.99),
+    // inputs at ACT_MAX (shift 0) and a bias of 2^29 at scale 2^31 (2^60):
+    // the exact sum, shifted by 31 - 12, saturates z at +ACT_MAX.
     let norm = [InputNorm {
         offset: 0.0,
         scale: 1.0,
     }; 3];
     let mut spec = BlobSpec::new(&norm, &[], OutputRange::default()).unwrap();
-    spec.layers[0].weight_shift = 15;
     spec.input_shift = 0;
+    spec.layers[0].weight_shift = 31;
     spec.layers[0].out_shift = 12;
     let w = [0.99f32; 3];
-    let bias = [65_535.0f32]; // 65535 · 2^15 = 2 147 450 880 ≤ i32::MAX
+    let bias = [(1u32 << 29) as f32];
     let mut buf = TestBlob::empty();
     buf.len = BlobBuilder::new(&spec)
         .build(
@@ -451,56 +516,56 @@ fn rows_past_the_version_1_bound_load_and_accumulate_exactly() {
             &mut buf.buf.0,
         )
         .unwrap();
-    let p = buf.load().expect("no per-row bound in version 2");
+    let p = buf.load().unwrap();
     let row = p.layers()[0].weights;
-    let x = [i16::MAX; 8];
-    let exact = 3 * 32_440i64 * 32_767;
-    assert!(exact > i64::from(i32::MAX));
+    let x = [ACT_MAX, ACT_MAX, ACT_MAX, 0];
+    let w0 = i64::from(i32::from_le_bytes(row[..4].try_into().unwrap()));
+    assert_eq!(w0, (f64::from(0.99f32) * 2f64.powi(31)).round() as i64);
+    let sum = 3 * w0 * i64::from(ACT_MAX);
+    assert!(sum > 1i64 << 55);
     for k in [Kernel::Portable, Kernel::Dsp] {
-        assert_eq!(k.dot(row, &x), exact);
+        assert_eq!(k.dot(row, &x), sum);
     }
-    assert_eq!(model::dot(row, &x), exact);
-    // The forward pass requantises the exact sum: inputs at ACT_MAX (shift 0)
-    // give (exact + bias) / 2^(15 - 12) saturated, here at +ACT_MAX.
-    let out = p.forward_quantised(Kernel::Portable, &[i16::MAX; 3]);
-    assert_eq!(out.z_q12, i16::MAX);
-    assert_eq!(out, p.forward_quantised(Kernel::Dsp, &[i16::MAX; 3]));
-    // The biggest sum any blob can produce (256 products of -2^15 · -2^15,
-    // which saturated activations never reach) is still exact.
-    let w_min: Vec<u8> = std::iter::repeat_n(i16::MIN.to_le_bytes(), 256)
-        .flatten()
-        .collect();
-    let x_min = [i16::MIN; 256];
-    for k in [Kernel::Portable, Kernel::Dsp] {
-        assert_eq!(k.dot(&w_min, &x_min), 1i64 << 38);
-    }
+    let out = p.forward_quantised(Kernel::Portable, &[ACT_MAX; 3]);
+    assert_eq!(out.z_q12, ACT_MAX);
+    assert_eq!(out.tanh_q15, i16::MAX);
+    assert_eq!(out, p.forward_quantised(Kernel::Dsp, &[ACT_MAX; 3]));
+    // Inputs beyond ±ACT_MAX are clamped, not wrapped.
+    assert_eq!(out, p.forward_quantised(Kernel::Portable, &[i32::MAX; 3]));
+    assert_eq!(
+        p.forward_quantised(Kernel::Portable, &[i32::MIN; 3]),
+        p.forward_quantised(Kernel::Portable, &[-ACT_MAX; 3])
+    );
 }
 
 #[test]
-fn a_blob_of_format_version_1_is_refused() {
+fn blobs_of_format_versions_1_and_2_are_refused() {
     let net = TestNet::generate(4, &[8], 3);
     let mut blob = TestBlob::from_net(&net);
     assert!(blob.load().is_ok());
-    blob.bytes_mut()[4..6].copy_from_slice(&1u16.to_le_bytes());
-    blob.fix_crc();
-    assert_eq!(blob.load().unwrap_err(), BlobError::UnsupportedVersion(1));
+    for v in [1u16, 2] {
+        blob.bytes_mut()[4..6].copy_from_slice(&v.to_le_bytes());
+        blob.fix_crc();
+        assert_eq!(blob.load().unwrap_err(), BlobError::UnsupportedVersion(v));
+    }
 }
 
 #[test]
-fn biases_must_fit_i32_and_fit_shifts_backs_off_for_them() {
-    // One input, weight 0.999 at shift 15; a bias of 70 000 needs
-    // 70 000 · 2^15 > i32::MAX, so the builder refuses it at shift 15 and
-    // fit_shifts backs the weight shift off to 14 (70 000 · 2^14 fits).
+fn biases_must_fit_bias_max_and_fit_shifts_backs_off_for_them() {
+    // One input, weight 0.999; a bias of 1.5 · 2^31 needs 1.5 · 2^62 at
+    // weight shift 31 (input shift 0), beyond BIAS_MAX = 2^61, so the builder
+    // refuses it there and fit_shifts backs the weight shift off to 29
+    // (1.5 · 2^60 fits; 1.5 · 2^61 at 30 does not).
     let norm = [InputNorm {
         offset: 0.0,
         scale: 1.0,
     }];
     let mut spec = BlobSpec::new(&norm, &[], OutputRange::default()).unwrap();
     spec.input_shift = 0;
-    spec.layers[0].weight_shift = 15;
+    spec.layers[0].weight_shift = 31;
     spec.layers[0].out_shift = 12;
     let w = [0.999f32];
-    let big_bias = [70_000.0f32];
+    let big_bias = [(3u64 << 30) as f32];
     let params = [LayerParams {
         weights: &w,
         biases: &big_bias,
@@ -511,7 +576,7 @@ fn biases_must_fit_i32_and_fit_shifts_backs_off_for_them() {
         Err(BuildError::BiasRange { layer: 0 })
     );
     spec.fit_shifts(&params).unwrap();
-    assert_eq!(spec.layers[0].weight_shift, 14);
+    assert_eq!(spec.layers[0].weight_shift, 29);
     buf.len = BlobBuilder::new(&spec)
         .build(&params, &mut buf.buf.0)
         .unwrap();
@@ -523,9 +588,9 @@ fn fit_shifts_picks_the_finest_shift_that_builds() {
     let net = TestNet::generate(4, &[64, 64], 21);
     let params = net.params();
     for (l, layer) in net.spec.layers.iter().enumerate() {
-        assert!(layer.weight_shift <= 15);
+        assert!(layer.weight_shift <= MAX_SHIFT);
         // One finer shift than the fitted one does not build (unless at the cap).
-        if layer.weight_shift < 15 {
+        if layer.weight_shift < MAX_SHIFT {
             let mut finer = net.spec.clone();
             finer.layers[l].weight_shift += 1;
             let mut out = TestBlob::empty();
@@ -702,17 +767,21 @@ fn tanh_table_error_against_f64() {
     let mut max = 0.0f64;
     let mut prev = i16::MIN;
     for z in -32767..=32767i32 {
-        let t = tanh_q15(z as i16);
+        let t = tanh_q15(z);
         assert!(t >= prev, "monotone at {z}");
         prev = t;
         let e = (f64::from(t) / 32768.0 - (f64::from(z) / 4096.0).tanh()).abs();
         max = max.max(e);
     }
     std::println!(
-        "tanh_q15: max |error| = {max:.3e} over all Q3.12 inputs ({TANH_SEGMENTS} segments)"
+        "tanh_q15: max |error| = {max:.3e} over all Q12 inputs in [-8, 8] ({TANH_SEGMENTS} segments)"
     );
     assert!(max < 5e-5, "tanh error {max}");
-    assert_eq!(tanh_q15(i16::MIN), -tanh_q15(i16::MAX));
+    // Saturated beyond |z| = 8, up to the largest activation.
+    for z in [32_768, 1 << 20, ACT_MAX] {
+        assert_eq!(tanh_q15(z), i16::MAX, "z = {z}");
+        assert_eq!(tanh_q15(-z), -i16::MAX, "z = -{z}");
+    }
 }
 
 #[test]
@@ -727,43 +796,29 @@ fn head_maps_tanh_onto_the_range() {
 
 // ------------------------------------------------------------- properties
 
-/// An i16 that is often an extreme value.
-fn i16_extreme() -> impl Strategy<Value = i16> {
+/// An i32 that is often an extreme value (of the weights or the activations).
+fn i32_extreme() -> impl Strategy<Value = i32> {
     prop_oneof![
-        3 => any::<i16>(),
-        1 => Just(i16::MIN),
-        1 => Just(i16::MAX),
-        1 => Just(-i16::MAX),
-        1 => -2i16..=2,
+        3 => any::<i32>(),
+        2 => -ACT_MAX..=ACT_MAX,
+        1 => Just(i32::MIN),
+        1 => Just(i32::MAX),
+        1 => Just(ACT_MAX),
+        1 => Just(-ACT_MAX),
+        1 => -2i32..=2,
     ]
 }
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(512))]
 
-    /// The forward pass's requantisation (a 64-bit shift by 8, then a 32-bit
-    /// one) gives the bits of the general `requantise` for every dot product
-    /// a row can produce (|acc| < 2^38), every bias, shift and floor.
-    #[test]
-    fn fast_requantisation_equals_the_general_one(
-        acc in -(1i64 << 38) + 1..(1i64 << 38),
-        bias in any::<i32>(),
-        r in 0u8..=30,
-        relu in any::<bool>(),
-    ) {
-        let floor = if relu { 0 } else { -i16::MAX };
-        let mut out = [0i16; 1];
-        bias_requantise(&[acc], &bias.to_le_bytes(), &mut out, r, floor);
-        prop_assert_eq!(out[0], requantise(acc + i64::from(bias), r, floor));
-    }
-
-    /// The SMLALD semantic model equals the portable kernel for any lengths
-    /// (odd ones included), any values (extremes and wrapping included) and
+    /// The SMLAL semantic model equals the portable kernel for any lengths,
+    /// any values (extremes, and sums that wrap, which both wrap alike) and
     /// any byte alignment of the weights.
     #[test]
     fn dsp_model_equals_portable(
-        w in proptest::collection::vec(i16_extreme(), 0..600),
-        x in proptest::collection::vec(i16_extreme(), 0..600),
+        w in proptest::collection::vec(i32_extreme(), 0..600),
+        x in proptest::collection::vec(i32_extreme(), 0..600),
         offset in 0usize..4,
         x_off in 0usize..2,
     ) {
@@ -773,17 +828,17 @@ proptest! {
         }
         let wb = &bytes[offset..];
         let xs = &x[x_off.min(x.len())..];
-        let expect = {
-            let n = w.len().min(xs.len());
-            w.iter().zip(xs).take(n).fold(0i64, |a, (&p, &q)| a + i64::from(p) * i64::from(q))
-        };
+        let expect = w
+            .iter()
+            .zip(xs)
+            .fold(0i64, |a, (&p, &q)| a.wrapping_add(i64::from(p) * i64::from(q)));
         prop_assert_eq!(portable::dot(wb, xs), expect);
         prop_assert_eq!(model::dot(wb, xs), portable::dot(wb, xs));
         prop_assert_eq!(Kernel::Dsp.dot(wb, xs), Kernel::Portable.dot(wb, xs));
     }
 
     /// The matrix-vector products of all kernels equal per-row `dot`, for any
-    /// row length (multiples of 8 or not), row count (odd included) and
+    /// row length (multiples of 4 or not), row count (odd included) and
     /// weight alignment.
     #[test]
     fn dot_rows_equal_per_row_dot(
@@ -794,16 +849,16 @@ proptest! {
         short in 0usize..3,
     ) {
         let mut rng = TestRng::new(seed);
-        let x: Vec<i16> = (0..n).map(|_| rng.next_u64() as i16).collect();
+        let x: Vec<i32> = (0..n).map(|_| rng.next_u64() as i32).collect();
         let mut bytes = std::vec![0u8; offset];
         for _ in 0..rows * n {
-            bytes.extend_from_slice(&(rng.next_u64() as i16).to_le_bytes());
+            bytes.extend_from_slice(&(rng.next_u64() as i32).to_le_bytes());
         }
         let wb = &bytes[offset..bytes.len() - short.min(bytes.len() - offset)];
         let expect: Vec<i64> = (0..rows)
             .map(|j| {
-                let row = wb.get(j * 2 * n..).unwrap_or(&[]);
-                portable::dot(&row[..(2 * n).min(row.len())], &x)
+                let row = wb.get(j * 4 * n..).unwrap_or(&[]);
+                portable::dot(&row[..(4 * n).min(row.len())], &x)
             })
             .collect();
         for k in [Kernel::Portable, Kernel::Dsp] {

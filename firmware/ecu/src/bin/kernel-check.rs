@@ -1,11 +1,11 @@
-//! On-target check that the portable and SMLALD (DSP) dot-product kernels
+//! On-target check that the portable and SMLAL (DSP) dot-product kernels
 //! give identical results, run under QEMU by `tests/tests/qemu_ecu.rs`.
 //!
 //! It runs both kernels on deterministic pseudo-random vectors (xorshift32,
 //! seed [`SEED`]) of every length 0..=[`MAX_LEN`], with weight slices at
 //! byte offsets 0..4 and activation slices at element offsets 0..2 (so both
-//! the aligned SMLALD path and the unaligned fall-back run), every fourth
-//! vector at the i16 extremes; then the full forward pass of the embedded
+//! the aligned SMLAL path and the unaligned fall-back run), every fourth
+//! vector at the extremes (weights 0x8080_8080, activations at -ACT_MAX); then the full forward pass of the embedded
 //! blob with both kernels on [`STATES`] states. It prints a summary and a
 //! checksum of the portable results over semihosting (the host test
 //! recomputes the checksum) and exits QEMU with status 0 only if nothing
@@ -16,6 +16,7 @@
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 use firmware::policy::kernel::{dsp, portable};
+use firmware::policy::blob::ACT_MAX;
 use firmware::policy::{AlignedBuf, Kernel, Policy};
 
 /// Seed of the vector generator (the host test uses the same).
@@ -45,8 +46,8 @@ impl XorShift {
 #[entry]
 fn main() -> ! {
     let mut rng = XorShift(SEED);
-    let mut w = AlignedBuf([0u8; 2 * MAX_LEN + 8]);
-    let mut x = AlignedBuf([0i16; MAX_LEN + 2]);
+    let mut w = AlignedBuf([0u8; 4 * MAX_LEN + 8]);
+    let mut x = AlignedBuf([0i32; MAX_LEN + 2]);
     let (mut vectors, mut mismatches, mut checksum) = (0u32, 0u32, 0u32);
     for len in 0..=MAX_LEN {
         for w_off in 0..4usize {
@@ -56,9 +57,9 @@ fn main() -> ! {
                 *b = if extreme { 0x80 } else { rng.next() as u8 };
             }
             for v in x.0.iter_mut() {
-                *v = if extreme { i16::MIN } else { rng.next() as i16 };
+                *v = if extreme { -ACT_MAX } else { rng.next() as i32 };
             }
-            let ws = w.0.get(w_off..w_off + 2 * len).unwrap_or(&[]);
+            let ws = w.0.get(w_off..w_off + 4 * len).unwrap_or(&[]);
             let xs = x.0.get(x_off..x_off + len).unwrap_or(&[]);
             let p = portable::dot(ws, xs);
             let d = dsp::dot(ws, xs);

@@ -1,82 +1,55 @@
-//! Host-side semantic model of the SMLALD DSP kernel.
+//! Host-side semantic model of the SMLAL DSP kernel.
 //!
-//! It processes the terms exactly as `dsp::dot` does: consecutive pairs
-//! `(2k, 2k+1)` packed into 32-bit words (low half = even index, as a
-//! little-endian 32-bit load gives), one SMLALD per pair in order, and a last
-//! odd term added with a 64-bit multiply-add. [`smlald`] reproduces the
-//! ARMv7E-M pseudo-code: both products and the 64-bit accumulator are added
-//! at full precision and bits `63:0` are kept.
+//! It processes the terms exactly as `dsp::dot` does: one SMLAL per term, in
+//! order, on an accumulator held as two 32-bit halves (`RdLo`, `RdHi`), as the
+//! registers hold it. [`smlal`] reproduces the ARMv7-M pseudo-code: the signed
+//! 32 × 32-bit product is added to the 64-bit `RdHi:RdLo` and bits `63:0` are
+//! kept. The sum is exact whatever the order (see [`super`]), so the model
+//! checks the instruction's semantics (sign extension, carry between the
+//! halves), not an ordering.
 
-/// One SMLALD: `acc + rn[15:0]·rm[15:0] + rn[31:16]·rm[31:16]`, keeping bits
-/// `63:0` (ARMv7-M ARM, A7.7.135: `RdHi:RdLo` as one 64-bit accumulator).
+/// One SMLAL: `RdHi:RdLo + rn·rm` (signed), keeping bits `63:0` (ARMv7-M
+/// ARM, A7.7.138). Takes and returns the accumulator as `(lo, hi)`.
 ///
 /// ```
-/// use firmware::policy::kernel::model::{pack, smlald};
-/// assert_eq!(smlald(pack(2, 3), pack(5, 7), 1), 1 + 10 + 21);
-/// // (-2^15)² · 2 = 2^31 does not fit 32 bits; the 64-bit accumulator keeps it.
-/// assert_eq!(smlald(pack(i16::MIN, i16::MIN), pack(i16::MIN, i16::MIN), 0), 1 << 31);
+/// use firmware::policy::kernel::model::smlal;
+/// assert_eq!(smlal((1, 0), 10, -3), ((-29i32) as u32, u32::MAX));
+/// // 0xffff_ffff + 1 carries into RdHi.
+/// assert_eq!(smlal((u32::MAX, 0), 1, 1), (0, 1));
 /// ```
-pub fn smlald(rn: u32, rm: u32, acc: i64) -> i64 {
-    let lo = |v: u32| i64::from(v as u16 as i16);
-    let hi = |v: u32| i64::from((v >> 16) as u16 as i16);
-    acc.wrapping_add(lo(rn) * lo(rm))
-        .wrapping_add(hi(rn) * hi(rm))
+pub fn smlal((lo, hi): (u32, u32), rn: i32, rm: i32) -> (u32, u32) {
+    let acc = (u64::from(hi) << 32) | u64::from(lo);
+    let sum = acc.wrapping_add((i64::from(rn) * i64::from(rm)) as u64);
+    (sum as u32, (sum >> 32) as u32)
 }
 
-/// Packs two i16 as SMLALD sees them after a little-endian 32-bit load.
-///
-/// ```
-/// use firmware::policy::kernel::model::pack;
-/// assert_eq!(pack(1, -1), 0xffff_0001);
-/// ```
-pub fn pack(lo: i16, hi: i16) -> u32 {
-    u32::from(lo as u16) | (u32::from(hi as u16) << 16)
-}
-
-/// The model of `dsp::dot`: the same bits as the SMLALD kernel on the target.
+/// The model of `dsp::dot`: the same bits as the SMLAL kernel on the target.
 ///
 /// ```
 /// use firmware::policy::kernel::{model, portable};
-/// let w = [0xff, 0x7f, 0x01, 0x80, 0x05, 0x00];
-/// let x = [i16::MAX, -3, 9];
+/// let w = [0xff, 0xff, 0x7f, 0x00, 0x01, 0x00, 0x80, 0xff, 5, 0, 0, 0];
+/// let x = [(1 << 23) - 1, -3, 9];
 /// assert_eq!(model::dot(&w, &x), portable::dot(&w, &x));
 /// ```
-pub fn dot(w: &[u8], x: &[i16]) -> i64 {
-    let n = core::cmp::min(w.len() / 2, x.len());
-    let (w, x) = (
-        w.get(..n.saturating_mul(2)).unwrap_or(&[]),
-        x.get(..n).unwrap_or(&[]),
-    );
-    let mut acc = 0i64;
-    let wp = w.chunks_exact(4);
-    let xp = x.chunks_exact(2);
-    let (w_rem, x_rem) = (wp.remainder(), xp.remainder());
-    for (wc, xc) in wp.zip(xp) {
+pub fn dot(w: &[u8], x: &[i32]) -> i64 {
+    let (lo, hi) = w.chunks_exact(4).zip(x).fold((0u32, 0u32), |acc, (wc, &xi)| {
         let rn = match *wc {
-            [a, b, c, d] => u32::from_le_bytes([a, b, c, d]),
+            [a, b, c, d] => i32::from_le_bytes([a, b, c, d]),
             _ => 0,
         };
-        let rm = match *xc {
-            [lo, hi] => pack(lo, hi),
-            _ => 0,
-        };
-        acc = smlald(rn, rm, acc);
-    }
-    if let ([lo, hi], [xi]) = (w_rem, x_rem) {
-        let wi = i16::from_le_bytes([*lo, *hi]);
-        acc = acc.wrapping_add(i64::from(wi) * i64::from(*xi));
-    }
-    acc
+        smlal(acc, rn, xi)
+    });
+    ((u64::from(hi) << 32) | u64::from(lo)) as i64
 }
 
-/// The model of `dsp::dot_rows`: [`dot`] on each row of `x.len()` i16.
+/// The model of `dsp::dot_rows`: [`dot`] on each row of `x.len()` i32.
 ///
 /// ```
 /// use firmware::policy::kernel::model::dot_rows;
 /// let mut out = [0i64; 2];
-/// dot_rows(&[1, 0, 2, 0, 3, 0, 4, 0], &[5, 6], &mut out);
+/// dot_rows(&[1, 0, 0, 0, 2, 0, 0, 0, 3, 0, 0, 0, 4, 0, 0, 0], &[5, 6], &mut out);
 /// assert_eq!(out, [17, 39]);
 /// ```
-pub fn dot_rows(w: &[u8], x: &[i16], out: &mut [i64]) {
+pub fn dot_rows(w: &[u8], x: &[i32], out: &mut [i64]) {
     super::each_row(w, x, out, dot);
 }

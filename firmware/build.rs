@@ -1,5 +1,5 @@
 //! Sets `cfg(headway_dsp)` when compiling for a Cortex-M core with the DSP
-//! extension (thumbv7em: Cortex-M4/M7), which selects the SMLALD kernel of
+//! extension (thumbv7em: Cortex-M4/M7), which selects the SMLAL kernel of
 //! `policy::kernel::dsp`. Needed because ARM target features such as `dsp`
 //! are not exposed as `cfg(target_feature)` on the stable toolchain.
 

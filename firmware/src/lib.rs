@@ -17,7 +17,7 @@
 //!   shared by the bare-metal ECU and the native ECU process.
 //!
 //! `unsafe` is denied crate-wide; the only exception, `policy::kernel::dsp`
-//! (the SMLALD inline assembly), opts out with `#[allow(unsafe_code)]` on its
+//! (the SMLAL inline assembly), opts out with `#[allow(unsafe_code)]` on its
 //! module declaration, so the compiler enforces "unsafe only in the DSP
 //! kernel".
 #![no_std]

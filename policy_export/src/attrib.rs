@@ -4,7 +4,7 @@
 //! (`firmware::policy::mlp`) in `f64` over exact dyadic values, with each
 //! rounding stage switchable: the input quantisation, the weights and
 //! biases of each layer, the requantised activations of each hidden layer,
-//! and the tanh head (z in Q3.12, the tanh table, the 0.001 m/s² command).
+//! and the tanh head (z in Q12, the tanh table, the 0.001 m/s² command).
 //! With every stage on it gives the firmware's command bit for bit (tested);
 //! with one stage on it gives the error that stage alone causes
 //! ([`attribute`]). [`sensitivity`] gives how far the float command moves
@@ -44,7 +44,7 @@ pub struct Stages {
     pub weights: u32,
     /// Bit `l`: hidden layer `l`'s output requantised (rounded, saturated).
     pub activations: u32,
-    /// z to Q3.12 (saturated), the tanh table and the rounding of the
+    /// z to Q12 (saturated), the tanh table and the rounding of the
     /// command to 0.001 m/s².
     pub head: bool,
 }
@@ -464,10 +464,16 @@ mod tests {
         let ol = open_loop(&p, &xs, &fl).unwrap();
         assert_eq!(rows[0].max_abs_err_mps2, ol.max_abs_err_mps2);
         assert!((rows[0].mean_abs_err_mps2 - ol.mean_abs_err_mps2).abs() < 1e-12);
-        // Every stage alone does something on this network, and nothing is
+        // Weights at the finest i32 shift keep every bit of an f32 weight
+        // above 2^-8 (format 3), so their stages are (nearly) exact; every
+        // other stage alone does something on this network, and nothing is
         // larger than a full quantisation error would allow.
         for r in &rows {
-            assert!(r.max_abs_err_mps2 > 0.0, "{r:?}");
+            if r.stage.starts_with("weights") {
+                assert!(r.max_abs_err_mps2 < 1e-6, "{r:?}");
+            } else {
+                assert!(r.max_abs_err_mps2 > 0.0, "{r:?}");
+            }
             assert!(r.max_abs_err_mps2 < 6.0, "{r:?}");
         }
     }

@@ -194,7 +194,7 @@ pub fn calibration_maxima<'a>(
 /// ```
 /// let a = policy_export::FloatActor::zeros(4, &[8]);
 /// let s = policy_export::quant::calibrated_shifts(&a, [[50.0, 0.0, 0.0, 1.0]].iter(), 1.0);
-/// assert_eq!(s.input, 13); // 2.0 · 2^13 = 16384
+/// assert_eq!(s.input, 21); // 2.0 · 2^21 = 2^22 ≤ ACT_MAX
 /// ```
 pub fn calibrated_shifts<'a>(
     actor: &FloatActor,
@@ -444,7 +444,7 @@ pub fn open_loop(policy: &Policy<'_>, states: &[[f32; 4]], a_float: &[f64]) -> R
 ///     gap_m: Axis { min: 1.0, max: 100.0, points: 4 }, ..Default::default() };
 /// let calib = Calibration::new(&[], &g);
 /// let q = quantise(&policy_export::FloatActor::zeros(4, &[8]), &calib, &QuantConfig::default()).unwrap();
-/// assert_eq!(q.shifts().input, 13); // |Δv| / 10 up to 2.5 (no-target state)
+/// assert_eq!(q.shifts().input, 21); // |Δv| / 10 up to 2.5 (no-target state)
 /// ```
 pub fn quantise(actor: &FloatActor, calib: &Calibration, cfg: &QuantConfig) -> Result<Quantised> {
     cfg.validate()?;

@@ -23,7 +23,7 @@ pub struct LayerQuant {
     pub weight_shift: u8,
     /// Fractional bits of the activations read.
     pub in_shift: u8,
-    /// Fractional bits of the output (12 = Q3.12 for the tanh argument z).
+    /// Fractional bits of the output (12 = Q12 for the tanh argument z).
     pub out_shift: u8,
     /// Right shift from the 64-bit accumulator to the output.
     pub requant_shift: u8,

@@ -11,7 +11,7 @@
 //! instruction of `headway_bench_begin` up to (not including) the first of
 //! `headway_bench_end`, and subtract the count of an empty region measured the
 //! same way (the marker overhead). The count is exact and deterministic; it
-//! is instructions, not cycles (SMLALD, LDM and branches take more than one
+//! is instructions, not cycles (SMLAL, LDM and branches take more than one
 //! cycle on a real Cortex-M4).
 
 use std::io::{BufRead, BufReader};

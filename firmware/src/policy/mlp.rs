@@ -238,10 +238,21 @@ pub fn requantise(acc: i64, r: u8, floor: i32) -> i32 {
 /// `outs[j] = requantise(accs[j] + bias j, r, floor)` with the biases as
 /// i64 little-endian bytes, over the rows all three hold; `accs` are dot
 /// products of one row each.
+///
+/// Same bits as [`requantise`], cheaper on a 32-bit core: the sum is
+/// clamped *before* the shift, to `[floor · 2^r, ACT_MAX · 2^r + 2^r - 1]`
+/// (the sums whose shifted value lies in `[floor, ACT_MAX]`; bounds beyond
+/// the i64 range become its ends), so the shifted value fits `i32` and only
+/// its low word is formed. The bounds are computed once per call.
 #[inline(always)]
-fn bias_requantise(accs: &[i64], biases: &[u8], outs: &mut [i32], r: u8, floor: i32) {
+pub(super) fn bias_requantise(accs: &[i64], biases: &[u8], outs: &mut [i32], r: u8, floor: i32) {
+    let r = u32::from(r.min(62));
+    let half = (1i64 << r) >> 1;
+    let lo = i64::try_from(i128::from(floor) << r).unwrap_or(i64::MIN);
+    let hi = i64::try_from((i128::from(ACT_MAX) << r) | ((1i128 << r) - 1)).unwrap_or(i64::MAX);
     for ((&acc, b), slot) in accs.iter().zip(biases.chunks_exact(8)).zip(outs) {
-        *slot = requantise(acc.wrapping_add(read_i64(b)), r, floor);
+        let sum = acc.wrapping_add(read_i64(b)).wrapping_add(half);
+        *slot = (sum.max(lo).min(hi) >> r) as i32;
     }
 }
 

@@ -10,7 +10,7 @@
 //!
 //! Submodules, each with one job:
 //! - [`blob`]: the byte format, its limits, the loader and [`BlobError`].
-//! - [`kernel`]: the dot-product kernels (portable, SMLALD DSP, and the host
+//! - [`kernel`]: the dot-product kernels (portable, SMLAL DSP, and the host
 //!   semantic model of the DSP kernel) and the [`Kernel`] selection.
 //! - [`mlp`]: the fixed-point forward pass and the fixed-point tanh head.
 //! - [`builder`]: [`BlobBuilder`], which quantises float weights into a blob

@@ -9,7 +9,7 @@ use super::blob::{
 };
 use super::builder::BuildError;
 use super::kernel::{model, portable};
-use super::mlp::{head_milli, tanh_q15, TANH_SEGMENTS};
+use super::mlp::{bias_requantise, head_milli, requantise, tanh_q15, TANH_SEGMENTS};
 use super::reference::{sample_state, TestNet, TestRng};
 use super::*;
 use proptest::prelude::*;
@@ -679,8 +679,10 @@ fn max_error(net: &TestNet, p: &Policy<'_>, n: usize, seed: u64) -> (f64, f64) {
 }
 
 /// Stated tolerance of the fixed-point policy against the float reference,
-/// m/s² (measured: about 0.0026 for 4-64-64-1 and 0.0043 for 4-256-256-1).
-const TOLERANCE_MPS2: f64 = 0.01;
+/// m/s² (measured with blob format 3: about 0.0009 for 4-64-64-1 and
+/// 4-256-256-1, which is the tanh head's Q12 argument and the 0.001 m/s²
+/// command grid; format 2's 16-bit values gave 0.0026 and 0.0043).
+const TOLERANCE_MPS2: f64 = 0.002;
 
 #[test]
 fn fixed_point_close_to_float_4_64_64_1() {
@@ -811,6 +813,27 @@ fn i32_extreme() -> impl Strategy<Value = i32> {
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(512))]
+
+    /// The forward pass's requantisation (clamp the 64-bit sum, then shift)
+    /// gives the bits of the general `requantise` for every dot product a
+    /// row can produce (|acc| < 2^62), every bias the loader admits, every
+    /// shift and both floors.
+    #[test]
+    fn fast_requantisation_equals_the_general_one(
+        acc in prop_oneof![
+            3 => -(1i64 << 62) + 1..(1i64 << 62),
+            1 => -(1i64 << 40)..(1i64 << 40),
+            1 => -(1i64 << 20)..(1i64 << 20),
+        ],
+        bias in prop_oneof![3 => -BIAS_MAX..=BIAS_MAX, 1 => -1000i64..1000],
+        r in 0u8..=62,
+        relu in any::<bool>(),
+    ) {
+        let floor = if relu { 0 } else { -ACT_MAX };
+        let mut out = [0i32; 1];
+        bias_requantise(&[acc], &bias.to_le_bytes(), &mut out, r, floor);
+        prop_assert_eq!(out[0], requantise(acc + bias, r, floor));
+    }
 
     /// The SMLAL semantic model equals the portable kernel for any lengths,
     /// any values (extremes, and sums that wrap, which both wrap alike) and

@@ -190,8 +190,14 @@ pub fn replay(blob: &[u8], sync: CanFrame, events: &[Event]) -> (Vec<CanFrame>, 
 /// Run `f` on the embedded blob's bytes, read from the repository into a
 /// 4-byte aligned buffer (the loader reads blobs in place).
 pub fn with_embedded_blob<R>(f: impl FnOnce(&[u8]) -> R) -> R {
+    const CAPACITY: usize = 1 << 18;
     let bytes = std::fs::read(BLOB_PATH).expect("read the embedded blob");
-    let mut buf = Box::new(AlignedBuf([0u8; 16384]));
+    assert!(
+        bytes.len() <= CAPACITY,
+        "{BLOB_PATH}: {} bytes, more than the {CAPACITY} this helper holds",
+        bytes.len()
+    );
+    let mut buf = Box::new(AlignedBuf([0u8; CAPACITY]));
     buf.0[..bytes.len()].copy_from_slice(&bytes);
     f(&buf.0[..bytes.len()])
 }

@@ -20,13 +20,16 @@
 //!    activations no rescaling reliably meets 0.01. Under format 1's bound,
 //!    equalisation makes it worse (0.124): the scaled rows raise `Σ|w|`.
 //!
-//! Blob format 2 is the "no accumulator bound" scheme (64-bit SMLALD
+//! Blob format 2 was the "no accumulator bound" scheme (64-bit SMLALD
 //! accumulation, same i16 weights and activations): on the shipped actor it
 //! took the report's maximum error from 0.053 to 0.034 m/s² and the mean
-//! from 0.0038 to 0.0013. What is left comes from layer 0's activations,
-//! the inputs and the weights of layers 0 and 1 at about 0.014-0.025 each
-//! (the report's per-stage table), so the 0.01 goal needs wider (two-limb or
-//! 32-bit) inputs and activations as well.
+//! from 0.0038 to 0.0013. What was left came from layer 0's activations,
+//! the inputs and the weights of layers 0 and 1 at about 0.014-0.025 each.
+//! Blob format 3, what the firmware runs now ("format 3" below: 24-bit inputs
+//! and activations, 32-bit weights), gives 0.0009 max and 0.00028 mean over
+//! every draw, as trained and equalised alike: only the tanh head's rounding
+//! is left. The 16-bit schemes use the firmware's 24-bit calibrated shifts
+//! less 8 bits ([`shifts16`]).
 //!
 //! ```text
 //! cargo run --release -p policy_export --example quant_study -- EVENTS.csv ACTOR.onnx [ACTOR.onnx ...]

@@ -451,7 +451,8 @@ impl<'s> BlobBuilder<'s> {
                 if !b.is_finite() {
                     return Err(BuildError::NonFinite { layer: l });
                 }
-                *slot = quantise(b, bias_shift, BIAS_MAX).ok_or(BuildError::BiasRange { layer: l })?;
+                *slot =
+                    quantise(b, bias_shift, BIAS_MAX).ok_or(BuildError::BiasRange { layer: l })?;
             }
             for ws in params.weights.chunks(n_in.max(1)) {
                 for &x in ws {

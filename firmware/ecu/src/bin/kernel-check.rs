@@ -15,8 +15,8 @@
 
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
-use firmware::policy::kernel::{dsp, portable};
 use firmware::policy::blob::ACT_MAX;
+use firmware::policy::kernel::{dsp, portable};
 use firmware::policy::{AlignedBuf, Kernel, Policy};
 
 /// Seed of the vector generator (the host test uses the same).

@@ -32,13 +32,16 @@ pub fn smlal((lo, hi): (u32, u32), rn: i32, rm: i32) -> (u32, u32) {
 /// assert_eq!(model::dot(&w, &x), portable::dot(&w, &x));
 /// ```
 pub fn dot(w: &[u8], x: &[i32]) -> i64 {
-    let (lo, hi) = w.chunks_exact(4).zip(x).fold((0u32, 0u32), |acc, (wc, &xi)| {
-        let rn = match *wc {
-            [a, b, c, d] => i32::from_le_bytes([a, b, c, d]),
-            _ => 0,
-        };
-        smlal(acc, rn, xi)
-    });
+    let (lo, hi) = w
+        .chunks_exact(4)
+        .zip(x)
+        .fold((0u32, 0u32), |acc, (wc, &xi)| {
+            let rn = match *wc {
+                [a, b, c, d] => i32::from_le_bytes([a, b, c, d]),
+                _ => 0,
+            };
+            smlal(acc, rn, xi)
+        });
     ((u64::from(hi) << 32) | u64::from(lo)) as i64
 }
 

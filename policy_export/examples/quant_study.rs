@@ -305,6 +305,17 @@ fn fits(row: &[f32], b: f32, ws: i32, s_in: i32, o: i32, bound: bool) -> bool {
     !bound || sum * am + bq + half <= I32_MAX
 }
 
+/// Layer `l`'s input and output shifts (the last layer's output is `z`).
+fn layer_shifts(sh: &Shifts, l: usize) -> (i32, i32) {
+    let s_in = if l == 0 {
+        sh.input
+    } else {
+        sh.hidden_out[l - 1]
+    };
+    let o = sh.hidden_out.get(l).copied().unwrap_or(Z_SHIFT);
+    (i32::from(s_in), i32::from(o))
+}
+
 fn net(a: &FloatActor, sh24: &Shifts, scheme: Scheme) -> Net {
     if scheme == Scheme::Format3 {
         return net_format3(a, sh24);
@@ -315,12 +326,7 @@ fn net(a: &FloatActor, sh24: &Shifts, scheme: Scheme) -> Net {
     let n = a.layers.len();
     let mut layers = Vec::new();
     for (l, d) in a.layers.iter().enumerate() {
-        let s_in = i32::from(if l == 0 {
-            sh.input
-        } else {
-            sh.hidden_out[l - 1]
-        });
-        let o = i32::from(sh.hidden_out.get(l).copied().unwrap_or(Z_SHIFT));
+        let (s_in, o) = layer_shifts(sh, l);
         let rows: Vec<(&[f32], f32)> = d.weights.chunks(d.n_in).zip(d.bias.clone()).collect();
         let layer_ws = (0..=15)
             .rev()
@@ -368,12 +374,7 @@ fn net_format3(a: &FloatActor, sh: &Shifts) -> Net {
     let n = a.layers.len();
     let mut layers = Vec::new();
     for (l, d) in a.layers.iter().enumerate() {
-        let s_in = i32::from(if l == 0 {
-            sh.input
-        } else {
-            sh.hidden_out[l - 1]
-        });
-        let o = i32::from(sh.hidden_out.get(l).copied().unwrap_or(Z_SHIFT));
+        let (s_in, o) = layer_shifts(sh, l);
         let ws = (0..=31)
             .rev()
             .find(|&ws| {

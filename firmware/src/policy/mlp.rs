@@ -14,7 +14,7 @@
 //! 4. `a = centre + half_range · tanh(z)` in milli-m/s², rounded half up and
 //!    clamped to `[a_min, a_max]` ([`head_milli`]).
 
-use super::blob::{read_i64, stride, Policy, ACT_MAX, MAX_WIDTH};
+use super::blob::{read_i64, stride, Policy, ACT_MAX, MAX_REQUANT_SHIFT, MAX_WIDTH};
 use super::kernel::Kernel;
 
 /// Why a forward pass was refused.
@@ -229,7 +229,7 @@ pub fn quantise_input(x_n: f32, shift: u8) -> i32 {
 /// ```
 #[inline]
 pub fn requantise(acc: i64, r: u8, floor: i32) -> i32 {
-    let r = u32::from(r.min(62));
+    let r = u32::from(r.min(MAX_REQUANT_SHIFT));
     let half = (1i64 << r) >> 1;
     let v = acc.wrapping_add(half) >> r;
     v.clamp(i64::from(floor), i64::from(ACT_MAX)) as i32
@@ -246,7 +246,7 @@ pub fn requantise(acc: i64, r: u8, floor: i32) -> i32 {
 /// its low word is formed. The bounds are computed once per call.
 #[inline(always)]
 pub(super) fn bias_requantise(accs: &[i64], biases: &[u8], outs: &mut [i32], r: u8, floor: i32) {
-    let r = u32::from(r.min(62));
+    let r = u32::from(r.min(MAX_REQUANT_SHIFT));
     let half = (1i64 << r) >> 1;
     let lo = i64::try_from(i128::from(floor) << r).unwrap_or(i64::MIN);
     let hi = i64::try_from((i128::from(ACT_MAX) << r) | ((1i128 << r) - 1)).unwrap_or(i64::MAX);

@@ -81,9 +81,84 @@ fn learner(
     t
 }
 
+/// Multiply-adds in the matrix products of one plain TD3 update of `t`
+/// (no CAPS terms), averaged over the `policy_delay` updates that share
+/// one actor step. Per layer of widths `n_in → n_out` at batch `b`, a
+/// forward pass is `b·n_in·n_out`, its weight gradient the same, and its
+/// input gradient the same (skipped for the first layer unless the input
+/// gradient is wanted: Q1's gradient with respect to the action).
+fn plain_update_macs(t: &Td3) -> f64 {
+    let b = t.cfg.batch_size as f64;
+    let layers =
+        |sizes: &[usize]| -> Vec<f64> { sizes.windows(2).map(|w| (w[0] * w[1]) as f64).collect() };
+    let (a, q) = (layers(&t.actor.net.sizes), layers(&t.q1.net.sizes));
+    let all = |l: &[f64]| l.iter().sum::<f64>();
+    let inner = |l: &[f64]| l[1..].iter().sum::<f64>();
+    // π'(s'), Q1'(s', a'), Q2'(s', a').
+    let targets = all(&a) + 2.0 * all(&q);
+    // Q1 and Q2: forward, weight gradients, input gradients past layer 0.
+    let regress = 2.0 * (2.0 * all(&q) + inner(&q));
+    // π(s) and Q1(s, π(s)) forward, Q1's input gradients (every layer),
+    // π's weight gradients and input gradients past layer 0.
+    let actor = all(&a) + 2.0 * all(&q) + all(&a) + inner(&a);
+    b * (targets + regress + actor / t.cfg.policy_delay as f64)
+}
+
+/// Single-precision FLOP/s of an FMA-only loop on `threads` threads at
+/// once (12 independent 8-lane accumulators, no loads): the machine's
+/// peak for `f32` products, measured in the same run as the updates.
+/// The median of 5 runs of about 50 ms; `None` without AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+fn fma_peak_flops(threads: usize) -> Option<f64> {
+    use std::arch::x86_64::*;
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn fma_loop(iters: u64) -> f32 {
+        let mut acc = [_mm256_set1_ps(0.0); 12];
+        let (a, c) = (_mm256_set1_ps(0.999_999), _mm256_set1_ps(1e-7));
+        for _ in 0..iters {
+            for r in acc.iter_mut() {
+                *r = _mm256_fmadd_ps(*r, a, c);
+            }
+        }
+        let mut out = [0f32; 8];
+        let s = acc
+            .iter()
+            .fold(_mm256_setzero_ps(), |s, r| _mm256_add_ps(s, *r));
+        _mm256_storeu_ps(out.as_mut_ptr(), s);
+        out.iter().sum()
+    }
+    if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+        return None;
+    }
+    // 12 FMAs of 8 lanes, 2 FLOP each, per iteration: 192 FLOP.
+    let iters = 25_000_000u64;
+    let mut runs: Vec<f64> = (0..5)
+        .map(|_| {
+            let w0 = std::time::Instant::now();
+            std::thread::scope(|sc| {
+                let hs: Vec<_> = (0..threads)
+                    // SAFETY: AVX2 and FMA are present (checked above).
+                    .map(|_| sc.spawn(move || unsafe { fma_loop(black_box(iters)) }))
+                    .collect();
+                for h in hs {
+                    black_box(h.join().expect("fma thread"));
+                }
+            });
+            (threads as u64 * iters * 192) as f64 / w0.elapsed().as_secs_f64()
+        })
+        .collect();
+    Some(median(&mut runs))
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn fma_peak_flops(_threads: usize) -> Option<f64> {
+    None
+}
+
 fn bench_update(c: &mut Criterion) {
     let mut g = c.benchmark_group("td3_update_batch256");
-    // (name, actor, critics, second thread, replay transitions, CAPS terms).
+    // (name, actor, critics, second thread, replay transitions, CAPS terms,
+    // actor gradient over half batches).
     // The default config (critics 64-64, chosen by measurement, with the
     // CAPS terms: see configs/td3.toml), then plain TD3 at the TD3 paper's
     // 256-256 (what Stable-Baselines3 runs), and 256-256 with CAPS.
@@ -95,6 +170,7 @@ fn bench_update(c: &mut Criterion) {
             false,
             10_000,
             true,
+            false,
         ),
         // A full 1e6 replay buffer (44 MB, past the caches), as in the
         // recipe once it has run 1e6 steps.
@@ -105,6 +181,7 @@ fn bench_update(c: &mut Criterion) {
             false,
             1_000_000,
             true,
+            false,
         ),
         (
             "actor64-64_critic64-64_2threads",
@@ -113,6 +190,7 @@ fn bench_update(c: &mut Criterion) {
             true,
             10_000,
             true,
+            false,
         ),
         (
             "plain_actor64-64_critic256-256_1thread",
@@ -120,6 +198,7 @@ fn bench_update(c: &mut Criterion) {
             [256, 256],
             false,
             10_000,
+            false,
             false,
         ),
         (
@@ -129,6 +208,7 @@ fn bench_update(c: &mut Criterion) {
             true,
             10_000,
             false,
+            false,
         ),
         (
             "plain_actor256-256_critic256-256_1thread",
@@ -136,6 +216,7 @@ fn bench_update(c: &mut Criterion) {
             [256, 256],
             false,
             10_000,
+            false,
             false,
         ),
         (
@@ -145,6 +226,27 @@ fn bench_update(c: &mut Criterion) {
             true,
             10_000,
             false,
+            false,
+        ),
+        // The actor's gradient over two half batches (`actor_half_batches`),
+        // the second half on the second thread.
+        (
+            "plain_actor256-256_critic256-256_halves_1thread",
+            [256, 256],
+            [256, 256],
+            false,
+            10_000,
+            false,
+            true,
+        ),
+        (
+            "plain_actor256-256_critic256-256_halves_2threads",
+            [256, 256],
+            [256, 256],
+            true,
+            10_000,
+            false,
+            true,
         ),
         (
             "caps_actor256-256_critic256-256_2threads",
@@ -153,13 +255,15 @@ fn bench_update(c: &mut Criterion) {
             true,
             10_000,
             true,
+            false,
         ),
     ];
-    for (name, actor, critic, parallel, filled, caps) in cases {
+    for (name, actor, critic, parallel, filled, caps, halves) in cases {
         if std::env::var("TD3_BENCH_CASE").is_ok_and(|c| !name.contains(&c)) {
             continue;
         }
         let mut t = learner(actor.to_vec(), critic.to_vec(), parallel, filled, caps);
+        t.cfg.actor_half_batches = halves;
         // Q2 on its own thread for the whole case when `parallel`.
         t.with_parallel_critics(|t| {
         // CPU time over blocks of updates (the machine is shared): this
@@ -192,12 +296,26 @@ fn bench_update(c: &mut Criterion) {
             _ => f64::NAN,
         };
         if !cpu.is_empty() {
+            let wall_ms = median(&mut wall);
             println!(
-                "{name}: {:.3} ms main-thread CPU, {pcpu:.2} ms process CPU (mean), {:.3} ms wall per update (median of {} blocks of {n})",
+                "{name}: {:.3} ms main-thread CPU, {pcpu:.2} ms process CPU (mean), {wall_ms:.3} ms wall per update (median of {} blocks of {n})",
                 median(&mut cpu),
-                median(&mut wall),
                 cpu.len()
             );
+            // Against the FMA peak of as many threads, measured now.
+            let threads = if parallel { 2 } else { 1 };
+            if let (false, Some(peak)) = (caps, fma_peak_flops(threads)) {
+                let flop = 2.0 * plain_update_macs(t);
+                let achieved = flop * 1e3 / wall_ms;
+                println!(
+                    "{name}: {:.0} MFLOP in the products per update, {:.1} GFLOP/s = {:.0} % of the {threads}-thread FMA peak ({:.1} GFLOP/s), at which they would take {:.2} ms",
+                    flop / 1e6,
+                    achieved / 1e9,
+                    100.0 * achieved / peak,
+                    peak / 1e9,
+                    flop / peak * 1e3
+                );
+            }
         }
         g.bench_function(name, |b| b.iter(|| black_box(t.update())));
         });

@@ -92,37 +92,6 @@ impl Critic {
         loss
     }
 
-    /// The actor's Q term (spec §2b step 5): for rows `x = (s, π(s))` with
-    /// the action last, returns `-mean Q(x)` and writes its gradient with
-    /// respect to each row's action into `d_action`. Q is not changed.
-    ///
-    /// ```
-    /// # use host::rl::critic::Critic;
-    /// # use rand::SeedableRng;
-    /// # let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    /// let mut q = Critic::new(&[2, 8, 1], &mut rng).unwrap();
-    /// let mut d = Vec::new();
-    /// let loss = q.actor_term(&[0.5, 0.1, 0.5, -0.1], 2, &mut d);
-    /// assert!(loss.is_finite() && d.len() == 2);
-    /// ```
-    pub fn actor_term(&mut self, x: &[f32], batch: usize, d_action: &mut Vec<f32>) -> f32 {
-        let width = self.net.sizes[0];
-        let q = self.net.forward(x, batch, &mut self.work);
-        let loss = -q.iter().sum::<f32>() / batch as f32;
-        self.d_out.clear();
-        self.d_out.resize(batch, -1.0 / batch as f32);
-        self.net
-            .backward(&self.d_out, batch, &mut self.work, None, true);
-        d_action.clear();
-        d_action.extend(
-            self.work
-                .input_grad
-                .chunks_exact(width)
-                .map(|row| row[width - 1]),
-        );
-        loss
-    }
-
     /// `Q' ← τQ + (1-τ)Q'`.
     pub fn soft_update(&mut self, tau: f32) {
         self.target.soft_update_from(&self.net, tau);

@@ -60,15 +60,16 @@ pub fn reference_config() -> Td3Config {
 }
 
 /// Fields whose sizes or run lengths are not part of the method: the run
-/// length (`episodes`, `max_steps`), the seed and the evaluation and
-/// checkpoint cadence.
-const NOT_METHOD: [&str; 6] = [
+/// length (`episodes`, `max_steps`), the seed, the evaluation and
+/// checkpoint cadence and how an update uses the cores.
+const NOT_METHOD: [&str; 7] = [
     "seed",
     "episodes",
     "max_steps",
     "eval_every_episodes",
     "checkpoint_every_episodes",
     "parallel_critics",
+    "actor_half_batches",
 ];
 
 /// Every field of `cfg` that differs from [`reference_config`], in the

@@ -5,6 +5,7 @@
 //! - [`adam`]: the Adam optimiser;
 //! - [`caps`]: the CAPS smoothness terms of the actor loss;
 //! - [`critic`]: one of the twin critics (Q, Q', Adam);
+//! - [`actor_rows`]: the Q term of the actor update over a block of batch rows;
 //! - [`worker`]: the second thread of an update (Q2 and the CAPS terms);
 //! - [`departures`]: a training config's departures from the printed reward and the TD3 reference;
 //! - [`env`]: the car-following environment (state, update, reward, episodes);
@@ -13,6 +14,7 @@
 //! - [`actor_onnx`]: the policy as a `policy_export::FloatActor` and as ONNX, and back.
 
 pub mod actor_onnx;
+pub mod actor_rows;
 pub mod adam;
 pub mod caps;
 pub mod critic;

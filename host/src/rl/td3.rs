@@ -29,6 +29,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
+use super::actor_rows::ActorRows;
 use super::adam::{Adam, AdamConfig};
 pub use super::caps::SmoothnessConfig;
 use super::caps::{caps_terms, perturbed_states};
@@ -40,6 +41,12 @@ use crate::leaders::Event;
 
 /// Width of the state `(v, Δv, S, T)`.
 pub const OBS_DIM: usize = 4;
+
+/// Multiply-adds of the actor at one batch from which half the rows of
+/// `π'(s')` go to the update's second thread: below it (the 64-64 actor
+/// at batch 256 has 1.1 M) the round trip costs about what the half
+/// saves; the 256-256 actor has 17 M.
+pub const ROW_SPLIT_MIN_MACS: usize = 1 << 22;
 
 /// Every TD3 hyperparameter (spec §2b). `Default` is the spec's set;
 /// `configs/td3.toml` writes it out with comments.
@@ -85,6 +92,14 @@ pub struct Td3Config {
     /// runs on one thread. Neither thread reads what the other writes, so
     /// the weights are bit-identical to the single-thread run (tested).
     pub parallel_critics: bool,
+    /// Sum the actor's gradient over two half batches, the second on the
+    /// update's second thread under `parallel_critics` (false). It pays
+    /// with large actors: plain TD3 at 256-256 takes 2.6 instead of
+    /// 3.2 ms per update on two threads (`cargo bench -p host --bench
+    /// td3`), at 64-64 nothing. The halves round differently from one
+    /// pass over the batch, so this is part of a run's config, not of the
+    /// thread count: on or off, one thread and two give the same bits.
+    pub actor_half_batches: bool,
     /// Hidden layer widths of the actor ([64, 64]: what the ECU runs).
     pub actor_hidden: Vec<usize>,
     /// Hidden layer widths of each critic: [64, 64] [choice, by measurement].
@@ -170,6 +185,7 @@ impl Default for Td3Config {
             exploration_noise_mps2: 0.3,
             updates_per_step: 1,
             parallel_critics: true,
+            actor_half_batches: false,
             actor_hidden: vec![64, 64],
             critic_hidden: vec![64, 64],
             actor_adam: AdamConfig::default(),
@@ -578,14 +594,16 @@ struct Scratch {
     x: Vec<f32>,
     x_next: Vec<f32>,
     target: Vec<f32>,
-    d_out: Vec<f32>,
     q2_next: Vec<f32>,
     grad_a: Vec<f32>,
     perturbed: Vec<f32>,
-    w_actor: MlpWork,
     w_caps: MlpWork,
     w_actor_t: MlpWork,
     w_act: MlpWork,
+    a_next: Vec<f32>,
+    a_pi: Vec<f32>,
+    rows: ActorRows,
+    rows2: ActorRows,
 }
 
 /// The TD3 learner: actor, twin critics, their targets and optimisers, the
@@ -731,6 +749,7 @@ impl Td3 {
         let b = self.cfg.batch_size;
         let n = self.buffer.len();
         assert!(n > 0, "update on an empty replay buffer");
+        let split_rows = self.splits_actor_rows();
         let s = &mut self.scratch;
         let p = &self.actor;
         s.obs.resize(b * OBS_DIM, 0.0);
@@ -753,11 +772,29 @@ impl Td3 {
         // Target policy smoothing: a' = clip(π'(s') + clip(ε, -c, c), -1, 1).
         let sigma = self.cfg.policy_noise_mps2 / p.action_half_range;
         let clip = self.cfg.noise_clip_mps2 / p.action_half_range;
-        let a_next = self.actor_target.forward(&s.next, b, &mut s.w_actor_t);
+        // π'(s'); with a large actor the second half of the rows on the
+        // worker (row by row the same values).
+        s.a_next.clear();
+        match self.worker.as_mut() {
+            Some(w) if split_rows => {
+                let h = b / 2;
+                w.send_target_actions(&s.next[h * OBS_DIM..], b - h);
+                let first = self
+                    .actor_target
+                    .forward(&s.next[..h * OBS_DIM], h, &mut s.w_actor_t);
+                s.a_next.extend_from_slice(first);
+                s.a_next.extend(w.actions());
+                assert_eq!(s.a_next.len(), b, "update worker: π'(s') rows missing");
+            }
+            _ => {
+                s.a_next
+                    .extend_from_slice(self.actor_target.forward(&s.next, b, &mut s.w_actor_t))
+            }
+        }
         s.x_next.resize(b * (OBS_DIM + 1), 0.0);
         for k in 0..b {
             let eps: f32 = self.rng.sample(StandardNormal);
-            let a = (a_next[k] + (eps * sigma).clamp(-clip, clip)).clamp(-1.0, 1.0);
+            let a = (s.a_next[k] + (eps * sigma).clamp(-clip, clip)).clamp(-1.0, 1.0);
             s.x_next[k * (OBS_DIM + 1)..k * (OBS_DIM + 1) + OBS_DIM]
                 .copy_from_slice(&s.next[k * OBS_DIM..(k + 1) * OBS_DIM]);
             s.x_next[k * (OBS_DIM + 1) + OBS_DIM] = a;
@@ -813,58 +850,100 @@ impl Td3 {
         };
         let l1 = self.q1.regress(adam, &s.x, &s.target, b);
         let (mut actor_loss, mut smoothness) = (None, None);
+        // Q2's loss when the worker computed it, read in reply order.
+        let mut l2_there = None;
         self.updates += 1;
-        // Delayed actor and target updates.
+        // Delayed actor and target updates. The Q term runs over one block
+        // of rows, or two with `actor_half_batches` (the second on the
+        // worker when there is one).
         if let Some(tau) = tau {
-            let a = self.actor.net.forward(&s.obs, b, &mut s.w_actor);
-            for k in 0..b {
-                s.x[k * (OBS_DIM + 1) + OBS_DIM] = a[k];
+            let half = self.cfg.actor_half_batches;
+            let h = if half { b / 2 } else { b };
+            let (obs1, obs2) = s.obs.split_at(h * OBS_DIM);
+            let rows2_there = half && self.worker.is_some();
+            if let Some(w) = self.worker.as_mut().filter(|_| half) {
+                w.send_actor_rows(&self.actor.net, &self.q1.net, obs2, h, b - h, b, caps);
             }
-            actor_loss = Some(self.q1.actor_term(&s.x, b, &mut s.d_out));
-            if caps {
-                let g = match self.worker.as_mut() {
+            let mut q_sum = s.rows.q_term(&self.actor.net, &self.q1.net, obs1, h, b);
+            let mut q_sum2 = 0.0;
+            if half && !rows2_there {
+                q_sum2 = s
+                    .rows2
+                    .q_term(&self.actor.net, &self.q1.net, obs2, b - h, b);
+            }
+            let caps_grad = if caps {
+                Some(match self.worker.as_mut() {
                     Some(w) => w.caps(),
                     None => {
-                        let a_pi = &s.w_actor.acts[self.actor.net.sizes.len() - 1];
+                        s.a_pi.clear();
+                        s.a_pi.extend_from_slice(s.rows.actions());
+                        if half {
+                            s.a_pi.extend_from_slice(s.rows2.actions());
+                        }
                         let sm = &self.cfg.smoothness;
                         caps_terms(
                             &self.actor.net,
                             sm,
-                            a_pi,
+                            &s.a_pi,
                             &s.next,
                             &s.perturbed,
                             b,
                             &mut s.w_caps,
                         )
                     }
-                };
-                for d_pi in &g.d_pi {
-                    for (d, g) in s.d_out.iter_mut().zip(d_pi) {
-                        *d += g;
-                    }
-                }
-                smoothness = Some(g.value);
-                s.grad_a = g.grad;
+                })
             } else {
-                s.grad_a.clear();
-                s.grad_a.resize(self.actor.net.params.len(), 0.0);
+                None
+            };
+            let d_pi = match caps_grad {
+                Some(g) => {
+                    smoothness = Some(g.value);
+                    s.grad_a = g.grad;
+                    g.d_pi
+                }
+                None => {
+                    s.grad_a.clear();
+                    s.grad_a.resize(self.actor.net.params.len(), 0.0);
+                    Vec::new()
+                }
+            };
+            s.rows.backward(&self.actor.net, &d_pi, 0, &mut s.grad_a);
+            if half {
+                // The second block's gradient, from zero, added to the first's.
+                let grad2 = match self.worker.as_mut() {
+                    Some(w) => {
+                        l2_there = Some(w.loss());
+                        let (q, g) = w.actor_rows();
+                        q_sum2 = q;
+                        g
+                    }
+                    None => {
+                        let mut g = vec![0.0; self.actor.net.params.len()];
+                        s.rows2.backward(&self.actor.net, &d_pi, h, &mut g);
+                        g
+                    }
+                };
+                for (g, g2) in s.grad_a.iter_mut().zip(&grad2) {
+                    *g += g2;
+                }
+                q_sum += q_sum2;
             }
-            self.actor
-                .net
-                .backward(&s.d_out, b, &mut s.w_actor, Some(&mut s.grad_a), false);
+            actor_loss = Some(-q_sum / b as f32);
             self.actor_opt
                 .step(&self.cfg.actor_adam, &mut self.actor.net.params, &s.grad_a);
             self.actor_target.soft_update_from(&self.actor.net, tau);
             self.q1.soft_update(tau);
-            if self.worker.is_none() {
-                self.q2.soft_update(tau);
+            match self.worker.as_mut() {
+                None => self.q2.soft_update(tau),
+                Some(w) if split_rows => w.send_actor_target(&self.actor_target),
+                Some(_) => {}
             }
         }
         // Q2's loss: computed here, or the worker's reply (it sent a
         // regression job above exactly when `l2_here` is `None`).
-        let q2 = match l2_here {
-            Some(l) => l,
-            None => self
+        let q2 = match (l2_here, l2_there) {
+            (Some(l), _) | (None, Some(l)) => l,
+            (None, None) => self
                 .worker
                 .as_mut()
                 .expect("a regression job went to the worker")
@@ -899,12 +978,25 @@ impl Td3 {
         if !self.cfg.parallel_critics || self.worker.is_some() {
             return f(self);
         }
-        self.worker = Some(start_worker(&mut self.q2, self.cfg.critic_adam));
+        let mut w = start_worker(&mut self.q2, self.cfg.critic_adam);
+        if self.splits_actor_rows() {
+            w.send_actor_target(&self.actor_target);
+        }
+        self.worker = Some(w);
         let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(self)));
         if let Some(w) = self.worker.take() {
             self.q2 = w.finish();
         }
         r.unwrap_or_else(|p| std::panic::resume_unwind(p))
+    }
+
+    /// Whether `π'(s')` runs in two row blocks, the second on the worker:
+    /// when the actor's products at one batch reach [`ROW_SPLIT_MIN_MACS`].
+    /// The values are the same either way; only the time differs.
+    fn splits_actor_rows(&self) -> bool {
+        let sizes = &self.actor_target.sizes;
+        let macs: usize = sizes.windows(2).map(|w| w[0] * w[1]).sum();
+        self.cfg.batch_size * macs >= ROW_SPLIT_MIN_MACS
     }
 
     /// Run one training episode on `env`: draw an event and T, act, store
@@ -1365,6 +1457,87 @@ mod tests {
         let two = run(2, Some(resumed));
         assert_eq!(two.actor, a.actor);
         assert_eq!(two.q2.target.params, a.q2.target.params);
+    }
+
+    /// A learner on `cfg` with 300 random transitions, after `updates`
+    /// updates inside [`Td3::with_parallel_critics`], and their losses.
+    fn updated(cfg: &Td3Config, updates: usize) -> (Td3, Vec<Losses>) {
+        let mut t = Td3::new(cfg.clone()).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for _ in 0..300 {
+            let o = Obs {
+                speed_mps: rng.random_range(0.0..25.0),
+                rel_speed_mps: rng.random_range(-5.0..5.0),
+                gap_m: rng.random_range(1.0..80.0),
+                time_gap_s: 1.5,
+            };
+            let n = Obs {
+                gap_m: o.gap_m + rng.random_range(-1.0..1.0),
+                ..o
+            };
+            let a: f32 = rng.random_range(-1.0..1.0);
+            t.buffer.push(&o, a, rng.random_range(-1.0..1.0), &n, false);
+        }
+        let losses = t.with_parallel_critics(|t| (0..updates).map(|_| t.update()).collect());
+        (t, losses)
+    }
+
+    #[test]
+    fn half_batches_and_row_blocks_on_the_worker_keep_one_thread_and_two_identical() {
+        // A 256-256 actor at batch 64 reaches ROW_SPLIT_MIN_MACS: π'(s')
+        // also runs in two row blocks, the second on the worker.
+        let base = Td3Config {
+            actor_hidden: vec![256, 256],
+            critic_hidden: vec![32],
+            batch_size: 64,
+            learning_starts: 0,
+            ..tiny_cfg(5)
+        };
+        assert!(Td3::new(base.clone()).unwrap().splits_actor_rows());
+        for caps in [false, true] {
+            let mut cfg = base.clone();
+            if !caps {
+                cfg.smoothness.temporal_weight = 0.0;
+                cfg.smoothness.spatial_weight = 0.0;
+            }
+            for halves in [false, true] {
+                let cfg = Td3Config {
+                    actor_half_batches: halves,
+                    ..cfg.clone()
+                };
+                let (two, l_two) = updated(&cfg, 6);
+                let (one, l_one) = updated(
+                    &Td3Config {
+                        parallel_critics: false,
+                        ..cfg.clone()
+                    },
+                    6,
+                );
+                assert_eq!(l_one, l_two, "caps {caps}, halves {halves}");
+                assert_eq!(one.actor, two.actor);
+                assert_eq!(one.actor_target, two.actor_target);
+                assert_eq!((&one.q1.net, &one.q2.net), (&two.q1.net, &two.q2.net));
+                assert_eq!(l_two[1].smoothness.is_some(), caps);
+            }
+            // Half batches sum the same gradient in another order: other
+            // bits, the same weights to rounding.
+            let (whole, _) = updated(&cfg, 6);
+            let (halves, _) = updated(
+                &Td3Config {
+                    actor_half_batches: true,
+                    ..cfg.clone()
+                },
+                6,
+            );
+            let (w, h) = (&whole.actor.net.params, &halves.actor.net.params);
+            assert_ne!(w, h, "caps {caps}: the halves were not taken");
+            let worst = w
+                .iter()
+                .zip(h)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            assert!(worst < 1e-5, "caps {caps}: weights differ by {worst}");
+        }
     }
 
     #[test]

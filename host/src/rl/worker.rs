@@ -1,9 +1,11 @@
 //! The second thread of a TD3 update ([`UpdateWorker`]): Q2's half of the
-//! critic work and the CAPS terms of the actor loss.
+//! critic work, the CAPS terms of the actor loss and, with large actors,
+//! half the rows of `π'(s')` and of the actor's Q term.
 //!
 //! Neither reads what the other thread writes during an update: Q2 never
-//! reads Q1, and the CAPS terms need only the actor's weights (unchanged
-//! until the end of the update) and the batch. So the weights come out
+//! reads Q1, the CAPS terms need only the actor's weights (unchanged
+//! until the end of the update) and the batch, and the row blocks get
+//! copies of the networks they read. So the weights come out
 //! bit-identical to the single-thread run: the same operations on the same
 //! values in the same order per network (tested in [`super::td3`]). Every
 //! random draw stays on the learner's thread.
@@ -19,6 +21,7 @@ use std::sync::mpsc::{channel, Receiver, RecvError, Sender, TryRecvError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use super::actor_rows::ActorRows;
 use super::adam::AdamConfig;
 use super::caps::{caps_terms, CapsGrad, SmoothnessConfig};
 use super::critic::Critic;
@@ -46,6 +49,23 @@ enum Job {
         batch: usize,
         tau: Option<f32>,
     },
+    /// Replace the worker's copy of the target policy π' (not answered).
+    ActorTarget(Box<Mlp>),
+    /// `π'(s')` for `rows` rows of next states on that copy: answered with
+    /// [`Reply::Actions`].
+    TargetActions { next: Vec<f32>, rows: usize },
+    /// The actor's Q term over the rows `first_row..first_row + rows` of a
+    /// batch of `batch` ([`ActorRows`]), with the last CAPS job's `d_pi`
+    /// added when `caps`: answered with [`Reply::ActorRows`].
+    ActorRows {
+        actor: Box<Mlp>,
+        q1: Box<Mlp>,
+        obs: Vec<f32>,
+        first_row: usize,
+        rows: usize,
+        batch: usize,
+        caps: bool,
+    },
 }
 
 /// A worker's answer.
@@ -53,6 +73,9 @@ enum Reply {
     TargetValues(Vec<f32>),
     Caps(CapsGrad),
     Loss(f32),
+    Actions(Vec<f32>),
+    /// `Σ Q1` over the rows and their gradient, accumulated from zero.
+    ActorRows(f32, Vec<f32>),
 }
 
 /// How long a waiting thread spins before it sleeps.
@@ -161,6 +184,72 @@ impl UpdateWorker {
         });
     }
 
+    /// Give the worker a copy of the target policy `π'` for
+    /// [`Self::send_target_actions`] (again after every change of π').
+    pub fn send_actor_target(&mut self, actor_target: &Mlp) {
+        let _ = self
+            .jobs
+            .send(Job::ActorTarget(Box::new(actor_target.clone())));
+    }
+
+    /// Ask for `π'(s')` on the worker's copy of π' for `rows` rows of next
+    /// states (read it with [`Self::actions`]).
+    pub fn send_target_actions(&mut self, next: &[f32], rows: usize) {
+        let _ = self.jobs.send(Job::TargetActions {
+            next: next.to_vec(),
+            rows,
+        });
+    }
+
+    /// Ask for the actor's Q term over `rows` rows of `obs`, rows
+    /// `first_row..` of a batch of `batch` ([`ActorRows`]), with the last
+    /// [`Self::send_caps`] job's `d_pi` added when `caps` (read it with
+    /// [`Self::actor_rows`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn send_actor_rows(
+        &mut self,
+        actor: &Mlp,
+        q1: &Mlp,
+        obs: &[f32],
+        first_row: usize,
+        rows: usize,
+        batch: usize,
+        caps: bool,
+    ) {
+        let _ = self.jobs.send(Job::ActorRows {
+            actor: Box::new(actor.clone()),
+            q1: Box::new(q1.clone()),
+            obs: obs.to_vec(),
+            first_row,
+            rows,
+            batch,
+            caps,
+        });
+    }
+
+    /// The answer to the oldest job, a [`Self::send_target_actions`].
+    ///
+    /// # Panics
+    /// As [`Self::target_values`].
+    pub fn actions(&mut self) -> Vec<f32> {
+        match self.reply() {
+            Reply::Actions(a) => a,
+            _ => panic!("update worker: replies out of order"),
+        }
+    }
+
+    /// The answer to the oldest job, a [`Self::send_actor_rows`]: `Σ Q1`
+    /// over the rows and their parameter gradient (from zero).
+    ///
+    /// # Panics
+    /// As [`Self::target_values`].
+    pub fn actor_rows(&mut self) -> (f32, Vec<f32>) {
+        match self.reply() {
+            Reply::ActorRows(q, g) => (q, g),
+            _ => panic!("update worker: replies out of order"),
+        }
+    }
+
     /// The answer to the oldest job, a [`Self::send_target_values`].
     ///
     /// # Panics
@@ -228,6 +317,10 @@ fn serve(
     replies: &Sender<Reply>,
 ) -> Critic {
     let mut work = MlpWork::default();
+    let mut actor_target: Option<Box<Mlp>> = None;
+    let mut rows_work = ActorRows::default();
+    // The last CAPS job's `d_pi`, for an `ActorRows` job with `caps`.
+    let mut caps_d_pi = Vec::new();
     while let Ok(job) = recv_spinning(jobs) {
         let reply = match job {
             Job::TargetValues { x_next, batch } => {
@@ -242,9 +335,9 @@ fn serve(
                 batch,
             } => {
                 let a_pi = actor.forward(&obs, batch, &mut work).to_vec();
-                Reply::Caps(caps_terms(
-                    &actor, &cfg, &a_pi, &next, &perturbed, batch, &mut work,
-                ))
+                let g = caps_terms(&actor, &cfg, &a_pi, &next, &perturbed, batch, &mut work);
+                caps_d_pi.clone_from(&g.d_pi);
+                Reply::Caps(g)
             }
             Job::Regress {
                 x,
@@ -257,6 +350,35 @@ fn serve(
                     q2.soft_update(tau);
                 }
                 Reply::Loss(loss)
+            }
+            Job::ActorTarget(net) => {
+                actor_target = Some(net);
+                continue;
+            }
+            Job::TargetActions { next, rows } => {
+                // Without a copy of π' the reply is empty, and the
+                // learner's length check reports it.
+                Reply::Actions(
+                    actor_target
+                        .as_ref()
+                        .map(|a| a.forward(&next, rows, &mut work).to_vec())
+                        .unwrap_or_default(),
+                )
+            }
+            Job::ActorRows {
+                actor,
+                q1,
+                obs,
+                first_row,
+                rows,
+                batch,
+                caps,
+            } => {
+                let q_sum = rows_work.q_term(&actor, &q1, &obs, rows, batch);
+                let mut grad = vec![0.0; actor.params.len()];
+                let extra: &[Vec<f32>] = if caps { &caps_d_pi } else { &[] };
+                rows_work.backward(&actor, extra, first_row, &mut grad);
+                Reply::ActorRows(q_sum, grad)
             }
         };
         if replies.send(reply).is_err() {

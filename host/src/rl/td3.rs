@@ -88,15 +88,17 @@ pub struct Td3Config {
     pub updates_per_step: u64,
     /// Run Q2 and the CAPS terms on a second thread (true; see
     /// [`super::worker`]) inside [`Td3::run_episode`] and
-    /// [`Td3::with_parallel_critics`]; a bare [`Td3::update`] outside them
-    /// runs on one thread. Neither thread reads what the other writes, so
-    /// the weights are bit-identical to the single-thread run (tested).
+    /// [`Td3::with_parallel_critics`], and with a large actor (from
+    /// [`ROW_SPLIT_MIN_MACS`]) half the rows of `π'(s')`; a bare
+    /// [`Td3::update`] outside them runs on one thread. Neither thread
+    /// reads what the other writes, so the weights are bit-identical to
+    /// the single-thread run (tested).
     pub parallel_critics: bool,
     /// Sum the actor's gradient over two half batches, the second on the
     /// update's second thread under `parallel_critics` (false). It pays
-    /// with large actors: plain TD3 at 256-256 takes 2.6 instead of
-    /// 3.2 ms per update on two threads (`cargo bench -p host --bench
-    /// td3`), at 64-64 nothing. The halves round differently from one
+    /// with large actors: plain TD3 at 256-256 takes 2.64 instead of
+    /// 3.20 ms per update on two threads (`cargo bench -p host --bench
+    /// td3`); at 64-64 the actor's share is too small to matter. The halves round differently from one
     /// pass over the batch, so this is part of a run's config, not of the
     /// thread count: on or off, one thread and two give the same bits.
     pub actor_half_batches: bool,
@@ -257,6 +259,10 @@ impl Td3Config {
             self.tau
         );
         ensure!(self.policy_delay > 0, "policy_delay must be positive");
+        ensure!(
+            !self.actor_half_batches || self.batch_size >= 2,
+            "actor_half_batches needs a batch_size of at least 2"
+        );
         for (n, v) in [
             ("policy_noise_mps2", self.policy_noise_mps2),
             ("noise_clip_mps2", self.noise_clip_mps2),
@@ -1566,6 +1572,9 @@ mod tests {
         assert!(format!("{e:#}").contains("time_gaps_s"));
         let e = Td3Config::from_toml_str("critic_hidden = [0]\n", "c.toml").unwrap_err();
         assert!(format!("{e:#}").contains("critic_hidden"));
+        let e = Td3Config::from_toml_str("actor_half_batches = true\nbatch_size = 1\n", "c.toml")
+            .unwrap_err();
+        assert!(format!("{e:#}").contains("actor_half_batches"));
     }
 
     #[test]

@@ -1,13 +1,18 @@
 //! TD3 speed (issue 4): one update at batch 256 with the default config
 //! (64-64, CAPS terms), and plain TD3 with actor 64-64 and 256-256 and
-//! critics 256-256 (the Stable-Baselines3 comparison),
-//! environment steps per second, and one whole training step (explore,
-//! environment step, replay push, update) of the default config with the
-//! projected time of the 2000-episode recipe (1.3 M steps).
+//! critics 256-256 (the Stable-Baselines3 comparison; at 256-256 also with
+//! `actor_half_batches`), environment steps per second, and one whole
+//! training step (explore, environment step, replay push, update) of the
+//! default config with the projected time of the 2000-episode recipe
+//! (1.3 M steps).
 //!
 //! The machine is shared, so besides criterion's wall-clock figures this
 //! prints the thread's CPU time per update (from
 //! `/proc/thread-self/schedstat`, Linux only) as the median over blocks.
+//! For plain TD3 it also counts the FLOPs in the update's products and
+//! measures, in the same run, an FMA-only loop on as many threads: the
+//! fraction of that peak the update reaches, and the time the products
+//! would take at the peak.
 //!
 //! `cargo bench -p host --bench td3`
 

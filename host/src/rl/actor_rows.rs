@@ -6,7 +6,8 @@
 //! Two stages, because the CAPS terms' gradients with respect to `π(s)`
 //! ([`super::caps`]) join the Q term's between them. The same code runs on
 //! either thread of an update: with `Td3Config::actor_half_batches` the
-//! batch is two blocks, the second one on the worker ([`super::worker`]).
+//! batch is two blocks, the second one on the worker ([`super::worker`])
+//! when there is one.
 
 use super::nn::{Mlp, MlpWork};
 
@@ -79,6 +80,7 @@ impl ActorRows {
         grad: &mut [f32],
     ) {
         for d_pi in extra {
+            debug_assert!(d_pi.len() >= first_row + self.rows, "d_pi rows");
             for (d, g) in self.d_out.iter_mut().zip(&d_pi[first_row..]) {
                 *d += g;
             }

@@ -61,7 +61,8 @@ pub fn reference_config() -> Td3Config {
 
 /// Fields whose sizes or run lengths are not part of the method: the run
 /// length (`episodes`, `max_steps`), the seed, the evaluation and
-/// checkpoint cadence and how an update uses the cores.
+/// checkpoint cadence, and how an update uses the cores and orders its
+/// sums (`actor_half_batches` changes only the rounding).
 const NOT_METHOD: [&str; 7] = [
     "seed",
     "episodes",

@@ -6,7 +6,7 @@
 //! - [`caps`]: the CAPS smoothness terms of the actor loss;
 //! - [`critic`]: one of the twin critics (Q, Q', Adam);
 //! - [`actor_rows`]: the Q term of the actor update over a block of batch rows;
-//! - [`worker`]: the second thread of an update (Q2 and the CAPS terms);
+//! - [`worker`]: the second thread of an update (Q2, the CAPS terms, the actor's second row blocks);
 //! - [`departures`]: a training config's departures from the printed reward and the TD3 reference;
 //! - [`env`]: the car-following environment (state, update, reward, episodes);
 //! - [`model`]: a policy as a batched [`crate::models::CarFollowingModel`];

@@ -88,8 +88,9 @@ pub struct Td3Config {
     pub updates_per_step: u64,
     /// Run Q2 and the CAPS terms on a second thread (true; see
     /// [`super::worker`]) inside [`Td3::run_episode`] and
-    /// [`Td3::with_parallel_critics`], and with a large actor (from
-    /// [`ROW_SPLIT_MIN_MACS`]) half the rows of `π'(s')`; a bare
+    /// [`Td3::with_parallel_critics`], with a large actor (from
+    /// [`ROW_SPLIT_MIN_MACS`]) half the rows of `π'(s')`, and with
+    /// `actor_half_batches` the second half batch of the actor's Q term; a bare
     /// [`Td3::update`] outside them runs on one thread. Neither thread
     /// reads what the other writes, so the weights are bit-identical to
     /// the single-thread run (tested).
@@ -98,15 +99,16 @@ pub struct Td3Config {
     /// update's second thread under `parallel_critics` (false). It pays
     /// with large actors: plain TD3 at 256-256 takes 2.64 instead of
     /// 3.20 ms per update on two threads (`cargo bench -p host --bench
-    /// td3`); at 64-64 the actor's share is too small to matter. The halves round differently from one
-    /// pass over the batch, so this is part of a run's config, not of the
-    /// thread count: on or off, one thread and two give the same bits.
+    /// td3`); at 64-64 the actor's share is too small to matter. The
+    /// halves round differently from one pass over the batch, so this is
+    /// part of a run's config, not of the thread count: on or off, one
+    /// thread and two give the same bits.
     pub actor_half_batches: bool,
     /// Hidden layer widths of the actor ([64, 64]: what the ECU runs).
     pub actor_hidden: Vec<usize>,
     /// Hidden layer widths of each critic: [64, 64] [choice, by measurement].
     /// The TD3 paper's [256, 256] makes one update about 8 times dearer
-    /// here on one thread (6.3 ms for plain TD3 against 0.80 ms for the
+    /// here on one thread (4.31 ms for plain TD3 against 0.524 ms for the
     /// default with its CAPS terms, `cargo bench -p host --bench td3`)
     /// for no better policy: in an earlier comparison over 300k steps both
     /// reached zero validation collisions and the same validation reward.
@@ -782,7 +784,7 @@ impl Td3 {
         // worker (row by row the same values).
         s.a_next.clear();
         match self.worker.as_mut() {
-            Some(w) if split_rows => {
+            Some(w) if split_rows && w.has_actor_target() => {
                 let h = b / 2;
                 w.send_target_actions(&s.next[h * OBS_DIM..], b - h);
                 let first = self
@@ -941,11 +943,12 @@ impl Td3 {
             self.q1.soft_update(tau);
             match self.worker.as_mut() {
                 None => self.q2.soft_update(tau),
-                Some(w) if split_rows => w.send_actor_target(&self.actor_target),
+                Some(w) if w.has_actor_target() => w.send_actor_target(&self.actor_target),
                 Some(_) => {}
             }
         }
-        // Q2's loss: computed here, or the worker's reply (it sent a
+        // Q2's loss: computed here, read from the worker before the second
+        // half batch (`l2_there`), or the worker's reply now (it got a
         // regression job above exactly when `l2_here` is `None`).
         let q2 = match (l2_here, l2_there) {
             (Some(l), _) | (None, Some(l)) => l,
@@ -966,8 +969,10 @@ impl Td3 {
     /// Run `f` with Q2 on a second thread when `cfg.parallel_critics` (else
     /// on this one): every [`Td3::update`] inside hands Q2's half of the
     /// update to that thread ([`super::worker`]). The weights are the same
-    /// bits either way. While `f` runs, `self.q2` is a placeholder; if `f`
-    /// panics, Q2 comes back from the worker before the panic goes on.
+    /// bits either way. While `f` runs, `self.q2` is a placeholder (and the
+    /// worker holds copies of π', so `f` changes the networks only through
+    /// [`Td3::update`]); if `f` panics, Q2 comes back from the worker
+    /// before the panic goes on.
     ///
     /// ```
     /// let cfg = host::rl::td3::Td3Config { actor_hidden: vec![8], critic_hidden: vec![8], learning_starts: 0, ..Default::default() };
@@ -1490,59 +1495,63 @@ mod tests {
 
     #[test]
     fn half_batches_and_row_blocks_on_the_worker_keep_one_thread_and_two_identical() {
-        // A 256-256 actor at batch 64 reaches ROW_SPLIT_MIN_MACS: π'(s')
-        // also runs in two row blocks, the second on the worker.
-        let base = Td3Config {
-            actor_hidden: vec![256, 256],
-            critic_hidden: vec![32],
-            batch_size: 64,
-            learning_starts: 0,
-            ..tiny_cfg(5)
-        };
-        assert!(Td3::new(base.clone()).unwrap().splits_actor_rows());
-        for caps in [false, true] {
-            let mut cfg = base.clone();
-            if !caps {
-                cfg.smoothness.temporal_weight = 0.0;
-                cfg.smoothness.spatial_weight = 0.0;
-            }
-            for halves in [false, true] {
-                let cfg = Td3Config {
-                    actor_half_batches: halves,
-                    ..cfg.clone()
-                };
-                let (two, l_two) = updated(&cfg, 6);
-                let (one, l_one) = updated(
+        // A 256-256 actor at batch 65 reaches ROW_SPLIT_MIN_MACS (π'(s')
+        // in two row blocks, the second on the worker); 16-16 at batch 33
+        // does not. Both batches are odd: the halves differ in size.
+        for (actor, batch, splits) in [(vec![256, 256], 65, true), (vec![16, 16], 33, false)] {
+            let base = Td3Config {
+                actor_hidden: actor,
+                critic_hidden: vec![32],
+                batch_size: batch,
+                learning_starts: 0,
+                ..tiny_cfg(5)
+            };
+            assert_eq!(Td3::new(base.clone()).unwrap().splits_actor_rows(), splits);
+            for caps in [false, true] {
+                let mut cfg = base.clone();
+                if !caps {
+                    cfg.smoothness.temporal_weight = 0.0;
+                    cfg.smoothness.spatial_weight = 0.0;
+                }
+                let case = format!("batch {batch}, caps {caps}");
+                for halves in [false, true] {
+                    let cfg = Td3Config {
+                        actor_half_batches: halves,
+                        ..cfg.clone()
+                    };
+                    let (two, l_two) = updated(&cfg, 6);
+                    let (one, l_one) = updated(
+                        &Td3Config {
+                            parallel_critics: false,
+                            ..cfg.clone()
+                        },
+                        6,
+                    );
+                    assert_eq!(l_one, l_two, "{case}, halves {halves}");
+                    assert_eq!(one.actor, two.actor, "{case}, halves {halves}");
+                    assert_eq!(one.actor_target, two.actor_target);
+                    assert_eq!((&one.q1.net, &one.q2.net), (&two.q1.net, &two.q2.net));
+                    assert_eq!(l_two[1].smoothness.is_some(), caps);
+                }
+                // Half batches sum the same gradient in another order:
+                // other bits, the same weights to rounding.
+                let (whole, _) = updated(&cfg, 6);
+                let (halves, _) = updated(
                     &Td3Config {
-                        parallel_critics: false,
+                        actor_half_batches: true,
                         ..cfg.clone()
                     },
                     6,
                 );
-                assert_eq!(l_one, l_two, "caps {caps}, halves {halves}");
-                assert_eq!(one.actor, two.actor);
-                assert_eq!(one.actor_target, two.actor_target);
-                assert_eq!((&one.q1.net, &one.q2.net), (&two.q1.net, &two.q2.net));
-                assert_eq!(l_two[1].smoothness.is_some(), caps);
+                let (w, h) = (&whole.actor.net.params, &halves.actor.net.params);
+                assert_ne!(w, h, "{case}: the halves were not taken");
+                let worst = w
+                    .iter()
+                    .zip(h)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0f32, f32::max);
+                assert!(worst < 1e-5, "{case}: weights differ by {worst}");
             }
-            // Half batches sum the same gradient in another order: other
-            // bits, the same weights to rounding.
-            let (whole, _) = updated(&cfg, 6);
-            let (halves, _) = updated(
-                &Td3Config {
-                    actor_half_batches: true,
-                    ..cfg.clone()
-                },
-                6,
-            );
-            let (w, h) = (&whole.actor.net.params, &halves.actor.net.params);
-            assert_ne!(w, h, "caps {caps}: the halves were not taken");
-            let worst = w
-                .iter()
-                .zip(h)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0f32, f32::max);
-            assert!(worst < 1e-5, "caps {caps}: weights differ by {worst}");
         }
     }
 

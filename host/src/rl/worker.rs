@@ -1,6 +1,7 @@
 //! The second thread of a TD3 update ([`UpdateWorker`]): Q2's half of the
-//! critic work, the CAPS terms of the actor loss and, with large actors,
-//! half the rows of `π'(s')` and of the actor's Q term.
+//! critic work, the CAPS terms of the actor loss, with large actors half
+//! the rows of `π'(s')` and, with `actor_half_batches`, the second half
+//! batch of the actor's Q term.
 //!
 //! Neither reads what the other thread writes during an update: Q2 never
 //! reads Q1, the CAPS terms need only the actor's weights (unchanged
@@ -99,7 +100,8 @@ fn recv_spinning<T>(rx: &Receiver<T>) -> Result<T, RecvError> {
     }
 }
 
-/// Q2 on its own thread, with the CAPS terms, driven by jobs in order.
+/// Q2 on its own thread, with the CAPS terms and the actor's row blocks,
+/// driven by jobs in order.
 ///
 /// ```
 /// use host::rl::{critic::Critic, worker::UpdateWorker};
@@ -120,6 +122,8 @@ fn recv_spinning<T>(rx: &Receiver<T>) -> Result<T, RecvError> {
 pub struct UpdateWorker {
     jobs: Sender<Job>,
     replies: Receiver<Reply>,
+    /// Whether the worker was given a copy of π'.
+    has_actor_target: bool,
     /// `None` only after the thread was found gone.
     thread: Option<JoinHandle<Critic>>,
 }
@@ -139,6 +143,7 @@ impl UpdateWorker {
         Self {
             jobs,
             replies,
+            has_actor_target: false,
             thread: Some(thread),
         }
     }
@@ -187,9 +192,15 @@ impl UpdateWorker {
     /// Give the worker a copy of the target policy `π'` for
     /// [`Self::send_target_actions`] (again after every change of π').
     pub fn send_actor_target(&mut self, actor_target: &Mlp) {
+        self.has_actor_target = true;
         let _ = self
             .jobs
             .send(Job::ActorTarget(Box::new(actor_target.clone())));
+    }
+
+    /// Whether [`Self::send_actor_target`] gave the worker a copy of π'.
+    pub fn has_actor_target(&self) -> bool {
+        self.has_actor_target
     }
 
     /// Ask for `π'(s')` on the worker's copy of π' for `rows` rows of next

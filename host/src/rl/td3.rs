@@ -604,6 +604,8 @@ struct Scratch {
     target: Vec<f32>,
     q2_next: Vec<f32>,
     grad_a: Vec<f32>,
+    /// The second half batch's actor gradient (`actor_half_batches`).
+    grad_b: Vec<f32>,
     perturbed: Vec<f32>,
     w_caps: MlpWork,
     w_actor_t: MlpWork,
@@ -757,7 +759,6 @@ impl Td3 {
         let b = self.cfg.batch_size;
         let n = self.buffer.len();
         assert!(n > 0, "update on an empty replay buffer");
-        let split_rows = self.splits_actor_rows();
         let s = &mut self.scratch;
         let p = &self.actor;
         s.obs.resize(b * OBS_DIM, 0.0);
@@ -784,7 +785,9 @@ impl Td3 {
         // worker (row by row the same values).
         s.a_next.clear();
         match self.worker.as_mut() {
-            Some(w) if split_rows && w.has_actor_target() => {
+            // The worker holds a copy of π' exactly when the rows split
+            // (`with_parallel_critics`).
+            Some(w) if w.has_actor_target() => {
                 let h = b / 2;
                 w.send_target_actions(&s.next[h * OBS_DIM..], b - h);
                 let first = self
@@ -918,20 +921,18 @@ impl Td3 {
             s.rows.backward(&self.actor.net, &d_pi, 0, &mut s.grad_a);
             if half {
                 // The second block's gradient, from zero, added to the first's.
-                let grad2 = match self.worker.as_mut() {
+                match self.worker.as_mut() {
                     Some(w) => {
                         l2_there = Some(w.loss());
-                        let (q, g) = w.actor_rows();
-                        q_sum2 = q;
-                        g
+                        (q_sum2, s.grad_b) = w.actor_rows();
                     }
                     None => {
-                        let mut g = vec![0.0; self.actor.net.params.len()];
-                        s.rows2.backward(&self.actor.net, &d_pi, h, &mut g);
-                        g
+                        s.grad_b.clear();
+                        s.grad_b.resize(self.actor.net.params.len(), 0.0);
+                        s.rows2.backward(&self.actor.net, &d_pi, h, &mut s.grad_b);
                     }
-                };
-                for (g, g2) in s.grad_a.iter_mut().zip(&grad2) {
+                }
+                for (g, g2) in s.grad_a.iter_mut().zip(&s.grad_b) {
                     *g += g2;
                 }
                 q_sum += q_sum2;
@@ -1001,8 +1002,9 @@ impl Td3 {
         r.unwrap_or_else(|p| std::panic::resume_unwind(p))
     }
 
-    /// Whether `π'(s')` runs in two row blocks, the second on the worker:
-    /// when the actor's products at one batch reach [`ROW_SPLIT_MIN_MACS`].
+    /// Whether `π'(s')` runs in two row blocks, the second on the worker
+    /// (decided when the worker starts): when the actor's products at one
+    /// batch reach [`ROW_SPLIT_MIN_MACS`].
     /// The values are the same either way; only the time differs.
     fn splits_actor_rows(&self) -> bool {
         let sizes = &self.actor_target.sizes;

@@ -63,6 +63,12 @@ impl ActorRows {
         q_sum
     }
 
+    /// `mean |Q1(s, π(s))|` over the rows of the last [`Self::q_term`].
+    pub fn q_abs_mean(&self) -> f32 {
+        let q = self.q.acts.last().map_or(&[][..], |a| &a[..]);
+        q.iter().map(|x| x.abs()).sum::<f32>() / q.len().max(1) as f32
+    }
+
     /// `π(s)` of the rows of the last [`Self::q_term`].
     pub fn actions(&self) -> &[f32] {
         self.actor.acts.last().map_or(&[], |a| &a[..])

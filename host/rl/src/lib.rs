@@ -8,6 +8,7 @@
 //! - [`nn`]: dense layers, ReLU, tanh head, MSE, forward and backward;
 //! - [`adam`]: the Adam optimiser;
 //! - [`caps`]: the CAPS smoothness terms of the actor loss;
+//! - [`reference`]: the behaviour prior of the actor loss (the constant-time-gap reference law);
 //! - [`critic`]: one of the twin critics (Q, Q', Adam);
 //! - [`actor_rows`]: the Q term of the actor update over a block of batch rows;
 //! - [`worker`]: the second thread of an update (Q2, the CAPS terms, the actor's second row blocks);
@@ -22,7 +23,7 @@
 //!   from the caller through [`trainer::TrainingOutputs`]);
 //! - [`departures`]: a training config's departures from the printed reward and the TD3 reference.
 //!
-//! Dependency order inside the crate: `gemm` → `nn` → `adam`, `caps`,
+//! Dependency order inside the crate: `gemm` → `nn` → `adam`, `caps`, `reference`,
 //! `critic` → `actor_rows`, `worker` → `env` → `td3` → `model` →
 //! `trainer`; `departures` beside them. Nothing here reads ONNX or draws
 //! plots (no `policy_export`, tract or plotters): that is `headway-report`.
@@ -38,6 +39,7 @@ pub mod env;
 pub mod gemm;
 pub mod model;
 pub mod nn;
+pub mod reference;
 pub mod td3;
 pub mod trainer;
 pub mod worker;

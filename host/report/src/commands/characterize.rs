@@ -202,7 +202,9 @@ pub fn model_factory<'a>(
         Ok(match (radar, policy) {
             (None, _) | (_, PolicyFile::Idm(_)) => m,
             (Some(r), PolicyFile::Firmware { .. }) => Box::new(Radar::new(m, r, NoTarget::Signal)),
-            (Some(r), PolicyFile::Float { .. }) => Box::new(Radar::new(m, r, NoTarget::Substitute)),
+            (Some(r), PolicyFile::Float { .. } | PolicyFile::Reference(_)) => {
+                Box::new(Radar::new(m, r, NoTarget::Substitute))
+            }
         })
     }
 }
@@ -463,7 +465,7 @@ pub fn summary_text(r: &CharacterizeReport) -> String {
     let _ = writeln!(
         s,
         "characterize {} ({}), {:.2} s",
-        r.policy.path.as_deref().unwrap_or("idm"),
+        r.policy.path.as_deref().unwrap_or(r.policy.kind.as_str()),
         r.policy.kind,
         r.wall_s
     );
@@ -610,6 +612,7 @@ fn write_outputs(out: &OutDir, r: &CharacterizeReport) -> Result<()> {
     out.write_csv("overspeed.csv", &res.overspeed)?;
     let kind: &'static str = match r.policy.kind.as_str() {
         "idm" => "idm",
+        "cth" => "cth",
         "firmware" => "firmware",
         _ => "td3",
     };

@@ -3,6 +3,7 @@
 //! | `PATH` | model |
 //! |---|---|
 //! | `idm` | the IDM of docs/science.md §5 (`--idm-set` picks the parameters) |
+//! | `cth`, `cth:K_S,K_V` | the constant-time-gap reference law of docs/science.md §2c ([`Cth`]; default gains, or these two), behind the radar as the policies are |
 //! | `*.json` | an `actor.json` of `headway train`: the float policy ([`PolicyModel`]) |
 //! | `*.hwp` | a policy blob: the firmware controller, fixed point, envelope on ([`FirmwareModel`]) |
 //! | `*.onnx` | an ONNX actor read by `policy_export` (any actor of the supported shape): the float policy |
@@ -16,6 +17,7 @@ use super::models::IdmSet;
 use crate::actor_onnx::ActorOnnx;
 use headway_rl::model::PolicyModel;
 use headway_rl::td3::Policy;
+use headway_sim::models::cth::{Cth, CthParams};
 use headway_sim::models::firmware::{FirmwareConfig, FirmwareModel};
 use headway_sim::models::idm::Idm;
 use headway_sim::models::{CarFollowingModel, PolicyInfo};
@@ -29,6 +31,8 @@ pub use headway_policy_export::quant::AlignedBlob;
 pub enum PolicyFile {
     /// The human-driver model.
     Idm(IdmSet),
+    /// The constant-time-gap reference law.
+    Reference(CthParams),
     /// A float policy from an `actor.json`.
     Float {
         /// Where it was read from.
@@ -74,7 +78,7 @@ pub fn training_config(path: &Path) -> Result<Option<headway_rl::td3::Td3Config>
     Ok(Some(cfg))
 }
 
-/// Load `spec`: `idm`, or a path ending in `.json`, `.hwp` or `.onnx`.
+/// Load `spec`: `idm`, `cth[:K_S,K_V]`, or a path ending in `.json`, `.hwp` or `.onnx`.
 /// `idm_set` applies to `idm`. Errors name the file and what is wrong.
 ///
 /// ```
@@ -88,6 +92,9 @@ pub fn load(spec: &str, idm_set: IdmSet) -> Result<PolicyFile> {
     if spec == "idm" {
         return Ok(PolicyFile::Idm(idm_set));
     }
+    if spec == "cth" || spec.starts_with("cth:") {
+        return reference_law(spec, &spec[3..]);
+    }
     let path = Path::new(spec);
     let ext = path
         .extension()
@@ -97,10 +104,41 @@ pub fn load(spec: &str, idm_set: IdmSet) -> Result<PolicyFile> {
         Some("hwp") => load_blob(path),
         Some("onnx") => load_onnx(path),
         _ => bail!(
-            "--policy {}: expected `idm`, an actor.json, a .hwp blob or an .onnx actor",
+            "--policy {}: expected `idm`, `cth`, an actor.json, a .hwp blob or an .onnx actor",
             path.display()
         ),
     }
+}
+
+/// `cth` (the reference law's defaults) or `cth:K_S,K_V` (its gap gain
+/// and relative-speed gain, everything else default); `rest` is what
+/// follows `cth` in `spec`.
+///
+/// ```
+/// use headway_report::commands::{policy_file::{load, PolicyFile}, models::IdmSet};
+/// let PolicyFile::Reference(p) = load("cth:0.1,1.0", IdmSet::Spec).unwrap() else { panic!() };
+/// assert_eq!((p.gap_gain_per_s2, p.rel_speed_gain), (0.1, 1.0));
+/// let e = format!("{:#}", load("cth:0.1", IdmSet::Spec).unwrap_err());
+/// assert!(e.contains("--policy cth:0.1") && e.contains("K_S,K_V"), "{e}");
+/// ```
+fn reference_law(spec: &str, rest: &str) -> Result<PolicyFile> {
+    let mut p = CthParams::default();
+    if !rest.is_empty() {
+        let gains: Vec<Option<f64>> = rest
+            .strip_prefix(':')
+            .unwrap_or("?")
+            .split(',')
+            .map(|t| t.trim().parse().ok())
+            .collect();
+        let [Some(k_s), Some(k_v)] = gains[..] else {
+            bail!(
+                "--policy {spec}: expected `cth` or `cth:K_S,K_V` (two numbers, e.g. cth:0.1,1.0)"
+            );
+        };
+        (p.gap_gain_per_s2, p.rel_speed_gain) = (k_s, k_v);
+    }
+    p.validate().with_context(|| format!("--policy {spec}"))?;
+    Ok(PolicyFile::Reference(p))
 }
 
 /// Read an `actor.json` (the file of `headway train`, or a bare [`Policy`]).
@@ -157,6 +195,7 @@ impl PolicyFile {
     pub fn model(&self) -> Result<Box<dyn CarFollowingModel + '_>> {
         Ok(match self {
             PolicyFile::Idm(set) => Box::new(Idm::new(set.params()).context("IDM parameters")?),
+            PolicyFile::Reference(p) => Box::new(Cth::new(*p).context("reference law parameters")?),
             PolicyFile::Float { policy, .. } => Box::new(PolicyModel::new(policy.clone())),
             PolicyFile::Firmware { blob, config, .. } => {
                 Box::new(FirmwareModel::new(blob.bytes(), *config)?)
@@ -164,10 +203,11 @@ impl PolicyFile {
         })
     }
 
-    /// Short name: `idm`, `td3` or `firmware`.
+    /// Short name: `idm`, `cth`, `td3` or `firmware`.
     pub fn kind(&self) -> &'static str {
         match self {
             PolicyFile::Idm(_) => "idm",
+            PolicyFile::Reference(_) => "cth",
             PolicyFile::Float { .. } => "td3",
             PolicyFile::Firmware { .. } => "firmware",
         }
@@ -180,6 +220,11 @@ impl PolicyFile {
                 kind: "idm".into(),
                 path: None,
                 detail: serde_json::json!({ "idm_set": set, "idm": set.params() }),
+            },
+            PolicyFile::Reference(p) => PolicyInfo {
+                kind: "cth".into(),
+                path: None,
+                detail: serde_json::json!({ "cth": p }),
             },
             PolicyFile::Float { path, policy } => policy.info(Some(path.display().to_string())),
             PolicyFile::Firmware { path, blob, config } => {

@@ -13,6 +13,7 @@ use super::OBS_DIM;
 use crate::adam::AdamConfig;
 use crate::caps::SmoothnessConfig;
 use crate::env::EnvConfig;
+use crate::reference::ReferenceConfig;
 
 /// Every TD3 hyperparameter (`docs/science.md` §2b). `Default` is that
 /// section's set; `configs/td3.toml` writes it out with comments.
@@ -102,6 +103,9 @@ pub struct Td3Config {
     pub leader_noise: LeaderNoiseConfig,
     /// Action smoothness regularisation of the actor \[choice] ([`SmoothnessConfig`]).
     pub smoothness: SmoothnessConfig,
+    /// The behaviour prior of the actor loss \[choice] ([`ReferenceConfig`];
+    /// `weight = 0`: off).
+    pub reference: ReferenceConfig,
     /// A platoon run at every validation \[choice] ([`PlatoonValidationConfig`]).
     pub platoon_validation: PlatoonValidationConfig,
     /// How `headway train` picks `actor_best` \[choice] ([`SelectionConfig`];
@@ -200,6 +204,7 @@ impl Default for Td3Config {
             steady_training: SteadyTrainingConfig::default(),
             leader_noise: LeaderNoiseConfig::default(),
             smoothness: SmoothnessConfig::default(),
+            reference: ReferenceConfig::default(),
             platoon_validation: PlatoonValidationConfig::default(),
             selection: SelectionConfig::default(),
         }
@@ -313,6 +318,19 @@ impl Td3Config {
             ensure!(
                 v.is_finite() && v >= 0.0,
                 "{n} must be a non-negative number, got {v}"
+            );
+        }
+        let r = &self.reference;
+        ensure!(
+            r.weight.is_finite() && r.weight >= 0.0,
+            "reference.weight must be a non-negative number, got {}",
+            r.weight
+        );
+        if r.enabled() {
+            r.law.validate().context("reference.law")?;
+            ensure!(
+                !self.actor_half_batches,
+                "reference.weight > 0 needs actor_half_batches = false (the prior is taken over the whole batch at once)"
             );
         }
         Ok(())

@@ -17,6 +17,7 @@ use crate::caps::perturbed_states;
 use crate::critic::Critic;
 use crate::env::{CarFollowingEnv, EpisodeStats, Obs};
 use crate::nn::{Mlp, MlpWork};
+use crate::reference::{prior_term, reference_actions};
 use crate::worker::{start_worker, UpdateWorker};
 
 /// Multiply-adds of the actor at one batch from which half the rows of
@@ -38,6 +39,9 @@ pub struct Losses {
     /// The CAPS terms `λ_T mean|π(s) - π(s')| + λ_S mean|π(s) - π(s̃)|`
     /// when the actor was updated ([`SmoothnessConfig`](crate::caps::SmoothnessConfig)).
     pub smoothness: Option<f32>,
+    /// The behaviour prior `w · mean|Q1| · mean (π(s) − ã_ref(s))²` when
+    /// the actor was updated ([`ReferenceConfig`](crate::reference::ReferenceConfig)).
+    pub reference: Option<f32>,
 }
 
 /// Scratch buffers of an update and of exploration (never serialised).
@@ -63,6 +67,8 @@ pub(super) struct Scratch {
     explore_work: MlpWork,
     /// The buffers of [`SecondThread::Local`].
     local: LocalWork,
+    /// `ã_ref(s)` of the behaviour prior.
+    reference_out: Vec<f32>,
 }
 
 /// The TD3 learner: actor, twin critics, their targets and optimisers, the
@@ -210,6 +216,7 @@ impl Td3 {
             second_actor_grad,
             actor_target_work,
             local,
+            reference_out,
             ..
         } = scratch;
         let mut second = SecondThread::new(worker.as_mut(), q2, cfg.critic_adam, local);
@@ -268,7 +275,7 @@ impl Td3 {
         let q1_loss = q1.regress(&cfg.critic_adam, state_actions, q_target, batch_size);
         *updates += 1;
 
-        let (mut actor_loss, mut smoothness) = (None, None);
+        let (mut actor_loss, mut smoothness, mut reference) = (None, None, None);
         if actor_turn {
             // 5. Delayed policy update: the actor descends
             // -mean Q1(s, π(s)) + the CAPS terms, the Q term over one
@@ -287,7 +294,7 @@ impl Td3 {
             }
             let mut q1_sum =
                 actor_rows.q_term(&actor.net, &q1.net, first_obs, first_rows, batch_size);
-            let d_pi = if caps {
+            let mut d_pi = if caps {
                 let terms = second.caps(
                     &actor.net,
                     &cfg.smoothness,
@@ -303,6 +310,19 @@ impl Td3 {
                 actor_grad.resize(actor.net.params.len(), 0.0);
                 Vec::new()
             };
+            if cfg.reference.enabled() {
+                // The prior over the whole batch (config: no half batches).
+                let units = actor.units();
+                reference_actions(&cfg.reference.law, &units, &batch.obs, reference_out);
+                let (value, d_ref) = prior_term(
+                    cfg.reference.weight,
+                    actor_rows.q_abs_mean(),
+                    actor_rows.actions(),
+                    reference_out,
+                );
+                reference = Some(value);
+                d_pi.push(d_ref);
+            }
             actor_rows.backward(&actor.net, &d_pi, 0, actor_grad);
             if cfg.actor_half_batches {
                 q1_sum += second.actor_rows(&actor.net, &d_pi, second_actor_grad);
@@ -323,6 +343,7 @@ impl Td3 {
             q2: second.q2_loss(),
             actor: actor_loss,
             smoothness,
+            reference,
         }
     }
 

@@ -68,6 +68,16 @@ impl Policy {
         f64::from(self.action_centre + self.action_half_range * a_norm)
     }
 
+    /// The normalisation and output map, for the behaviour prior.
+    pub fn units(&self) -> crate::reference::Units {
+        crate::reference::Units {
+            obs_offset: self.obs_offset,
+            obs_scale: self.obs_scale,
+            action_centre: self.action_centre,
+            action_half_range: self.action_half_range,
+        }
+    }
+
     /// Inverse of [`Self::to_accel`].
     pub fn to_norm(&self, accel_mps2: f64) -> f32 {
         (accel_mps2 as f32 - self.action_centre) / self.action_half_range

@@ -352,3 +352,70 @@ fn half_batches_and_row_blocks_on_the_worker_keep_one_thread_and_two_identical()
         }
     }
 }
+
+/// Mean |π(s) − a_ref(s)| in m/s² over a grid of states.
+fn distance_to_law(t: &Td3, law: &headway_sim::models::cth::CthParams) -> f64 {
+    let mut sum = 0.0;
+    let mut n = 0.0;
+    for v in [5.0, 12.0, 20.0] {
+        for dv in [-2.0, 0.0, 2.0] {
+            for s in [15.0, 30.0, 60.0] {
+                let a = t.actor.act(&[v, dv, s, 1.5]);
+                sum += (a - headway_sim::models::cth::cth_accel(law, v, dv, s, 1.5)).abs();
+                n += 1.0;
+            }
+        }
+    }
+    sum / n
+}
+
+/// With the behaviour prior on, the actor's updates pull it to the
+/// reference law; without it, the same updates leave it where the critic
+/// leads (same seed, same transitions).
+#[test]
+fn the_behaviour_prior_pulls_the_actor_to_the_reference_law() {
+    let run = |weight: f32| {
+        let mut cfg = tiny_cfg(5);
+        cfg.reference.weight = weight;
+        cfg.smoothness = crate::caps::SmoothnessConfig {
+            temporal_weight: 0.0,
+            spatial_weight: 0.0,
+            ..Default::default()
+        };
+        let mut t = Td3::new(cfg).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..2000 {
+            let o = Obs {
+                speed_mps: rng.random_range(0.0..25.0),
+                rel_speed_mps: rng.random_range(-3.0..3.0),
+                gap_m: rng.random_range(5.0..80.0),
+                time_gap_s: 1.5,
+            };
+            t.buffer.push(
+                &o,
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                &o,
+                false,
+            );
+        }
+        let before = distance_to_law(&t, &t.cfg.reference.law);
+        let mut reference = None;
+        for _ in 0..1500 {
+            let l = t.update();
+            reference = l.reference.or(reference);
+        }
+        (before, distance_to_law(&t, &t.cfg.reference.law), reference)
+    };
+    let (before, with_prior, value) = run(50.0);
+    let (_, without, none) = run(0.0);
+    assert!(value.is_some() && none.is_none());
+    assert!(
+        with_prior < 0.25 * before,
+        "{before:.3} -> {with_prior:.3} m/s²"
+    );
+    assert!(
+        with_prior < 0.5 * without,
+        "prior {with_prior:.3}, none {without:.3} m/s²"
+    );
+}

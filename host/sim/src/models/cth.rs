@@ -1,0 +1,247 @@
+//! The constant-time-gap reference law (`docs/science.md` §2c): the linear
+//! ACC law that holds `S* = S0 + vT`, cruises at a set speed just above `v_lim` on a free road and
+//! is string stable at every T it is tuned for. It is the behaviour prior of
+//! the training recipe's actor loss (`headway_rl::td3::ReferenceConfig`), and
+//! a controller of its own for the characterisation and the ablation.
+//!
+//! ```text
+//! a_follow = k_S (S − S0 − vT) + (k_V / T) Δv
+//! a_cruise = k_C (v_set − v)
+//! a        = clamp(min(a_follow, a_cruise), a_min, a_max)
+//! ```
+//!
+//! Why `k_V / T`: a law whose equilibrium is `S0 + vT` is string stable at
+//! low frequency when `k_S T² + 2 k_ΔV T ≥ 2` (Wilson and Ward 2011, with
+//! `f_v = −k_S T`), so the relative-speed gain a short T needs is larger,
+//! and a long T can make do with a gentler one (less jerk behind a noisy
+//! leader). With `k_ΔV = k_V / T` the condition reads `k_S T² + 2 k_V ≥ 2`:
+//! `k_V = 1.0` with `k_S = 0.1` meets it at every T and keeps the speed's
+//! step response free of undershoot, so the peak deviation shrinks along
+//! the platoon too (§9.6).
+
+use serde::{Deserialize, Serialize};
+
+use super::{BatchInputs, CarFollowingModel};
+
+/// The reference law's gains and limits. `Default`: `docs/science.md` §2c.
+///
+/// ```
+/// let p = headway_sim::models::cth::CthParams::default();
+/// assert_eq!((p.gap_gain_per_s2, p.rel_speed_gain, p.set_speed_mps), (0.1, 1.0, 25.8));
+/// assert!(p.string_stability_margin(1.0) > 0.0);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CthParams {
+    /// S0 of `S* = S0 + vT`, m (2, as the reward's).
+    pub min_gap_m: f64,
+    /// k_S, acceleration per metre of gap error, 1/s² (0.1).
+    pub gap_gain_per_s2: f64,
+    /// k_V, dimensionless: the relative-speed gain is `k_V / T`, 1/s (1.0).
+    pub rel_speed_gain: f64,
+    /// v_set, the set speed on a free road, m/s (25.8: the reward's v_lim
+    /// of 25 plus 0.8, so that a vehicle behind a leader at v_lim can still
+    /// close a gap, and stays within §9.7's 1 m/s of v_lim).
+    pub set_speed_mps: f64,
+    /// k_C, acceleration per m/s below v_set, 1/s (0.5).
+    pub cruise_gain_per_s: f64,
+    /// a_min, m/s² (−4, the action range's floor).
+    pub accel_min_mps2: f64,
+    /// a_max, m/s² (2, the action range's top).
+    pub accel_max_mps2: f64,
+}
+
+impl Default for CthParams {
+    fn default() -> Self {
+        Self {
+            min_gap_m: 2.0,
+            gap_gain_per_s2: 0.1,
+            rel_speed_gain: 1.0,
+            set_speed_mps: 25.8,
+            cruise_gain_per_s: 0.5,
+            accel_min_mps2: -4.0,
+            accel_max_mps2: 2.0,
+        }
+    }
+}
+
+impl CthParams {
+    /// Check every parameter; the error names the field.
+    ///
+    /// ```
+    /// let p = headway_sim::models::cth::CthParams { gap_gain_per_s2: 0.0, ..Default::default() };
+    /// assert!(p.validate().unwrap_err().to_string().contains("gap_gain_per_s2"));
+    /// ```
+    pub fn validate(&self) -> anyhow::Result<()> {
+        let positive = [
+            ("min_gap_m", self.min_gap_m),
+            ("gap_gain_per_s2", self.gap_gain_per_s2),
+            ("rel_speed_gain", self.rel_speed_gain),
+            ("set_speed_mps", self.set_speed_mps),
+            ("cruise_gain_per_s", self.cruise_gain_per_s),
+            ("accel_max_mps2", self.accel_max_mps2),
+        ];
+        for (name, v) in positive {
+            anyhow::ensure!(
+                v.is_finite() && v > 0.0,
+                "reference law parameter {name} must be a positive number, got {v}"
+            );
+        }
+        anyhow::ensure!(
+            self.accel_min_mps2.is_finite() && self.accel_min_mps2 < 0.0,
+            "reference law parameter accel_min_mps2 must be a negative number, got {}",
+            self.accel_min_mps2
+        );
+        Ok(())
+    }
+
+    /// The low-frequency string-stability margin `k_S T² + 2 k_V − 2` at
+    /// time gap `T` (stable when ≥ 0; module docs).
+    ///
+    /// ```
+    /// let p = headway_sim::models::cth::CthParams { rel_speed_gain: 0.5, ..Default::default() };
+    /// assert!(p.string_stability_margin(1.0) < 0.0);
+    /// ```
+    pub fn string_stability_margin(&self, time_gap_s: f64) -> f64 {
+        self.gap_gain_per_s2 * time_gap_s * time_gap_s + 2.0 * self.rel_speed_gain - 2.0
+    }
+}
+
+/// The reference law's acceleration for one vehicle (module docs). A time
+/// gap `T ≤ 0` is read as the smallest the law is defined for, 0.1 s.
+///
+/// ```
+/// use headway_sim::models::cth::{cth_accel, CthParams};
+/// let p = CthParams::default();
+/// // At S* behind a leader at the same speed: no acceleration.
+/// assert_eq!(cth_accel(&p, 15.0, 0.0, 2.0 + 15.0 * 1.5, 1.5), 0.0);
+/// // Free road at v_set: cruise.
+/// assert_eq!(cth_accel(&p, 25.8, 0.0, 1e9, 1.5), 0.0);
+/// // Far behind: full acceleration.
+/// assert_eq!(cth_accel(&p, 10.0, 0.0, 200.0, 1.5), 2.0);
+/// ```
+pub fn cth_accel(
+    p: &CthParams,
+    speed_mps: f64,
+    rel_speed_mps: f64,
+    gap_m: f64,
+    time_gap_s: f64,
+) -> f64 {
+    let t = time_gap_s.max(0.1);
+    let gap_error = gap_m - (p.min_gap_m + speed_mps * t);
+    let follow = p.gap_gain_per_s2 * gap_error + p.rel_speed_gain / t * rel_speed_mps;
+    let cruise = p.cruise_gain_per_s * (p.set_speed_mps - speed_mps);
+    follow.min(cruise).clamp(p.accel_min_mps2, p.accel_max_mps2)
+}
+
+/// The reference law over a batch of vehicles ([`CarFollowingModel`]).
+///
+/// ```
+/// use headway_sim::models::{BatchInputs, CarFollowingModel, cth::{Cth, CthParams}};
+/// let mut m = Cth::new(CthParams::default()).unwrap();
+/// let mut out = [1.0; 1];
+/// let input = BatchInputs {
+///     speed_mps: &[10.0], rel_speed_mps: &[0.0], gap_m: &[17.0], time_gap_s: &[1.5],
+/// };
+/// m.accelerations(&input, &mut out);
+/// assert_eq!(out, [0.0]);
+/// ```
+#[derive(Debug, Clone)]
+pub struct Cth {
+    params: CthParams,
+}
+
+impl Cth {
+    /// A model with validated parameters.
+    pub fn new(params: CthParams) -> anyhow::Result<Self> {
+        params.validate()?;
+        Ok(Self { params })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &CthParams {
+        &self.params
+    }
+}
+
+impl CarFollowingModel for Cth {
+    fn name(&self) -> &str {
+        "cth"
+    }
+
+    fn accelerations(&mut self, input: &BatchInputs<'_>, out: &mut [f64]) {
+        for (i, a) in out.iter_mut().enumerate() {
+            *a = cth_accel(
+                &self.params,
+                input.speed_mps[i],
+                input.rel_speed_mps[i],
+                input.gap_m[i],
+                input.time_gap_s[i],
+            );
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::characterize::{characterize, CharacterizeConfig};
+
+    fn law(p: CthParams) -> impl Fn() -> anyhow::Result<Box<dyn CarFollowingModel>> + Sync {
+        move || Ok(Box::new(Cth::new(p)?))
+    }
+
+    /// The reference law meets every bound of `docs/science.md` §9.7 on the
+    /// full grid (the radar does not matter here: no run has the leader
+    /// beyond 250 m while it counts).
+    #[test]
+    fn the_default_law_meets_every_bound() {
+        let cfg = CharacterizeConfig::default();
+        let c = characterize(&law(CthParams::default()), &cfg).unwrap();
+        for check in c.checks.all() {
+            assert!(
+                check.holds,
+                "{}: {} {:?}",
+                check.what, check.measured, check.failures
+            );
+        }
+    }
+
+    /// Below the criterion `k_S T² + 2 k_V ≥ 2` the braking platoon grows
+    /// its disturbance, and the characterisation says so; the margin's sign
+    /// agrees at every T checked.
+    #[test]
+    fn a_law_below_the_string_criterion_is_reported_unstable() {
+        let weak = CthParams {
+            rel_speed_gain: 0.6,
+            ..CthParams::default()
+        };
+        let mut cfg = CharacterizeConfig::quick();
+        cfg.string.speeds_mps = vec![10.0];
+        let c = characterize(&law(weak), &cfg).unwrap();
+        assert!(!c.checks.string.holds);
+        for row in &c.string {
+            let margin = weak.string_stability_margin(row.time_gap_s);
+            assert_eq!(
+                row.stable,
+                margin >= 0.0,
+                "T {} s: margin {margin}",
+                row.time_gap_s
+            );
+        }
+    }
+
+    #[test]
+    fn the_law_brakes_hard_when_closing_fast_and_never_leaves_its_range() {
+        let p = CthParams::default();
+        assert_eq!(cth_accel(&p, 20.0, -15.0, 10.0, 1.0), -4.0);
+        for v in [0.0, 10.0, 30.0] {
+            for dv in [-20.0, 0.0, 20.0] {
+                for s in [0.5, 30.0, 300.0] {
+                    let a = cth_accel(&p, v, dv, s, 1.5);
+                    assert!((-4.0..=2.0).contains(&a), "{v} {dv} {s}: {a}");
+                }
+            }
+        }
+    }
+}

@@ -69,7 +69,9 @@ pub fn fuzz(_env: &Env, secs: u64) -> Result<(), String> {
 /// - `headway reproduce --quick`: every experiment end to end on the quick
 ///   protocol; its report must skip nothing (the fuel block included);
 /// - `headway eval` of the shipped firmware blob on the 403 test events;
-/// - `headway characterize --quick` of the shipped float policy;
+/// - `headway characterize --quick --check` of the shipped float policy and
+///   of its firmware blob: the steady-state and string-stability lines of
+///   docs/science.md §9.7 must hold;
 /// - a short `headway train` (a few thousand steps).
 pub fn standalone_runs() -> Result<(), String> {
     let headway = setup::release_bin("headway")?;
@@ -114,17 +116,20 @@ pub fn standalone_runs() -> Result<(), String> {
         "--out".as_ref(),
         outside.join("eval").as_os_str(),
     ])?;
-    // The controller's characterisation runs on the shipped policy; its
-    // `--check` (the requirements of docs/science.md §9.7) is not asserted
-    // here while the shipped policy misses them.
-    headway_run(&[
-        "characterize".as_ref(),
-        "--policy".as_ref(),
-        policy.join("actor.json").as_os_str(),
-        "--quick".as_ref(),
-        "--out".as_ref(),
-        outside.join("characterize").as_os_str(),
-    ])?;
+    for (file, out) in [
+        ("actor.json", "characterize"),
+        ("policy.hwp", "characterize-firmware"),
+    ] {
+        headway_run(&[
+            "characterize".as_ref(),
+            "--policy".as_ref(),
+            policy.join(file).as_os_str(),
+            "--quick".as_ref(),
+            "--check".as_ref(),
+            "--out".as_ref(),
+            outside.join(out).as_os_str(),
+        ])?;
+    }
     let config = root().join("configs/td3.toml");
     headway_run(&[
         "train".as_ref(),
@@ -138,6 +143,7 @@ pub fn standalone_runs() -> Result<(), String> {
     for f in [
         "eval/eval.json",
         "characterize/characterize.json",
+        "characterize-firmware/characterize.json",
         "train/training.json",
     ] {
         if !outside.join(f).is_file() {

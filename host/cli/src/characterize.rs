@@ -27,7 +27,7 @@ pub struct Args {
     /// Another run's characterize.json (e.g. the float policy when this is its blob): settled gaps, approaches and platoons compared row by row.
     #[arg(long, value_name = "JSON")]
     pub compare: Option<PathBuf>,
-    /// Exit with an error when the steady-state, limit-cycle, string-stability or collision line of docs/science.md §9.7 fails.
+    /// Exit with an error when the steady-state, limit-cycle, string-stability (L2 or peak) or collision line of docs/science.md §9.7 fails.
     #[arg(long)]
     pub check: bool,
     /// Output folder (created if missing).

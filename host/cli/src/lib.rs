@@ -13,6 +13,7 @@ pub mod fd;
 pub mod flags;
 pub mod fuel;
 pub mod reproduce;
+pub mod seeds;
 pub mod simulate;
 pub mod sweep;
 pub mod train;
@@ -49,6 +50,8 @@ pub enum Command {
     Eval(eval::Args),
     /// Reproduce's experiments as jobs for a cluster: plan, run a shard, merge.
     Sweep(sweep::Args),
+    /// A training recipe over several seeds as jobs for a cluster, and the seeds table.
+    Seeds(seeds::Args),
     /// Quantise an ONNX actor into the firmware's policy blob, with its quantisation report.
     Export(export::Args),
     /// A controller's steady state, approach and string stability on synthetic leaders (docs/science.md §9).
@@ -67,6 +70,7 @@ impl Command {
             Command::Train(a) => train::run(a),
             Command::Eval(a) => eval::run(a),
             Command::Sweep(a) => sweep::run(a),
+            Command::Seeds(a) => seeds::run(a),
             Command::Export(a) => export::run(a),
             Command::Characterize(a) => characterize::run(a),
         }

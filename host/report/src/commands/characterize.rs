@@ -430,7 +430,7 @@ pub fn characterize_to(
 }
 
 /// The §9.7 checks that `--check` (and `cargo xtask test`) require: steady
-/// gap, no limit cycle, string stability, no collision. Returns the ones
+/// gap, no limit cycle, string stability (L2 and peak), no collision. Returns the ones
 /// that fail, in words.
 ///
 /// ```
@@ -447,6 +447,7 @@ pub fn failed_required_checks(c: &headway_sim::characterize::Checks) -> Vec<Stri
         &c.steady_gap,
         &c.steady_limit_cycle,
         &c.string,
+        &c.string_peak,
         &c.collisions,
     ]
     .iter()

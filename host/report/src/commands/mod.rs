@@ -12,6 +12,7 @@
 //! - [`models`]: the model choices the commands share;
 //! - [`policy_file`]: `--policy PATH`, one loader for every kind of policy;
 //! - [`reproduce`]: every experiment of the paper as plan, jobs and merge (`reproduce`, `sweep`);
+//! - [`seeds`]: a training recipe over several seeds as plan, jobs and merge, and the seeds table;
 //! - [`simulate`]: a platoon behind a leader, `trajectories.csv` and figures;
 //! - [`train`]: TD3 training with its outputs.
 
@@ -24,5 +25,6 @@ pub mod fuel;
 pub mod models;
 pub mod policy_file;
 pub mod reproduce;
+pub mod seeds;
 pub mod simulate;
 pub mod train;

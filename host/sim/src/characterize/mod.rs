@@ -247,11 +247,23 @@ impl Requirements {
         self.gap_error_abs_m.max(self.gap_error_rel * s_star_m)
     }
 
-    fn checks_time_gap(&self, t: f64) -> bool {
+    /// Whether the bounds apply at time gap `t` (1.25 and 1.75 s are reported only).
+    ///
+    /// ```
+    /// let r = headway_sim::characterize::Requirements::default();
+    /// assert!(r.checks_time_gap(1.5) && !r.checks_time_gap(1.25));
+    /// ```
+    pub fn checks_time_gap(&self, t: f64) -> bool {
         self.time_gaps_s.iter().any(|x| (x - t).abs() < 1e-9)
     }
 
-    fn checks_speed(&self, v: f64) -> bool {
+    /// Whether the steady-state bounds apply at speed `v`.
+    ///
+    /// ```
+    /// let r = headway_sim::characterize::Requirements::default();
+    /// assert!(r.checks_speed(25.0) && !r.checks_speed(2.5));
+    /// ```
+    pub fn checks_speed(&self, v: f64) -> bool {
         v >= self.speed_range_mps[0] - 1e-9 && v <= self.speed_range_mps[1] + 1e-9
     }
 }

@@ -5,10 +5,16 @@
 //! a controller of its own for the characterisation and the ablation.
 //!
 //! ```text
-//! a_follow = k_S (S − S0 − vT) + (k_V / T) Δv
+//! a_follow = k_S (S − S*) max(1, S*/S) + (k_V / T) Δv,    S* = S0 + vT
 //! a_cruise = k_C (v_set − v)
 //! a        = clamp(min(a_follow, a_cruise), a_min, a_max)
 //! ```
+//!
+//! Why `max(1, S*/S)`: a gap far inside S* (2 m at 4.6 m/s behind a
+//! braking leader, a validation event) needs a hard brake, and the linear
+//! term alone gives −0.7 m/s² there. The factor grows the response as the
+//! gap closes, and is 1 at S* with a slope that leaves the law's
+//! linearisation at its equilibrium, hence its string stability, unchanged.
 //!
 //! Why `k_V / T`: a law whose equilibrium is `S0 + vT` is string stable at
 //! low frequency when `k_S T² + 2 k_ΔV T ≥ 2` (Wilson and Ward 2011, with
@@ -128,8 +134,10 @@ pub fn cth_accel(
     time_gap_s: f64,
 ) -> f64 {
     let t = time_gap_s.max(0.1);
-    let gap_error = gap_m - (p.min_gap_m + speed_mps * t);
-    let follow = p.gap_gain_per_s2 * gap_error + p.rel_speed_gain / t * rel_speed_mps;
+    let s_star = p.min_gap_m + speed_mps * t;
+    let closeness = (s_star / gap_m.max(0.01)).max(1.0);
+    let follow =
+        p.gap_gain_per_s2 * (gap_m - s_star) * closeness + p.rel_speed_gain / t * rel_speed_mps;
     let cruise = p.cruise_gain_per_s * (p.set_speed_mps - speed_mps);
     follow.min(cruise).clamp(p.accel_min_mps2, p.accel_max_mps2)
 }

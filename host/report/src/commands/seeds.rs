@@ -546,3 +546,89 @@ fn section(s: &mut String, t: &SeedsTable) {
         );
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn recipe(dir: &Path) -> PathBuf {
+        let p = dir.join("r.toml");
+        std::fs::write(&p, "episodes = 3\n[reference]\nweight = 2.0\n").unwrap();
+        p
+    }
+
+    #[test]
+    fn a_plan_reads_back_and_a_merge_names_the_missing_assessment() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("sweep");
+        let (plan, jobs) = plan_to(&recipe(dir.path()), &[3, 1], 1000, None, &out).unwrap();
+        assert_eq!(plan.config.reference.weight, 2.0);
+        assert!(plan.departures.iter().any(|d| d.key == "reference.weight"));
+        let (back, back_jobs) = read_plan(&out).unwrap();
+        assert_eq!((back, back_jobs.clone()), (plan, jobs));
+        assert_eq!(back_jobs[1].run_dir, "seed-1");
+        let e = format!("{:#}", merge(&out, None).unwrap_err());
+        assert!(e.contains("seed-3") && e.contains("assessment.json"), "{e}");
+    }
+
+    #[test]
+    fn a_bad_plan_line_is_named_by_file_and_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("sweep");
+        plan_to(&recipe(dir.path()), &[1], 1000, None, &out).unwrap();
+        std::fs::write(
+            out.join("plan.jsonl"),
+            "{\"index\":0,\"seed\":1,\"run_dir\":\"seed-1\"}\nnot json\n",
+        )
+        .unwrap();
+        let e = format!("{:#}", read_plan(&out).unwrap_err());
+        assert!(e.contains("plan.jsonl:2"), "{e}");
+    }
+
+    #[test]
+    fn a_seed_without_a_validated_actor_fails_every_line() {
+        let r = SeedRow {
+            seed: 1,
+            pick: None,
+            pick_episode: None,
+            collisions: vec![],
+            jerk_mps3: vec![],
+            idm_jerk_mps3: vec![0.4],
+            mean_time_gap_s: vec![],
+            steady_worst_error_m: None,
+            approaches_reached: (0, 0),
+            string_max_ratio: None,
+            string_max_peak_ratio: None,
+            capacity_veh_h: None,
+            lines: vec![("a collision-free validation".into(), false)],
+            meets_all: false,
+        };
+        let plan = read_plan_fixture();
+        let t = SeedsTable {
+            run: RunInfo::new("seeds merge", None, serde_json::json!({})),
+            plan,
+            rows: vec![r],
+            seeds_meeting_all: 0,
+            baseline: None,
+        };
+        let md = markdown(&t);
+        assert!(
+            md.contains("| 1 | none |") && md.contains("- seed 1: a collision-free validation"),
+            "{md}"
+        );
+    }
+
+    fn read_plan_fixture() -> SeedsPlan {
+        SeedsPlan {
+            config_path: "r.toml".into(),
+            config_text: String::new(),
+            config: Td3Config::default(),
+            departures: vec![],
+            steps: 1,
+            seeds: vec![1],
+            data: None,
+            fd_followers: 30,
+            fd_duration_s: 900.0,
+        }
+    }
+}

@@ -174,8 +174,14 @@ struct RunArgs {
     /// its 10 Hz board clock, so all 403 events need many).
     #[arg(long, default_value_t = 1)]
     jobs: usize,
+    /// Run on this SocketCAN interface instead of a socketcand bus of the
+    /// run's own: socketcan:IFACE (socketcan:vcan0, or socketcan:can0 with a
+    /// USB-CAN adapter); the native ECU and the simulator each open a socket
+    /// on it, and bus.log is a logger socket's record.
+    #[arg(long, value_name = "URL")]
+    bus: Option<String>,
     /// Bus listen address (port 0: any; printed), for loggers to join.
-    #[arg(long, default_value = "127.0.0.1:0")]
+    #[arg(long, default_value = "127.0.0.1:0", conflicts_with = "bus")]
     bus_listen: String,
     /// Wait for this many more bus clients (e.g. a python-can logger) before the first cycle.
     #[arg(long, default_value_t = 0)]
@@ -201,6 +207,12 @@ struct FaultArgs {
     /// Desired time gap T, s.
     #[arg(long, default_value_t = 1.5)]
     time_gap: f64,
+    /// Run on this SocketCAN interface instead of a socketcand bus of the
+    /// run's own: socketcan:IFACE (socketcan:vcan0, or socketcan:can0 with a
+    /// USB-CAN adapter); the native ECU and the simulator each open a socket
+    /// on it, and bus.log is a logger socket's record.
+    #[arg(long, value_name = "URL")]
+    bus: Option<String>,
 }
 
 #[derive(Debug, Args)]
@@ -371,6 +383,14 @@ fn cmd_run(a: RunArgs) -> Result<()> {
     let mut cfg = session_config(a.ecu, a.mode, a.time_gap, &a.common)?;
     cfg.bus_listen = a.bus_listen.clone();
     cfg.wait_clients = a.wait_clients;
+    cfg.bus = a.bus.clone();
+    if let Some(iface) = headway_hil::sim::session::external_iface(&cfg)? {
+        cfg.channel = iface.clone();
+        if a.wait_clients > 0 {
+            bail!("--wait-clients with --bus: a SocketCAN logger (candump -l {iface}) needs no waiting; start it first");
+        }
+        eprintln!("hil-sim run: bus socketcan:{iface}");
+    }
     let out = headway_io::output::OutDir::create(&a.out)?;
     let announce = |addr: SocketAddr| eprintln!("hil-sim run: bus on socketcand://{addr}/vcan0");
     let merged = headway_hil::sim::output::run_parallel(
@@ -399,7 +419,11 @@ fn faults_inputs(a: FaultArgs) -> Result<headway_hil::fault_matrix::FaultsInputs
     let path = events_path(a.common.events.as_deref())?;
     let (blob, name) = load_blob(a.common.blob.as_deref())?;
     check_blob(blob.bytes()).with_context(|| format!("--blob {name}"))?;
-    let cfg = session_config(a.ecu, LoopMode::Lockstep, a.time_gap, &a.common)?;
+    let mut cfg = session_config(a.ecu, LoopMode::Lockstep, a.time_gap, &a.common)?;
+    cfg.bus = a.bus;
+    if let Some(iface) = headway_hil::sim::session::external_iface(&cfg)? {
+        cfg.channel = iface;
+    }
     Ok(headway_hil::fault_matrix::FaultsInputs {
         events_file: path,
         blob,

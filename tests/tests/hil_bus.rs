@@ -1,6 +1,6 @@
 //! The CAN buses of `hil_sim`: the socketcand-compatible server with our
 //! client, raw TCP and python-can's `socketcand` interface; SLCAN over TCP
-//! against the native ECU; SocketCAN where the kernel has it.
+//! against the native ECU. SocketCAN: `hil_sim/tests/socketcan.rs`.
 
 use std::io::{Read, Write};
 use std::net::TcpStream;
@@ -8,7 +8,6 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use headway_firmware::wire::{CanFrame, Message, MessageKind, Mode};
-use headway_hil::bus::socketcan_bus::{is_af_can_unsupported, SocketCanBus};
 use headway_hil::bus::socketcand::server::{BusServer, ServerConfig};
 use headway_hil::bus::socketcand::Client;
 use headway_hil::bus::CanBus;
@@ -300,27 +299,4 @@ fn a_serial_slcan_device_that_is_not_there_is_a_clear_error() {
         "{text}"
     );
     assert!(headway_hil::bus::open("http://x").is_err());
-}
-
-#[test]
-fn socketcan_vcan0_where_the_kernel_has_af_can() {
-    let a = match SocketCanBus::open("vcan0") {
-        Ok(a) => a,
-        Err(e) if is_af_can_unsupported(&e) => {
-            // A kernel limit, not a missing tool: allowed to skip under CI too.
-            eprintln!(
-                "not run: {e:#}: this kernel has no AF_CAN, so no SocketCAN socket can exist here"
-            );
-            return;
-        }
-        Err(e) => {
-            headway_tests::skip_or_fail(&format!("SocketCAN vcan0 not available ({e:#}); create it with `ip link add dev vcan0 type vcan && ip link set up vcan0`"));
-            return;
-        }
-    };
-    let mut a = a;
-    let mut b = SocketCanBus::open("vcan0").unwrap();
-    let f = frame(0x110, &[1, 2, 3]);
-    a.send(&f).unwrap();
-    assert_eq!(b.recv(T).unwrap(), Some(f));
 }

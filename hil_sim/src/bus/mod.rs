@@ -17,6 +17,7 @@
 //! ```
 
 pub mod candump;
+pub mod logger;
 pub mod slcan;
 pub mod socketcan_bus;
 pub mod socketcand;
@@ -33,6 +34,14 @@ pub trait CanBus: Send {
     fn send(&mut self, frame: &CanFrame) -> Result<()>;
     /// The next frame from the bus, or `None` when none came within `timeout`.
     fn recv(&mut self, timeout: Duration) -> Result<Option<CanFrame>>;
+    /// From now on receive only frames with these identifiers, where the
+    /// backend can filter below this process (SocketCAN's kernel filters):
+    /// `Ok(true)`. `Ok(false)`: the backend has no filters and delivers
+    /// every frame as before (the caller ignores what it does not read).
+    fn set_acceptance_filter(&mut self, ids: &[u16]) -> Result<bool> {
+        let _ = ids;
+        Ok(false)
+    }
 }
 
 /// Where a bus is, parsed from the URLs in the [module docs](self).

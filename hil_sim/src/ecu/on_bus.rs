@@ -207,6 +207,9 @@ pub fn run_on_bus(
 ) -> Result<()> {
     let cycle = Duration::from_millis(cfg.cycle_ms.max(1));
     let triggered = Duration::from_millis(cfg.triggered_timeout_ms.max(1));
+    // Where the bus filters (SocketCAN), the ECU takes only its inputs, as
+    // the QEMU bridge's acceptance filter does; elsewhere it ignores the rest.
+    bus.set_acceptance_filter(&[MessageKind::RadarTarget.id(), MessageKind::EgoMotion.id()])?;
     let mut st = State::new(cfg, blob);
     let announced = cfg.announced && cfg.clock == BusClock::Lockstep;
     let mut current: Option<Announce> = None;

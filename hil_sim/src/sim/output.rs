@@ -68,7 +68,8 @@ pub struct Merged {
 }
 
 /// Run `events` in `jobs` parallel sessions (contiguous slices, each with its
-/// own bus and ECU). `jobs = 1` is one session.
+/// own bus and ECU). `jobs = 1` is one session. On an existing bus
+/// ([`SessionConfig::bus`]) sessions would share it, so only one runs.
 pub fn run_parallel(
     events: &[Event],
     blob: &Blob,
@@ -77,6 +78,12 @@ pub fn run_parallel(
     jobs: usize,
     on_listening: &(dyn Fn(std::net::SocketAddr) + Sync),
 ) -> Result<Merged> {
+    if let (Some(url), true) = (&cfg.bus, jobs > 1) {
+        anyhow::bail!(
+            "--jobs {jobs} with --bus {url}: parallel sessions would share one bus and read each \
+             other's frames; use --jobs 1"
+        );
+    }
     let jobs = jobs.clamp(1, events.len().max(1));
     let chunk = events.len().div_ceil(jobs).max(1);
     let results: Vec<Result<SessionResult>> = std::thread::scope(|s| {

@@ -1,5 +1,14 @@
-//! One closed-loop session: a socketcand bus, an ECU on it (native or
-//! QEMU), the simulator on it, the replay and the metrics.
+//! One closed-loop session: a bus, an ECU on it (native or QEMU), the
+//! simulator on it, the replay and the metrics.
+//!
+//! The bus is a socketcand-compatible server of the session's own
+//! ([`SessionConfig::bus`] `None`, the default), or an existing SocketCAN
+//! interface (`socketcan:vcan0`, `socketcan:can0`): then the native ECU,
+//! the simulator (and the rogue node of a flood) each open their own raw
+//! socket on it, with kernel filters for the identifiers they read, and a
+//! [`BusLogger`] socket records `bus.log`. Both transports carry the same
+//! frames in the same order, so a lockstep run gives the same commands on
+//! either.
 //!
 //! ```no_run
 //! use headway_hil::sim::session::{run_session, EcuKind, SessionConfig};
@@ -22,9 +31,12 @@ use super::faults::FaultSpec;
 use super::replay::{replay, ReplayResult};
 use super::report::{metrics, Latency, Metrics};
 use super::run::{run_loop, Hooks, LoopConfig, LoopMode, LoopOutput};
+use crate::bus::logger::BusLogger;
+use crate::bus::socketcan_bus::SocketCanBus;
 use crate::bus::socketcand::server::{BusServer, BusStats, LoggedFrame, ServerConfig};
 use crate::bus::socketcand::Client;
-use crate::bus::CanBus;
+use crate::bus::{BusUrl, CanBus};
+use headway_firmware::wire::MessageKind;
 use crate::ecu::native::Blob;
 use crate::ecu::on_bus::{spawn_with_bus, BusClock, OnBusConfig};
 use crate::ecu::qemu::{QemuConfig, QemuEcu};
@@ -52,7 +64,12 @@ pub struct SessionConfig {
     pub native: OnBusConfig,
     /// QEMU and the ECU ELF (for [`EcuKind::Qemu`]).
     pub qemu: Option<QemuConfig>,
-    /// Where the bus listens (`127.0.0.1:0`: any free loopback port).
+    /// An existing bus to run on instead of a socketcand server of the
+    /// session's own: `socketcan:IFACE` (`hil-sim run --bus`). `None`: the
+    /// session's own socketcand bus.
+    #[serde(default)]
+    pub bus: Option<String>,
+    /// Where the session's own bus listens (`127.0.0.1:0`: any free loopback port).
     pub bus_listen: String,
     /// Bus channel name.
     pub channel: String,
@@ -72,6 +89,7 @@ impl SessionConfig {
             run: LoopConfig::default(),
             native: OnBusConfig::default(),
             qemu: None,
+            bus: None,
             bus_listen: "127.0.0.1:0".into(),
             channel: crate::bus::DEFAULT_CHANNEL.into(),
             wait_clients: 0,
@@ -106,8 +124,104 @@ pub struct SessionResult {
     pub cycles_per_s: f64,
 }
 
+/// The SocketCAN interface of `cfg.bus`, or an error naming the flag.
+///
+/// ```
+/// use headway_hil::sim::session::{external_iface, EcuKind, SessionConfig};
+/// let mut cfg = SessionConfig::new(EcuKind::Native);
+/// assert_eq!(external_iface(&cfg).unwrap(), None);
+/// cfg.bus = Some("socketcan:vcan0".into());
+/// assert_eq!(external_iface(&cfg).unwrap().as_deref(), Some("vcan0"));
+/// cfg.bus = Some("socket://127.0.0.1:1".into());
+/// assert!(external_iface(&cfg).unwrap_err().to_string().contains("socketcan:IFACE"));
+/// ```
+pub fn external_iface(cfg: &SessionConfig) -> Result<Option<String>> {
+    let Some(url) = &cfg.bus else {
+        return Ok(None);
+    };
+    match url.parse::<BusUrl>().with_context(|| format!("--bus {url}"))? {
+        BusUrl::SocketCan(iface) => {
+            if cfg.ecu == EcuKind::Qemu {
+                bail!(
+                    "--bus {url} with --ecu qemu: the QEMU ECU's bridge is a socketcand client, \
+                     so it runs on the session's own bus (leave out --bus)"
+                );
+            }
+            Ok(Some(iface))
+        }
+        _ => bail!(
+            "--bus {url}: a closed loop attaches to a SocketCAN interface (socketcan:IFACE, \
+             e.g. socketcan:vcan0 or socketcan:can0); without --bus it runs its own socketcand bus"
+        ),
+    }
+}
+
+/// The identifiers the ECU reads (its kernel filter on SocketCAN).
+const ECU_INPUTS: [MessageKind; 2] = [MessageKind::RadarTarget, MessageKind::EgoMotion];
+/// The identifiers the simulator reads.
+const PLANT_INPUTS: [MessageKind; 2] = [MessageKind::AccelCommand, MessageKind::EcuStatus];
+/// Receive buffer asked for the logger's socket (capped by `net.core.rmem_max`).
+const LOGGER_RCVBUF: usize = 4 << 20;
+
+/// The session's bus: its own socketcand server, or a SocketCAN interface
+/// with a logger socket on it.
+enum SessionBus {
+    Own(BusServer),
+    SocketCan { iface: String, logger: BusLogger },
+}
+
+impl SessionBus {
+    fn open(cfg: &SessionConfig) -> Result<Self> {
+        Ok(match external_iface(cfg)? {
+            None => Self::Own(
+                BusServer::spawn(cfg.bus_listen.as_str(), cfg.server.clone())
+                    .with_context(|| format!("bus listen address {}", cfg.bus_listen))?,
+            ),
+            Some(iface) => {
+                let mut log = SocketCanBus::open(&iface)?;
+                log.set_recv_buffer(LOGGER_RCVBUF)?;
+                Self::SocketCan {
+                    logger: BusLogger::spawn(Box::new(log))?,
+                    iface,
+                }
+            }
+        })
+    }
+
+    /// A new node on the bus that reads only `reads` where the bus filters.
+    fn node(&self, cfg: &SessionConfig, reads: &[MessageKind]) -> Result<Box<dyn CanBus>> {
+        let mut bus: Box<dyn CanBus> = match self {
+            Self::Own(server) => Box::new(Client::connect(
+                &server.addr().to_string(),
+                &cfg.channel,
+                Duration::from_secs(5),
+            )?),
+            Self::SocketCan { iface, .. } => Box::new(SocketCanBus::open(iface)?),
+        };
+        let ids: Vec<u16> = reads.iter().map(|k| k.id()).collect();
+        bus.set_acceptance_filter(&ids)?;
+        Ok(bus)
+    }
+
+    /// Stop logging; the log and the counters.
+    fn finish(self) -> Result<(Vec<LoggedFrame>, BusStats)> {
+        Ok(match self {
+            Self::Own(server) => (server.log(), server.stats()),
+            Self::SocketCan { logger, .. } => {
+                let log = logger.stop()?;
+                let stats = BusStats {
+                    frames: log.len() as u64,
+                    ..BusStats::default()
+                };
+                (log, stats)
+            }
+        })
+    }
+}
+
 /// Run `events` with `fault` on a fresh bus and ECU. `on_listening` gets the
-/// bus address once it listens (to start loggers).
+/// address of the session's own bus once it listens (to start loggers); it
+/// is not called on a SocketCAN bus ([`SessionConfig::bus`]).
 pub fn run_session(
     events: &[Event],
     blob: &Blob,
@@ -115,11 +229,10 @@ pub fn run_session(
     fault: &FaultSpec,
     on_listening: impl FnOnce(SocketAddr),
 ) -> Result<SessionResult> {
-    let server = BusServer::spawn(cfg.bus_listen.as_str(), cfg.server.clone())
-        .with_context(|| format!("bus listen address {}", cfg.bus_listen))?;
-    let addr = server.addr().to_string();
-    on_listening(server.addr());
-    let patience = Duration::from_secs(5);
+    let bus = SessionBus::open(cfg)?;
+    if let SessionBus::Own(server) = &bus {
+        on_listening(server.addr());
+    }
     let mut run_cfg = cfg.run.clone();
     let mut native_ecu = None;
     let mut _qemu = None;
@@ -134,13 +247,10 @@ pub fn run_session(
                 cycle_ms: cfg.run.cycle_ms,
                 ..cfg.native
             };
-            let (a, ch) = (addr.clone(), cfg.channel.clone());
-            let ecu = spawn_with_bus(
-                move || Ok(Box::new(Client::connect(&a, &ch, patience)?) as Box<dyn CanBus>),
-                blob.clone(),
-                native,
-            )?;
-            native_ecu = Some(ecu);
+            // Opened here, not on the ECU's thread: its socket is on the
+            // bus before the simulator sends anything.
+            let node = bus.node(cfg, &ECU_INPUTS)?;
+            native_ecu = Some(spawn_with_bus(move || Ok(node), blob.clone(), native)?);
         }
         EcuKind::Qemu => {
             let q = cfg
@@ -150,6 +260,10 @@ pub fn run_session(
             if fault.kind == super::faults::FaultKind::EcuReset {
                 bail!("the QEMU runner has no reset hook; run ECU-reset faults with --ecu native");
             }
+            let SessionBus::Own(server) = &bus else {
+                bail!("the QEMU ECU runs on the session's own socketcand bus");
+            };
+            let addr = server.addr().to_string();
             if cfg.run.mode == LoopMode::Lockstep {
                 // The lockstep build: no cycle before the first inputs, the
                 // native lockstep time stamps, so no phase to sync on.
@@ -161,15 +275,18 @@ pub fn run_session(
             }
         }
     }
-    let mut plant = Client::connect(&addr, &cfg.channel, patience)?;
+    let mut plant = bus.node(cfg, &PLANT_INPUTS)?;
     let rogue_needed = matches!(fault.kind, super::faults::FaultKind::Flood { .. });
     let mut rogue = if rogue_needed {
-        Some(Client::connect(&addr, &cfg.channel, patience)?)
+        // The rogue node only sends.
+        Some(bus.node(cfg, &[])?)
     } else {
         None
     };
-    let clients = 2 + usize::from(rogue_needed) + cfg.wait_clients;
-    server.wait_ready(clients, Duration::from_millis(cfg.wait_clients_ms.max(1)))?;
+    if let SessionBus::Own(server) = &bus {
+        let clients = 2 + usize::from(rogue_needed) + cfg.wait_clients;
+        server.wait_ready(clients, Duration::from_millis(cfg.wait_clients_ms.max(1)))?;
+    }
     let control = native_ecu.as_ref().map(|e| Arc::clone(e.control()));
     let announce = |a| {
         if let Some(c) = &control {
@@ -179,11 +296,11 @@ pub fn run_session(
     let hooks = Hooks {
         announce: (cfg.ecu == EcuKind::Native && cfg.run.mode == LoopMode::Lockstep)
             .then_some(&announce as &dyn Fn(_)),
-        rogue: rogue.as_mut().map(|r| r as &mut dyn CanBus),
+        rogue: rogue.as_mut().map(|r| r.as_mut() as &mut dyn CanBus),
         progress: None,
     };
     let start = Instant::now();
-    let out = run_loop(&mut plant, events, &run_cfg, fault, hooks)?;
+    let out = run_loop(plant.as_mut(), events, &run_cfg, fault, hooks)?;
     let wall_s = start.elapsed().as_secs_f64();
     if let Some(e) = native_ecu {
         e.stop()?;
@@ -191,6 +308,7 @@ pub fn run_session(
     drop(_qemu);
     // Give the bus a moment to log the last frames.
     std::thread::sleep(Duration::from_millis(20));
+    let (bus_log, bus_stats) = bus.finish()?;
     let controller = cfg.native.controller;
     let dt_s = cfg.run.cycle_ms as f64 / 1e3;
     let replay = replay(blob.bytes(), controller, cfg.run.cycle_ms, &out);
@@ -209,8 +327,8 @@ pub fn run_session(
     Ok(SessionResult {
         latency: Latency::of(lat),
         deadline_misses,
-        bus_log: server.log(),
-        bus_stats: server.stats(),
+        bus_log,
+        bus_stats,
         replay,
         metrics,
         out,

@@ -4,6 +4,7 @@ and decode the logs with cantools.
 
 Usage: hil_logger.py log PORT ASC BLF IDLE_S
        hil_logger.py decode DBC ASC BLF
+       hil_logger.py decode-candump DBC LOG
 
 log: connects `can.Bus(interface="socketcand", ...)` to 127.0.0.1:PORT,
 channel vcan0, and writes every frame to ASC (can.ASCWriter) and BLF
@@ -13,6 +14,10 @@ channel vcan0, and writes every frame to ASC (can.ASCWriter) and BLF
 decode: reads both logs back (can.ASCReader, can.BLFReader), decodes every
 frame with cantools and headway.dbc, prints {"asc": [...], "blf": [...]}
 where each item is {"id": int, "name": str, "signals": {name: value}}.
+
+decode-candump: the same for a candump log (`(SEC.USEC) vcan0 110#...`, as
+`candump -l` writes and hil-sim's bus.log is) read with
+can.CanutilsLogReader: prints {"log": [...], "channels": [...]}.
 """
 import json
 import sys
@@ -48,24 +53,36 @@ def log(port: int, asc: str, blf: str, idle_s: float) -> int:
     return 0
 
 
+def decode_messages(db, reader) -> list:
+    items = []
+    for msg in reader:
+        if msg.is_error_frame or msg.is_remote_frame:
+            continue
+        try:
+            m = db.get_message_by_frame_id(msg.arbitration_id)
+        except KeyError:
+            items.append({"id": msg.arbitration_id, "name": None, "signals": {}})
+            continue
+        sig = m.decode(bytes(msg.data), decode_choices=False, scaling=True)
+        items.append({"id": msg.arbitration_id, "name": m.name,
+                      "signals": {k: float(v) for k, v in sig.items()}})
+    return items
+
+
 def decode(dbc: str, asc: str, blf: str) -> int:
     db = cantools.database.load_file(dbc, strict=True)
     out = {}
     for key, reader in (("asc", can.ASCReader(asc)), ("blf", can.BLFReader(blf))):
-        items = []
-        for msg in reader:
-            if msg.is_error_frame or msg.is_remote_frame:
-                continue
-            try:
-                m = db.get_message_by_frame_id(msg.arbitration_id)
-            except KeyError:
-                items.append({"id": msg.arbitration_id, "name": None, "signals": {}})
-                continue
-            sig = m.decode(bytes(msg.data), decode_choices=False, scaling=True)
-            items.append({"id": msg.arbitration_id, "name": m.name,
-                          "signals": {k: float(v) for k, v in sig.items()}})
-        out[key] = items
+        out[key] = decode_messages(db, reader)
     print(json.dumps(out))
+    return 0
+
+
+def decode_candump(dbc: str, log: str) -> int:
+    db = cantools.database.load_file(dbc, strict=True)
+    msgs = list(can.CanutilsLogReader(log))
+    channels = sorted({str(m.channel) for m in msgs})
+    print(json.dumps({"log": decode_messages(db, msgs), "channels": channels}))
     return 0
 
 
@@ -74,6 +91,8 @@ def main() -> int:
         return log(int(sys.argv[2]), sys.argv[3], sys.argv[4], float(sys.argv[5]))
     if len(sys.argv) == 5 and sys.argv[1] == "decode":
         return decode(sys.argv[2], sys.argv[3], sys.argv[4])
+    if len(sys.argv) == 4 and sys.argv[1] == "decode-candump":
+        return decode_candump(sys.argv[2], sys.argv[3])
     print(__doc__, file=sys.stderr)
     return 1
 

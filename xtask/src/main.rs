@@ -16,12 +16,17 @@
 //! - `cargo xtask hil-all [JOBS]`: the closed loop over all 403 test
 //!   events with the native ECU and with the QEMU ECU (its lockstep build;
 //!   JOBS parallel QEMU sessions, default one per core), lockstep; writes `target/hil/all-{native,qemu}/hil.json`.
+//! - `cargo xtask vcan`: the SocketCAN tests (`socketcan:vcan0`: the bus
+//!   tests, the closed loop and the bus-level faults) in a small Linux guest
+//!   under QEMU (x86-64, TCG) with the CAN modules of Debian's generic
+//!   kernel; a step of `test` (see `vcan/mod.rs`).
 //! - `cargo xtask mutants`: cargo-mutants over the E2E, envelope and
 //!   controller modules (kill rate; not part of `test`).
 
 mod bench;
 mod setup;
 mod steps;
+mod vcan;
 
 use std::process::ExitCode;
 
@@ -80,9 +85,10 @@ fn main() -> ExitCode {
         }
         "bench-firmware" => bench::bench_firmware(),
         "mutants" => steps::mutants(),
+        "vcan" => vcan::vcan(),
         "hil-all" => hil_all(args.get(1).map(String::as_str)),
         "help" | "--help" | "-h" => {
-            println!("usage: cargo xtask <test|setup|ecu|fuzz [SECONDS]|bench-firmware|mutants|hil-all [JOBS]>");
+            println!("usage: cargo xtask <test|setup|ecu|fuzz [SECONDS]|bench-firmware|mutants|hil-all [JOBS]|vcan>");
             Ok(())
         }
         other => Err(format!(

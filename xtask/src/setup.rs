@@ -85,14 +85,30 @@ pub fn which(prog: &str) -> Option<PathBuf> {
 
 /// The rustup target for the ECU.
 pub fn rust_target() -> Result<(), String> {
+    rustup_target("thumbv7em-none-eabihf")
+}
+
+/// Add the rustup target `target` when it is not installed.
+pub fn rustup_target(target: &str) -> Result<(), String> {
     let out = Command::new("rustup")
         .args(["target", "list", "--installed"])
         .output()
         .map_err(|e| format!("rustup not found: {e}"))?;
-    if String::from_utf8_lossy(&out.stdout).contains("thumbv7em-none-eabihf") {
+    if String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .any(|l| l.trim() == target)
+    {
         return Ok(());
     }
-    run(Command::new("rustup").args(["target", "add", "thumbv7em-none-eabihf"]))
+    run(Command::new("rustup").args(["target", "add", target]))
+}
+
+/// Whether this is a CI run (`CI=true` or `CI=1`).
+pub fn is_ci() -> bool {
+    matches!(
+        std::env::var("CI").ok().as_deref().map(str::trim),
+        Some("true" | "TRUE" | "True" | "1")
+    )
 }
 
 /// Debian packages (as root with apt-get; otherwise say what to install).

@@ -5,6 +5,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use crate::setup::{self, root, run, Env};
+use crate::vcan;
 
 /// The lockstep ECU ELF built beside the timer ELF `elf` by [`build_ecu`].
 pub fn lockstep_elf(elf: &std::path::Path) -> PathBuf {
@@ -204,13 +205,20 @@ impl Clock {
 pub fn test(_args: &[String]) -> Result<(), String> {
     let mut clock = Clock::new();
     setup::rust_target()?;
-    // The fuzz targets' build (nightly, sanitizers, libFuzzer's C++) runs on
-    // the same thread after the installs: it fills the core the workspace
-    // build leaves idle in its serial stretches.
+    // The fuzz targets' build (nightly, sanitizers, libFuzzer's C++) and the
+    // vcan guest's musl build (its own target folder) run on the same thread
+    // after the installs: they fill the core the workspace build leaves idle
+    // in its serial stretches. A vcan failure is reported at its step.
     let installs = std::thread::spawn(|| {
         let env = setup::installs()?;
         build_fuzz_targets()?;
-        Ok::<_, String>(env)
+        let t0 = Instant::now();
+        let guest = vcan::prepare();
+        eprintln!(
+            "xtask: vcan guest prepared (installs, kernel, musl build) in {:.1} s on the install thread",
+            t0.elapsed().as_secs_f64()
+        );
+        Ok::<_, String>((env, guest))
     });
     let ecu = clock.step("ECU cross build", build_ecu)?;
     clock.step("workspace build (release, tests)", || {
@@ -221,7 +229,7 @@ pub fn test(_args: &[String]) -> Result<(), String> {
             "--no-run",
         ]))
     })?;
-    let env = clock.step("installs and fuzz build (rest, after the builds)", || {
+    let (env, guest) = clock.step("installs, fuzz and vcan builds (rest, after the builds)", || {
         installs
             .join()
             .map_err(|_| "the installation thread panicked".to_string())?
@@ -240,6 +248,22 @@ pub fn test(_args: &[String]) -> Result<(), String> {
             cmd.env(k, v);
         }
         run(&mut cmd)
+    })?;
+    clock.step("vcan guest (SocketCAN tests under QEMU)", || match guest? {
+        vcan::Prepared::Ready(g) => {
+            let s = vcan::boot_and_check(&g, &env.python)?;
+            let in_steps: f64 = s.steps.iter().map(|x| x.secs).sum();
+            eprintln!(
+                "xtask: vcan guest wall time {:.1} s ({} steps, {in_steps:.1} s of it)",
+                s.wall_s,
+                s.steps.len()
+            );
+            Ok(())
+        }
+        vcan::Prepared::Unavailable(why) => {
+            eprintln!("xtask: vcan guest: skipped: {why}");
+            Ok(())
+        }
     })?;
     clock.step(
         "plain-clone runs (reproduce, eval, train, ...)",

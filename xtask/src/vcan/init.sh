@@ -1,4 +1,4 @@
-#!/bin/sh
+#!/bin/busybox sh
 # /init of the vcan guest that `cargo xtask vcan` packs (xtask/src/vcan/):
 # load the CAN modules, bring vcan0 up, run the steps of /headway/steps.sh,
 # send /results back as base64 on the second serial port (ttyS1) between
@@ -17,6 +17,8 @@ mark "boot uptime=$(up) kernel=$(uname -r)"
 for m in can can-raw can-dev vcan; do
     insmod /lib/modules/$m.ko || mark "insmod $m failed"
 done
+# Loopback: the socketcand bus of the comparison runs is a TCP server on it.
+ip link set lo up
 if ip link add dev vcan0 type vcan && ip link set up vcan0; then
     ip link show vcan0
 else
@@ -25,7 +27,7 @@ fi
 # Room for the bus logger's socket (hil_sim asks for 4 MiB).
 echo 4194304 > /proc/sys/net/core/rmem_max
 mkdir -p /results
-export HEADWAY_VCAN_REQUIRED=1 HEADWAY_DATA=/headway/data RUST_BACKTRACE=1
+export HEADWAY_VCAN_REQUIRED=1 HEADWAY_DATA=/headway/data
 step() {
     name=$1
     shift

@@ -19,7 +19,9 @@ use std::time::{Duration, Instant};
 use headway_firmware::wire::CanFrame;
 use headway_hil::bus::socketcan_bus::{is_af_can_unsupported, SocketCanBus};
 use headway_hil::bus::CanBus;
-use socketcan::{CanErrorFrame, CanSocket, EmbeddedFrame, ExtendedId, Socket, SocketOptions, StandardId};
+use socketcan::{
+    CanErrorFrame, CanSocket, EmbeddedFrame, ExtendedId, Socket, SocketOptions, StandardId,
+};
 
 const IFACE: &str = "vcan0";
 const T: Duration = Duration::from_secs(3);
@@ -80,7 +82,11 @@ fn frames_go_from_one_socket_to_the_other_and_not_back() {
         return;
     };
     drain(&mut b);
-    let frames = [frame(0x110, &[1, 2, 3]), frame(0x111, &[]), frame(0x100, &[0xff; 8])];
+    let frames = [
+        frame(0x110, &[1, 2, 3]),
+        frame(0x111, &[]),
+        frame(0x100, &[0xff; 8]),
+    ];
     for f in &frames {
         a.send(f).unwrap();
     }
@@ -106,7 +112,10 @@ fn recv_waits_its_timeout_and_returns_none() {
         assert_eq!(b.recv(wait).unwrap(), None);
         let took = t0.elapsed();
         assert!(took >= wait, "returned after {took:?}, before {wait:?}");
-        assert!(took < wait + Duration::from_secs(1), "{took:?} for {wait:?}");
+        assert!(
+            took < wait + Duration::from_secs(1),
+            "{took:?} for {wait:?}"
+        );
     }
 }
 
@@ -116,7 +125,10 @@ fn kernel_filters_pass_only_the_accepted_identifiers() {
     let Some((mut a, mut b)) = pair() else {
         return;
     };
-    assert!(b.set_acceptance_filter(&[0x100, 0x101]).unwrap(), "SocketCAN filters");
+    assert!(
+        b.set_acceptance_filter(&[0x100, 0x101]).unwrap(),
+        "SocketCAN filters"
+    );
     drain(&mut b);
     for id in [0x110, 0x100, 0x111, 0x101, 0x001] {
         a.send(&frame(id, &[id as u8])).unwrap();
@@ -169,7 +181,10 @@ fn remote_extended_and_error_frames_are_kept_out() {
             Err(_) => break,
         }
     }
-    assert!(saw_error, "the error frame was on the bus, for a socket that asks for it");
+    assert!(
+        saw_error,
+        "the error frame was on the bus, for a socket that asks for it"
+    );
 }
 
 #[test]
@@ -197,18 +212,35 @@ fn a_closed_loop_on_vcan0_gives_the_commands_of_the_socketcand_bus() {
     let b = run_session(&events, &blob, &own, &FaultSpec::none(), |_| ()).unwrap();
     assert!(a.replay.identical, "{:?}", a.replay);
     assert_eq!(a.metrics.collisions, 0);
-    assert_eq!(a.out.rows, b.out.rows, "same rows on vcan0 and on socketcand");
+    assert_eq!(
+        a.out.rows, b.out.rows,
+        "same rows on vcan0 and on socketcand"
+    );
     let cmds = |r: &headway_hil::sim::session::SessionResult| {
         r.out.cycles.iter().map(|c| c.command).collect::<Vec<_>>()
     };
     assert_eq!(cmds(&a), cmds(&b));
     // The logger socket saw every frame: inputs and commands of every cycle.
     let count = |id: u16| a.bus_log.iter().filter(|l| l.frame.raw_id() == id).count();
-    assert_eq!(count(0x100), a.out.cycles.len(), "one AccelCommand per cycle");
-    assert_eq!(a.bus_stats.frames, b.bus_stats.frames, "as many frames as on socketcand");
+    assert_eq!(
+        count(0x100),
+        a.out.cycles.len(),
+        "one AccelCommand per cycle"
+    );
+    assert_eq!(
+        a.bus_stats.frames, b.bus_stats.frames,
+        "as many frames as on socketcand"
+    );
     // Parallel sessions cannot share one SocketCAN bus.
-    let err = headway_hil::sim::output::run_parallel(&events, &blob, &vcan, &FaultSpec::none(), 2, &|_| ())
-        .err()
-        .expect("--jobs 2 on one bus");
+    let err = headway_hil::sim::output::run_parallel(
+        &events,
+        &blob,
+        &vcan,
+        &FaultSpec::none(),
+        2,
+        &|_| (),
+    )
+    .err()
+    .expect("--jobs 2 on one bus");
     assert!(format!("{err:#}").contains("--jobs 2"), "{err:#}");
 }

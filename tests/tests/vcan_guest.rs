@@ -26,7 +26,11 @@ fn results() -> PathBuf {
     let dir = std::env::var_os("HEADWAY_VCAN_RESULTS")
         .map(PathBuf::from)
         .expect("HEADWAY_VCAN_RESULTS is unset: these tests check a guest run's results; run `cargo xtask vcan`");
-    assert!(dir.is_dir(), "HEADWAY_VCAN_RESULTS={}: no such folder", dir.display());
+    assert!(
+        dir.is_dir(),
+        "HEADWAY_VCAN_RESULTS={}: no such folder",
+        dir.display()
+    );
     dir
 }
 
@@ -45,20 +49,36 @@ fn close(a: f64, b: f64) -> bool {
 fn the_closed_loop_on_vcan0_equals_the_socketcand_run_and_cantools_decodes_its_log() {
     let vcan: HilReport = read_json("run-socketcan/hil.json");
     let tcp: HilReport = read_json("run-socketcand/hil.json");
-    assert_eq!(vcan.run.config["bus"], "socketcan:vcan0", "the run was on vcan0");
-    assert!(tcp.run.config["bus"].is_null(), "the other on its own socketcand bus");
+    assert_eq!(
+        vcan.run.config["bus"], "socketcan:vcan0",
+        "the run was on vcan0"
+    );
+    assert!(
+        tcp.run.config["bus"].is_null(),
+        "the other on its own socketcand bus"
+    );
     assert!(vcan.metrics.events >= 2, "{} events", vcan.metrics.events);
     assert_eq!(vcan.metrics.collisions, 0);
     assert!(vcan.replay_identical, "{:?}", vcan.replay);
     assert_eq!(vcan.replay.compared, vcan.cycles);
     assert!(tcp.replay_identical);
-    assert!(vcan.metrics.active_cycles > vcan.metrics.steps * 9 / 10, "{:?}", vcan.metrics);
+    assert!(
+        vcan.metrics.active_cycles > vcan.metrics.steps * 9 / 10,
+        "{:?}",
+        vcan.metrics
+    );
     // The transports are interchangeable: the same rows, commands included.
     assert_eq!(vcan.rows.len(), tcp.rows.len());
-    assert_eq!(vcan.rows, tcp.rows, "rows on vcan0 equal the socketcand run's");
+    assert_eq!(
+        vcan.rows, tcp.rows,
+        "rows on vcan0 equal the socketcand run's"
+    );
     assert_eq!(vcan.metrics, tcp.metrics);
     assert_eq!(vcan.cycles, tcp.cycles);
-    assert_eq!(vcan.bus.frames, tcp.bus.frames, "as many frames on either bus");
+    assert_eq!(
+        vcan.bus.frames, tcp.bus.frames,
+        "as many frames on either bus"
+    );
 
     // The candump log of vcan0, decoded by cantools.
     let log = results().join("run-socketcan/bus.log");
@@ -73,8 +93,17 @@ fn the_closed_loop_on_vcan0_equals_the_socketcand_run_and_cantools_decodes_its_l
     let dec: serde_json::Value = serde_json::from_slice(&out).unwrap();
     assert_eq!(dec["channels"], serde_json::json!(["vcan0"]));
     let items = dec["log"].as_array().unwrap();
-    assert_eq!(items.len() as u64, vcan.bus.frames, "every frame on vcan0 is in the log");
-    let of = |name: &str| items.iter().filter(|i| i["name"] == name).collect::<Vec<_>>();
+    assert_eq!(
+        items.len() as u64,
+        vcan.bus.frames,
+        "every frame on vcan0 is in the log"
+    );
+    let of = |name: &str| {
+        items
+            .iter()
+            .filter(|i| i["name"] == name)
+            .collect::<Vec<_>>()
+    };
     let (cmds, radar, ego) = (of("AccelCommand"), of("RadarTarget"), of("EgoMotion"));
     assert_eq!(cmds.len(), vcan.cycles, "one AccelCommand per cycle");
     assert_eq!(radar.len(), vcan.cycles);
@@ -91,7 +120,12 @@ fn the_closed_loop_on_vcan0_equals_the_socketcand_run_and_cantools_decodes_its_l
             last_event = Some(&row.event);
         }
         let (c, r, e) = (cmds[cycle], radar[cycle], ego[cycle]);
-        assert!(close(s(c, "AccelCmd"), row.accel_cmd_mps2.unwrap()), "event {} step {}", row.event, row.step);
+        assert!(
+            close(s(c, "AccelCmd"), row.accel_cmd_mps2.unwrap()),
+            "event {} step {}",
+            row.event,
+            row.step
+        );
         assert_eq!(s(c, "Mode") as u8, row.mode.unwrap());
         assert_eq!(s(c, "Faults") as u16, row.faults.unwrap());
         assert_eq!(s(c, "Counter") as u8, row.command_counter.unwrap());
@@ -114,12 +148,23 @@ fn the_bus_level_faults_on_vcan0_meet_the_expectations_of_the_socketcand_bus() {
     assert!(tcp.run.config["session"]["bus"].is_null());
     assert_eq!(vcan.sample_events, tcp.sample_events);
     assert!(vcan.sample_events.len() >= 2);
-    let names = |r: &FaultsReport| r.faults.iter().map(|f| f.fault.name.clone()).collect::<Vec<_>>();
+    let names = |r: &FaultsReport| {
+        r.faults
+            .iter()
+            .map(|f| f.fault.name.clone())
+            .collect::<Vec<_>>()
+    };
     assert_eq!(names(&vcan), names(&tcp));
     // Every bus-level kind of the matrix ran: loss, delay, duplicates, silence.
     let has = |p: fn(&FaultKind) -> bool| vcan.faults.iter().any(|f| p(&f.fault.kind));
-    assert!(has(|k| matches!(k, FaultKind::Drop { rate } if *rate >= 1.0)), "single loss");
-    assert!(has(|k| matches!(k, FaultKind::Drop { rate } if *rate < 1.0)), "random loss");
+    assert!(
+        has(|k| matches!(k, FaultKind::Drop { rate } if *rate >= 1.0)),
+        "single loss"
+    );
+    assert!(
+        has(|k| matches!(k, FaultKind::Drop { rate } if *rate < 1.0)),
+        "random loss"
+    );
     assert!(has(|k| matches!(k, FaultKind::Delay { .. })));
     assert!(has(|k| matches!(k, FaultKind::Duplicate)));
     assert!(has(|k| matches!(k, FaultKind::Silence)));
@@ -136,13 +181,32 @@ fn the_bus_level_faults_on_vcan0_meet_the_expectations_of_the_socketcand_bus() {
         assert_eq!(a.meets_expectation, b.meets_expectation, "{name}");
         // The same figures as on socketcand (lockstep: deterministic).
         assert_eq!(
-            (a.collisions, a.fallback_cycles, a.input_lost_cycles, a.detection_latency_cycles, a.detected_events),
-            (b.collisions, b.fallback_cycles, b.input_lost_cycles, b.detection_latency_cycles, b.detected_events),
+            (
+                a.collisions,
+                a.fallback_cycles,
+                a.input_lost_cycles,
+                a.detection_latency_cycles,
+                a.detected_events
+            ),
+            (
+                b.collisions,
+                b.fallback_cycles,
+                b.input_lost_cycles,
+                b.detection_latency_cycles,
+                b.detected_events
+            ),
             "{name}"
         );
-        assert_eq!((a.e2e_reported, a.rx_errors), (b.e2e_reported, b.rx_errors), "{name}");
+        assert_eq!(
+            (a.e2e_reported, a.rx_errors),
+            (b.e2e_reported, b.rx_errors),
+            "{name}"
+        );
         assert_eq!(a.max_accel_dev_mps2, b.max_accel_dev_mps2, "{name}");
         assert_eq!(a.min_gap_m, b.min_gap_m, "{name}");
     }
-    assert!(checked >= 6, "tolerated and detected faults among them ({checked})");
+    assert!(
+        checked >= 6,
+        "tolerated and detected faults among them ({checked})"
+    );
 }

@@ -36,10 +36,10 @@ use crate::bus::socketcan_bus::SocketCanBus;
 use crate::bus::socketcand::server::{BusServer, BusStats, LoggedFrame, ServerConfig};
 use crate::bus::socketcand::Client;
 use crate::bus::{BusUrl, CanBus};
-use headway_firmware::wire::MessageKind;
 use crate::ecu::native::Blob;
 use crate::ecu::on_bus::{spawn_with_bus, BusClock, OnBusConfig};
 use crate::ecu::qemu::{QemuConfig, QemuEcu};
+use headway_firmware::wire::MessageKind;
 
 /// Which ECU runner.
 #[derive(
@@ -139,7 +139,10 @@ pub fn external_iface(cfg: &SessionConfig) -> Result<Option<String>> {
     let Some(url) = &cfg.bus else {
         return Ok(None);
     };
-    match url.parse::<BusUrl>().with_context(|| format!("--bus {url}"))? {
+    match url
+        .parse::<BusUrl>()
+        .with_context(|| format!("--bus {url}"))?
+    {
         BusUrl::SocketCan(iface) => {
             if cfg.ecu == EcuKind::Qemu {
                 bail!(

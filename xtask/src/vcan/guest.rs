@@ -48,17 +48,24 @@ impl Boot {
     /// The QEMU command line.
     pub fn command(&self) -> Command {
         let mut c = Command::new(&self.qemu);
-        c.args(["-nodefaults", "-display", "none", "-no-reboot", "-net", "none"])
-            .args(["-m", &self.memory_mib.to_string()])
-            .arg("-kernel")
-            .arg(&self.kernel)
-            .arg("-initrd")
-            .arg(&self.initrd)
-            .args(["-append", "console=ttyS0 quiet panic=-1"])
-            .arg("-serial")
-            .arg(format!("file:{}", self.dir.join("console.log").display()))
-            .arg("-serial")
-            .arg(format!("file:{}", self.dir.join("serial1.log").display()));
+        c.args([
+            "-nodefaults",
+            "-display",
+            "none",
+            "-no-reboot",
+            "-net",
+            "none",
+        ])
+        .args(["-m", &self.memory_mib.to_string()])
+        .arg("-kernel")
+        .arg(&self.kernel)
+        .arg("-initrd")
+        .arg(&self.initrd)
+        .args(["-append", "console=ttyS0 quiet panic=-1"])
+        .arg("-serial")
+        .arg(format!("file:{}", self.dir.join("console.log").display()))
+        .arg("-serial")
+        .arg(format!("file:{}", self.dir.join("serial1.log").display()));
         c
     }
 
@@ -74,7 +81,10 @@ impl Boot {
             .spawn()
             .map_err(|e| format!("cannot start {}: {e}", self.qemu.display()))?;
         let (exited, status) = loop {
-            match child.try_wait().map_err(|e| format!("waiting for QEMU: {e}"))? {
+            match child
+                .try_wait()
+                .map_err(|e| format!("waiting for QEMU: {e}"))?
+            {
                 Some(s) => break (true, s.to_string()),
                 None if t0.elapsed() >= self.timeout => {
                     let _ = child.kill();
@@ -141,7 +151,10 @@ pub fn parse(text: &str) -> Result<Results, String> {
                 r.archive = Some(base64_decode(&text)?);
             }
             Some("step") => {
-                let name = words.get(1).ok_or("step marker without a name")?.to_string();
+                let name = words
+                    .get(1)
+                    .ok_or("step marker without a name")?
+                    .to_string();
                 let rc = field(&words, "rc=")
                     .and_then(|v| v.parse().ok())
                     .ok_or_else(|| format!("step {name}: no rc= in `{m}`"))?;
@@ -176,7 +189,10 @@ pub fn base64_decode(text: &str) -> Result<Vec<u8>, String> {
     };
     let clean: Vec<u8> = text.bytes().filter(|b| !b.is_ascii_whitespace()).collect();
     if clean.len() % 4 != 0 {
-        return Err(format!("base64: {} characters, not a multiple of 4", clean.len()));
+        return Err(format!(
+            "base64: {} characters, not a multiple of 4",
+            clean.len()
+        ));
     }
     let mut out = Vec::with_capacity(clean.len() / 4 * 3);
     for chunk in clean.chunks(4) {
@@ -210,7 +226,13 @@ mod tests {
     fn base64_round_trips_what_busybox_writes() {
         // `printf 'headway\0\xff' | base64` and RFC 4648's vectors.
         assert_eq!(base64_decode("aGVhZHdheQD/").unwrap(), b"headway\0\xff");
-        for (plain, enc) in [("", ""), ("f", "Zg=="), ("fo", "Zm8="), ("foo", "Zm9v"), ("foobar", "Zm9v\nYmFy\r\n")] {
+        for (plain, enc) in [
+            ("", ""),
+            ("f", "Zg=="),
+            ("fo", "Zm8="),
+            ("foo", "Zm9v"),
+            ("foobar", "Zm9v\nYmFy\r\n"),
+        ] {
             assert_eq!(base64_decode(enc).unwrap(), plain.as_bytes(), "{enc:?}");
         }
         assert!(base64_decode("Zm9").is_err());
@@ -227,7 +249,10 @@ mod tests {
                     HEADWAY-VCAN done uptime=9.50\n";
         let r = parse(text).unwrap();
         assert_eq!(r.steps.len(), 2);
-        assert_eq!((r.steps[0].name.as_str(), r.steps[0].rc), ("socketcan-test", 0));
+        assert_eq!(
+            (r.steps[0].name.as_str(), r.steps[0].rc),
+            ("socketcan-test", 0)
+        );
         assert!((r.steps[0].secs - 1.25).abs() < 1e-9);
         assert_eq!(r.steps[1].rc, 101);
         assert_eq!(r.archive.as_deref(), Some(&b"foobar"[..]));

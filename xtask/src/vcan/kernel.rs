@@ -93,13 +93,11 @@ pub fn fetch(dir: &Path) -> Result<Kernel, String> {
     let prefix = format!("{package}_");
     let find_deb = || {
         std::fs::read_dir(dir).ok().and_then(|rd| {
-            rd.filter_map(Result::ok)
-                .map(|e| e.path())
-                .find(|p| {
-                    p.file_name()
-                        .and_then(|n| n.to_str())
-                        .is_some_and(|n| n.starts_with(&prefix) && n.ends_with(".deb"))
-                })
+            rd.filter_map(Result::ok).map(|e| e.path()).find(|p| {
+                p.file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| n.starts_with(&prefix) && n.ends_with(".deb"))
+            })
         })
     };
     let deb = match find_deb() {
@@ -110,7 +108,10 @@ pub fn fetch(dir: &Path) -> Result<Kernel, String> {
                 .args(["download", "-q", &package]))
             .map_err(|e| format!("download of the kernel package {package}: {e}"))?;
             find_deb().ok_or_else(|| {
-                format!("apt-get download {package} left no {prefix}*.deb in {}", dir.display())
+                format!(
+                    "apt-get download {package} left no {prefix}*.deb in {}",
+                    dir.display()
+                )
             })?
         }
     };
@@ -119,7 +120,11 @@ pub fn fetch(dir: &Path) -> Result<Kernel, String> {
     std::fs::create_dir_all(&root).map_err(|e| format!("cannot create {}: {e}", root.display()))?;
     // Only the image and the four modules: `dpkg-deb --fsys-tarfile | tar -x MEMBERS`.
     let mut members = vec![format!("./boot/vmlinuz-{abi}")];
-    members.extend(MODULES.iter().map(|m| format!("./lib/modules/{abi}/kernel/{m}")));
+    members.extend(
+        MODULES
+            .iter()
+            .map(|m| format!("./lib/modules/{abi}/kernel/{m}")),
+    );
     let mut dpkg = Command::new("dpkg-deb")
         .arg("--fsys-tarfile")
         .arg(&deb)
@@ -144,7 +149,11 @@ pub fn fetch(dir: &Path) -> Result<Kernel, String> {
         ));
     }
     unpacked(dir, &package).ok_or_else(|| {
-        format!("{}: {members:?} not all unpacked from {}", root.display(), deb.display())
+        format!(
+            "{}: {members:?} not all unpacked from {}",
+            root.display(),
+            deb.display()
+        )
     })
 }
 
@@ -155,13 +164,19 @@ mod tests {
     #[test]
     fn the_kernel_package_comes_from_the_meta_package_dependency() {
         let out = "linux-image-amd64\n  Depends: linux-image-6.1.0-59-amd64\n";
-        assert_eq!(kernel_package(out).as_deref(), Some("linux-image-6.1.0-59-amd64"));
+        assert_eq!(
+            kernel_package(out).as_deref(),
+            Some("linux-image-6.1.0-59-amd64")
+        );
         let virtual_dep = "linux-image-amd64\n  Depends: <linux-image-6.1.0-60-amd64>\n";
         assert_eq!(
             kernel_package(virtual_dep).as_deref(),
             Some("linux-image-6.1.0-60-amd64")
         );
         assert_eq!(kernel_package("linux-image-amd64\n"), None);
-        assert_eq!(kernel_package("N: Unable to locate package linux-image-amd64\n"), None);
+        assert_eq!(
+            kernel_package("N: Unable to locate package linux-image-amd64\n"),
+            None
+        );
     }
 }

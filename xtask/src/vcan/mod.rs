@@ -142,14 +142,19 @@ pub fn build_programs() -> Result<(PathBuf, PathBuf), String> {
         .output()
         .map_err(|e| format!("cannot run cargo: {e}"))?;
     if !out.status.success() {
-        return Err(format!("the musl build of the guest's programs failed ({})", out.status));
+        return Err(format!(
+            "the musl build of the guest's programs failed ({})",
+            out.status
+        ));
     }
     // The test binary's path from cargo's JSON messages (xtask has no JSON
     // parser: the one `executable` of the `socketcan` test target).
     let stdout = String::from_utf8_lossy(&out.stdout);
     let test = stdout
         .lines()
-        .filter(|l| l.contains("\"reason\":\"compiler-artifact\"") && l.contains("\"name\":\"socketcan\""))
+        .filter(|l| {
+            l.contains("\"reason\":\"compiler-artifact\"") && l.contains("\"name\":\"socketcan\"")
+        })
         .find_map(|l| {
             let at = l.find("\"executable\":\"")? + "\"executable\":\"".len();
             let end = l[at..].find('"')?;
@@ -215,12 +220,27 @@ pub fn initramfs(g: &Guest) -> Result<Vec<u8>, String> {
     a.add("init", 0o755, &Kind::File(INIT_SH.as_bytes().to_vec()));
     a.add("bin/busybox", 0o755, &Kind::File(read(&g.busybox)?));
     for (m, path) in kernel::MODULES.iter().zip(&g.kernel.modules) {
-        let name = Path::new(m).file_name().and_then(|n| n.to_str()).unwrap_or(m);
-        a.add(&format!("lib/modules/{name}"), 0o644, &Kind::File(read(path)?));
+        let name = Path::new(m)
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or(m);
+        a.add(
+            &format!("lib/modules/{name}"),
+            0o644,
+            &Kind::File(read(path)?),
+        );
     }
     a.add("headway/hil-sim", 0o755, &Kind::File(read(&g.hil_sim)?));
-    a.add("headway/socketcan-test", 0o755, &Kind::File(read(&g.socketcan_test)?));
-    a.add("headway/steps.sh", 0o644, &Kind::File(STEPS_SH.as_bytes().to_vec()));
+    a.add(
+        "headway/socketcan-test",
+        0o755,
+        &Kind::File(read(&g.socketcan_test)?),
+    );
+    a.add(
+        "headway/steps.sh",
+        0o644,
+        &Kind::File(STEPS_SH.as_bytes().to_vec()),
+    );
     a.add(
         "headway/policy.hwp",
         0o644,
@@ -229,7 +249,9 @@ pub fn initramfs(g: &Guest) -> Result<Vec<u8>, String> {
     a.add(
         "headway/data/ngsim-i80/zhu2020-test/events.csv.gz",
         0o644,
-        &Kind::File(read(&root().join("data/ngsim-i80/zhu2020-test/events.csv.gz"))?),
+        &Kind::File(read(
+            &root().join("data/ngsim-i80/zhu2020-test/events.csv.gz"),
+        )?),
     );
     Ok(a.finish())
 }
@@ -253,7 +275,11 @@ fn fail_with_log(what: String, console: &Path) -> String {
     eprintln!(
         "xtask: ---- guest log ({}{}) ----\n{log}\nxtask: ---- end of guest log ----",
         console.display(),
-        if setup::is_ci() { "" } else { ", last 6000 bytes" }
+        if setup::is_ci() {
+            ""
+        } else {
+            ", last 6000 bytes"
+        }
     );
     format!("vcan guest: {what} (guest log: {})", console.display())
 }
@@ -266,7 +292,8 @@ pub fn boot_and_check(g: &Guest, python: &Path) -> Result<Summary, String> {
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let initrd = dir.join("initramfs.cpio");
     let bytes = initramfs(g)?;
-    std::fs::write(&initrd, &bytes).map_err(|e| format!("cannot write {}: {e}", initrd.display()))?;
+    std::fs::write(&initrd, &bytes)
+        .map_err(|e| format!("cannot write {}: {e}", initrd.display()))?;
     eprintln!(
         "xtask: vcan guest: kernel {} , initramfs {:.1} MB",
         g.kernel.package,
@@ -285,14 +312,21 @@ pub fn boot_and_check(g: &Guest, python: &Path) -> Result<Summary, String> {
         dir: dir.clone(),
     };
     let outcome = boot.run()?;
-    let text = String::from_utf8_lossy(&std::fs::read(&outcome.serial1).unwrap_or_default()).into_owned();
+    let text =
+        String::from_utf8_lossy(&std::fs::read(&outcome.serial1).unwrap_or_default()).into_owned();
     let results = guest::parse(&text).map_err(|e| fail_with_log(e, &outcome.console))?;
     for s in &results.steps {
-        eprintln!("xtask: vcan guest: step {:<18} rc {:>3} {:>6.1} s", s.name, s.rc, s.secs);
+        eprintln!(
+            "xtask: vcan guest: step {:<18} rc {:>3} {:>6.1} s",
+            s.name, s.rc, s.secs
+        );
     }
     if !outcome.exited {
         return Err(fail_with_log(
-            format!("boot timeout: QEMU {} (HEADWAY_VCAN_TIMEOUT_S={timeout})", outcome.status),
+            format!(
+                "boot timeout: QEMU {} (HEADWAY_VCAN_TIMEOUT_S={timeout})",
+                outcome.status
+            ),
             &outcome.console,
         ));
     }
@@ -306,20 +340,31 @@ pub fn boot_and_check(g: &Guest, python: &Path) -> Result<Summary, String> {
         return Err(fail_with_log(
             format!(
                 "steps failed: {} (notes: {:?})",
-                if failed.is_empty() { "no step ran".to_string() } else { failed.join(", ") },
+                if failed.is_empty() {
+                    "no step ran".to_string()
+                } else {
+                    failed.join(", ")
+                },
                 results.notes
             ),
             &outcome.console,
         ));
     }
-    let archive = results
-        .archive
-        .ok_or_else(|| fail_with_log("no results archive between the markers".into(), &outcome.console))?;
+    let archive = results.archive.ok_or_else(|| {
+        fail_with_log(
+            "no results archive between the markers".into(),
+            &outcome.console,
+        )
+    })?;
     let tgz = dir.join("results.tar.gz");
     std::fs::write(&tgz, archive).map_err(|e| format!("cannot write {}: {e}", tgz.display()))?;
     let out = dir.join("results");
     std::fs::create_dir_all(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-    run(Command::new("tar").arg("-xzf").arg(&tgz).arg("-C").arg(&out))?;
+    run(Command::new("tar")
+        .arg("-xzf")
+        .arg(&tgz)
+        .arg("-C")
+        .arg(&out))?;
     eprintln!(
         "xtask: vcan guest: {:.1} s wall (QEMU start to power-off; guest uptime {:.1} s), results in {}",
         outcome.wall_s,
@@ -329,7 +374,15 @@ pub fn boot_and_check(g: &Guest, python: &Path) -> Result<Summary, String> {
     // The host-side checks, with the feature set of the workspace build.
     run(Command::new("cargo")
         .current_dir(root())
-        .args(["test", "--workspace", "--release", "--test", "vcan_guest", "--", "--ignored"])
+        .args([
+            "test",
+            "--workspace",
+            "--release",
+            "--test",
+            "vcan_guest",
+            "--",
+            "--ignored",
+        ])
         .env("HEADWAY_VCAN_RESULTS", &out)
         .env("HEADWAY_PYTHON", python))?;
     Ok(Summary {

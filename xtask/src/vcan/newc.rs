@@ -101,7 +101,8 @@ mod tests {
         let start = b.as_ptr() as usize;
         loop {
             assert_eq!(&b[..6], b"070701");
-            let (mode, size, rmaj, namesize) = (field(b, 1), field(b, 6), field(b, 9), field(b, 11));
+            let (mode, size, rmaj, namesize) =
+                (field(b, 1), field(b, 6), field(b, 9), field(b, 11));
             let name = std::str::from_utf8(&b[110..110 + namesize as usize - 1])
                 .unwrap()
                 .to_string();

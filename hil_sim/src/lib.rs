@@ -6,7 +6,8 @@
 //! - [`bus`]: one CAN bus interface ([`bus::CanBus`]) over a
 //!   socketcand-compatible virtual bus ([`bus::socketcand`]: the protocol's
 //!   parser, the per-connection session state machine, server and client),
-//!   SLCAN (TCP or serial), Linux SocketCAN, and candump logs.
+//!   SLCAN (TCP or serial), Linux SocketCAN (with kernel acceptance
+//!   filters), a logger node ([`bus::logger`]) and candump logs.
 //! - [`ecu`]: ECU runners: the firmware as a native process (an SLCAN
 //!   server, [`ecu::native`], or attached to a bus, [`ecu::on_bus`]) and the
 //!   Cortex-M4F binary under QEMU ([`ecu::qemu`]: the project's one QEMU
@@ -15,7 +16,8 @@
 //! - [`sim`]: the closed loop: the plant (vehicle and radar of one NGSIM
 //!   event, [`sim::plant`]), the fault injector ([`sim::faults`]), the loop
 //!   over a bus ([`sim::run`]), the in-process replay ([`sim::replay`]),
-//!   metrics ([`sim::report`]), one session with its bus and ECU
+//!   metrics ([`sim::report`]), one session with its bus (its own
+//!   socketcand server, or a SocketCAN interface) and ECU
 //!   ([`sim::session`]) and parallel runs with their outputs
 //!   ([`sim::output`]). The frames of a cycle and the replay go through the
 //!   one firmware-cycle driver, `headway_sim::models::firmware`.

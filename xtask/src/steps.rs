@@ -229,14 +229,11 @@ pub fn test(_args: &[String]) -> Result<(), String> {
             "--no-run",
         ]))
     })?;
-    let (env, guest) = clock.step(
-        "installs, fuzz and vcan builds (rest, after the builds)",
-        || {
-            installs
-                .join()
-                .map_err(|_| "the installation thread panicked".to_string())?
-        },
-    )?;
+    let (env, guest) = clock.step("installs, fuzz and vcan builds (rest)", || {
+        installs
+            .join()
+            .map_err(|_| "the installation thread panicked".to_string())?
+    })?;
     let envs = [
         ("HEADWAY_PYTHON", env.python.clone()),
         ("HEADWAY_QEMU", env.qemu.clone()),

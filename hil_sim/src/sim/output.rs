@@ -197,3 +197,23 @@ pub fn write(
     }
     Ok(paths)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::session::EcuKind;
+
+    #[test]
+    fn parallel_sessions_on_one_socketcan_bus_are_refused_before_anything_opens() {
+        let mut cfg = SessionConfig::new(EcuKind::Native);
+        cfg.bus = Some("socketcan:vcan0".into());
+        let err = run_parallel(&[], &Blob::embedded(), &cfg, &FaultSpec::none(), 2, &|_| ())
+            .err()
+            .expect("--jobs 2 on one bus");
+        assert!(
+            err.to_string()
+                .contains("--jobs 2 with --bus socketcan:vcan0"),
+            "{err:#}"
+        );
+    }
+}

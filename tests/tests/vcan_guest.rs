@@ -69,10 +69,12 @@ fn the_closed_loop_on_vcan0_equals_the_socketcand_run_and_cantools_decodes_its_l
     );
     // The transports are interchangeable: the same rows, commands included.
     assert_eq!(vcan.rows.len(), tcp.rows.len());
-    assert_eq!(
-        vcan.rows, tcp.rows,
-        "rows on vcan0 equal the socketcand run's"
-    );
+    if let Some(i) = (0..vcan.rows.len()).find(|&i| vcan.rows[i] != tcp.rows[i]) {
+        panic!(
+            "row {i} on vcan0 differs from the socketcand run's:\n{:?}\n{:?}",
+            vcan.rows[i], tcp.rows[i]
+        );
+    }
     assert_eq!(vcan.metrics, tcp.metrics);
     assert_eq!(vcan.cycles, tcp.cycles);
     assert_eq!(

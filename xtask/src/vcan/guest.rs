@@ -188,7 +188,7 @@ pub fn base64_decode(text: &str) -> Result<Vec<u8>, String> {
         } as u32)
     };
     let clean: Vec<u8> = text.bytes().filter(|b| !b.is_ascii_whitespace()).collect();
-    if clean.len() % 4 != 0 {
+    if !clean.len().is_multiple_of(4) {
         return Err(format!(
             "base64: {} characters, not a multiple of 4",
             clean.len()

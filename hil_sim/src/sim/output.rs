@@ -68,7 +68,8 @@ pub struct Merged {
 }
 
 /// Run `events` in `jobs` parallel sessions (contiguous slices, each with its
-/// own bus and ECU). `jobs = 1` is one session.
+/// own bus and ECU). `jobs = 1` is one session. On an existing bus
+/// ([`SessionConfig::bus`]) sessions would share it, so only one runs.
 pub fn run_parallel(
     events: &[Event],
     blob: &Blob,
@@ -77,6 +78,12 @@ pub fn run_parallel(
     jobs: usize,
     on_listening: &(dyn Fn(std::net::SocketAddr) + Sync),
 ) -> Result<Merged> {
+    if let (Some(url), true) = (&cfg.bus, jobs > 1) {
+        anyhow::bail!(
+            "--jobs {jobs} with --bus {url}: parallel sessions would share one bus and read each \
+             other's frames; use --jobs 1"
+        );
+    }
     let jobs = jobs.clamp(1, events.len().max(1));
     let chunk = events.len().div_ceil(jobs).max(1);
     let results: Vec<Result<SessionResult>> = std::thread::scope(|s| {
@@ -189,4 +196,24 @@ pub fn write(
         paths.push(out.write_bytes(&name, text.as_bytes())?);
     }
     Ok(paths)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::session::EcuKind;
+
+    #[test]
+    fn parallel_sessions_on_one_socketcan_bus_are_refused_before_anything_opens() {
+        let mut cfg = SessionConfig::new(EcuKind::Native);
+        cfg.bus = Some("socketcan:vcan0".into());
+        let err = run_parallel(&[], &Blob::embedded(), &cfg, &FaultSpec::none(), 2, &|_| ())
+            .err()
+            .expect("--jobs 2 on one bus");
+        assert!(
+            err.to_string()
+                .contains("--jobs 2 with --bus socketcan:vcan0"),
+            "{err:#}"
+        );
+    }
 }

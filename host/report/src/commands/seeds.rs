@@ -206,6 +206,34 @@ pub struct SeedRow {
     pub meets_all: bool,
 }
 
+impl SeedRow {
+    /// The row of a seed with no collision-free validation: no pick, every
+    /// line failed.
+    ///
+    /// ```
+    /// let r = headway_report::commands::seeds::SeedRow::without_pick(5, vec![0.4]);
+    /// assert!(r.pick.is_none() && !r.meets_all && r.lines.len() == 1);
+    /// ```
+    pub fn without_pick(seed: u64, idm_jerk_mps3: Vec<f64>) -> Self {
+        Self {
+            seed,
+            pick: None,
+            pick_episode: None,
+            collisions: vec![],
+            jerk_mps3: vec![],
+            idm_jerk_mps3,
+            mean_time_gap_s: vec![],
+            steady_worst_error_m: None,
+            approaches_reached: (0, 0),
+            string_max_ratio: None,
+            string_max_peak_ratio: None,
+            capacity_veh_h: None,
+            lines: vec![("a collision-free validation".into(), false)],
+            meets_all: false,
+        }
+    }
+}
+
 /// Train (or read the finished run of) `job` and assess its pick.
 pub fn run_job(plan: &SeedsPlan, job: &SeedJob, dir: &Path) -> Result<SeedRow> {
     let run = dir.join(&job.run_dir);
@@ -268,22 +296,7 @@ pub fn assess(plan: &SeedsPlan, seed: u64, run: &Path) -> Result<SeedRow> {
         idm_jerk.push(r.summary.mean_abs_jerk);
     }
     if !pick.exists() {
-        return Ok(SeedRow {
-            seed,
-            pick: None,
-            pick_episode: None,
-            collisions: vec![],
-            jerk_mps3: vec![],
-            idm_jerk_mps3: idm_jerk,
-            mean_time_gap_s: vec![],
-            steady_worst_error_m: None,
-            approaches_reached: (0, 0),
-            string_max_ratio: None,
-            string_max_peak_ratio: None,
-            capacity_veh_h: None,
-            lines: vec![("a collision-free validation".into(), false)],
-            meets_all: false,
-        });
+        return Ok(SeedRow::without_pick(seed, idm_jerk));
     }
     let policy = load(
         pick.to_str().context("a run folder that is not UTF-8")?,
@@ -587,22 +600,7 @@ mod tests {
 
     #[test]
     fn a_seed_without_a_validated_actor_fails_every_line() {
-        let r = SeedRow {
-            seed: 1,
-            pick: None,
-            pick_episode: None,
-            collisions: vec![],
-            jerk_mps3: vec![],
-            idm_jerk_mps3: vec![0.4],
-            mean_time_gap_s: vec![],
-            steady_worst_error_m: None,
-            approaches_reached: (0, 0),
-            string_max_ratio: None,
-            string_max_peak_ratio: None,
-            capacity_veh_h: None,
-            lines: vec![("a collision-free validation".into(), false)],
-            meets_all: false,
-        };
+        let r = SeedRow::without_pick(1, vec![0.4]);
         let plan = read_plan_fixture();
         let t = SeedsTable {
             run: RunInfo::new("seeds merge", None, serde_json::json!({})),

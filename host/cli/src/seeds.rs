@@ -92,9 +92,9 @@ pub fn run(args: &Args) -> Result<()> {
                     "seeds: seed {}: {}",
                     r.seed,
                     if r.meets_all {
-                        "holds"
+                        "meets every line"
                     } else {
-                        "does not hold"
+                        "does not meet every line"
                     }
                 );
             }

@@ -208,3 +208,19 @@ where
         .expect_err("the flags should be refused")
         .to_string()
 }
+
+/// `--plan DIR --shard I/N` of a sweep's `run` step (`sweep`, `seeds`).
+///
+/// ```
+/// let a: headway_cli::flags::ShardRunArgs = headway_cli::flags::parse_flags(&["--plan", "p", "--shard", "1/2"]).unwrap();
+/// assert_eq!((a.shard.index, a.shard.count), (1, 2));
+/// ```
+#[derive(Debug, Clone, clap::Args)]
+pub struct ShardRunArgs {
+    /// Folder written by the `plan` step.
+    #[arg(long, value_name = "DIR")]
+    pub plan: std::path::PathBuf,
+    /// `I/N`: run the jobs with index % N == I (0 <= I < N).
+    #[arg(long, value_name = "I/N", value_parser = headway_report::commands::reproduce::parse_shard, default_value = "0/1")]
+    pub shard: headway_report::commands::reproduce::Shard,
+}

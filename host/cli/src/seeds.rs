@@ -14,8 +14,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 
-use crate::flags::DataArg;
-use headway_report::commands::reproduce::{parse_shard, Shard};
+use crate::flags::{DataArg, ShardRunArgs};
 use headway_report::commands::seeds::{merge, parse_seeds, plan_to, run_shard};
 
 /// Flags of `headway seeds`.
@@ -48,14 +47,7 @@ pub enum Step {
         out: PathBuf,
     },
     /// Train and assess one shard of a plan.
-    Run {
-        /// Folder written by `seeds plan`.
-        #[arg(long, value_name = "DIR")]
-        plan: PathBuf,
-        /// `I/N`: run the jobs with index % N == I (0 <= I < N).
-        #[arg(long, value_name = "I/N", value_parser = parse_shard, default_value = "0/1")]
-        shard: Shard,
-    },
+    Run(ShardRunArgs),
     /// Merge every seed's assessment into seeds.md and seeds.json.
     Merge {
         /// Folder written by `seeds plan` and filled by `seeds run`.
@@ -84,7 +76,7 @@ pub fn run(args: &Args) -> Result<()> {
                 out.join("plan.jsonl").display()
             );
         }
-        Step::Run { plan, shard } => {
+        Step::Run(ShardRunArgs { plan, shard }) => {
             let t0 = Instant::now();
             let rows = run_shard(plan, *shard)?;
             for r in &rows {

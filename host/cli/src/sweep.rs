@@ -14,9 +14,10 @@ use std::time::Instant;
 
 use anyhow::Result;
 
+use crate::flags::ShardRunArgs;
 use crate::reproduce::{print_summary, PlanArgs};
 use headway_io::output::OutDir;
-use headway_report::commands::reproduce::{jobs, merge, parse_shard, Plan, Shard};
+use headway_report::commands::reproduce::{jobs, merge, Plan};
 
 /// Flags of `headway sweep`.
 #[derive(Debug, clap::Args)]
@@ -39,14 +40,7 @@ pub enum Step {
         plan: PlanArgs,
     },
     /// Run one shard of a plan.
-    Run {
-        /// Folder written by `sweep plan`.
-        #[arg(long, value_name = "DIR")]
-        plan: PathBuf,
-        /// `I/N`: run the jobs with index % N == I (0 <= I < N).
-        #[arg(long, value_name = "I/N", value_parser = parse_shard, default_value = "0/1")]
-        shard: Shard,
-    },
+    Run(ShardRunArgs),
     /// Merge every shard's results into report.md and report.json.
     Merge {
         /// Folder written by `sweep plan` and filled by `sweep run`.
@@ -71,7 +65,7 @@ pub fn run(args: &Args) -> Result<()> {
                 println!("  skipped: {s}");
             }
         }
-        Step::Run { plan, shard } => {
+        Step::Run(ShardRunArgs { plan, shard }) => {
             let t0 = Instant::now();
             let o = OutDir::create(plan)?;
             let p = Plan::read(plan)?;

@@ -7,7 +7,8 @@
 //!   the seeds) and `DIR/plan.jsonl` (one [`SeedJob`] a line);
 //! - [`run_job`] trains one seed into `DIR/seed-S/` (a finished run is
 //!   kept: its `training.json` is read, not redone) and writes its
-//!   [`SeedRow`] to `DIR/seed-S/assessment.json`;
+//!   [`SeedRow`] to `DIR/seed-S/assessment.json` (IDM's baseline runs once
+//!   per shard, [`idm_jerk`]);
 //! - [`merge`] reads every row and writes `DIR/seeds.md` and
 //!   `DIR/seeds.json`, beside a baseline sweep's rows when given (the
 //!   ablation).
@@ -234,8 +235,14 @@ impl SeedRow {
     }
 }
 
-/// Train (or read the finished run of) `job` and assess its pick.
-pub fn run_job(plan: &SeedsPlan, job: &SeedJob, dir: &Path) -> Result<SeedRow> {
+/// Train (or read the finished run of) `job` and assess its pick beside
+/// `idm_jerk_mps3` ([`idm_jerk`]).
+pub fn run_job(
+    plan: &SeedsPlan,
+    job: &SeedJob,
+    dir: &Path,
+    idm_jerk_mps3: &[f64],
+) -> Result<SeedRow> {
     let run = dir.join(&job.run_dir);
     if !run.join("training.json").exists() {
         let cfg_file = dir.join("recipe.toml");
@@ -257,18 +264,46 @@ pub fn run_job(plan: &SeedsPlan, job: &SeedJob, dir: &Path) -> Result<SeedRow> {
         })
         .with_context(|| format!("training seed {}", job.seed))?;
     }
-    let row = assess(plan, job.seed, &run)?;
+    let row = assess(plan, job.seed, &run, idm_jerk_mps3)?;
     OutDir::create(&run)?.write_json("assessment.json", &row)?;
     Ok(row)
 }
 
-/// The jobs of `shard`, in plan order.
+/// The jobs of `shard`, in plan order (IDM's baseline once, in `DIR/idm/`).
 pub fn run_shard(dir: &Path, shard: Shard) -> Result<Vec<SeedRow>> {
     let (plan, jobs) = read_plan(dir)?;
+    let idm = idm_jerk(&plan, &dir.join("idm"))?;
     jobs.iter()
         .filter(|j| shard.owns(j.index))
-        .map(|j| run_job(&plan, j, dir))
+        .map(|j| run_job(&plan, j, dir, &idm))
         .collect()
+}
+
+/// The test events of `plan`'s data.
+fn test_events(plan: &SeedsPlan) -> Result<PathBuf> {
+    Ok(headway_io::data_dir::test_events(
+        &headway_io::data_dir::resolve(plan.data.as_deref())?,
+    ))
+}
+
+/// IDM's mean |jerk| on the test events at each of [`TIME_GAPS_S`], m/s³
+/// (its `eval.json` files in `out/T`).
+pub fn idm_jerk(plan: &SeedsPlan, out: &Path) -> Result<Vec<f64>> {
+    let events = test_events(plan)?;
+    let idm = PolicyFile::Idm(IdmSet::Spec);
+    TIME_GAPS_S
+        .iter()
+        .map(|&t| {
+            Ok(eval_to(&idm, "idm", &events, t, &out.join(t.to_string()))?
+                .summary
+                .mean_abs_jerk)
+        })
+        .collect()
+}
+
+/// The largest of `values` (`None`: none).
+fn max_opt(values: impl Iterator<Item = f64>) -> Option<f64> {
+    values.reduce(f64::max)
 }
 
 /// The episode `actor_best.json` was taken at (`None`: not recorded).
@@ -278,23 +313,12 @@ fn pick_episode(path: &Path) -> Option<u64> {
 }
 
 /// Assess the pick of the run in `run`: characterise it, follow the test
-/// events at each T beside IDM, and a quick FD of an all-RL platoon.
-pub fn assess(plan: &SeedsPlan, seed: u64, run: &Path) -> Result<SeedRow> {
+/// events at each T (beside IDM's `idm_jerk_mps3`), and a quick FD of an
+/// all-RL platoon.
+pub fn assess(plan: &SeedsPlan, seed: u64, run: &Path, idm_jerk_mps3: &[f64]) -> Result<SeedRow> {
     let pick = run.join("actor_best.json");
-    let events =
-        headway_io::data_dir::test_events(&headway_io::data_dir::resolve(plan.data.as_deref())?);
-    let mut idm_jerk = Vec::new();
-    let idm = PolicyFile::Idm(IdmSet::Spec);
-    for t in TIME_GAPS_S {
-        let r = eval_to(
-            &idm,
-            "idm",
-            &events,
-            t,
-            &run.join(format!("assess/idm-{t}")),
-        )?;
-        idm_jerk.push(r.summary.mean_abs_jerk);
-    }
+    let events = test_events(plan)?;
+    let idm_jerk = idm_jerk_mps3.to_vec();
     if !pick.exists() {
         return Ok(SeedRow::without_pick(seed, idm_jerk));
     }
@@ -320,22 +344,16 @@ pub fn assess(plan: &SeedsPlan, seed: u64, run: &Path) -> Result<SeedRow> {
         time_gap.push(r.summary.mean_time_gap_s);
     }
     let req = &opts.config.requirements;
-    let steady_worst = res
-        .steady
-        .iter()
-        .filter(|s| req.checks_time_gap(s.time_gap_s) && req.checks_speed(s.speed_mps))
-        .map(|s| (s.settled_gap_m - s.s_star_m).abs())
-        .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))));
-    let checked_string: Vec<_> = res
-        .string
-        .iter()
-        .filter(|s| req.checks_time_gap(s.time_gap_s))
-        .collect();
-    let max_of = |f: &dyn Fn(&headway_sim::characterize::string::StringRow) -> Option<f64>| {
-        checked_string
+    let steady_worst = max_opt(
+        res.steady
             .iter()
-            .filter_map(|s| f(s))
-            .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))))
+            .filter(|s| req.checks_time_gap(s.time_gap_s) && req.checks_speed(s.speed_mps))
+            .map(|s| (s.settled_gap_m - s.s_star_m).abs()),
+    );
+    let checked_string = || {
+        res.string
+            .iter()
+            .filter(|s| req.checks_time_gap(s.time_gap_s))
     };
     let capacity = quick_capacity(plan, &policy)?;
     let mut lines: Vec<(String, bool)> = res
@@ -372,8 +390,10 @@ pub fn assess(plan: &SeedsPlan, seed: u64, run: &Path) -> Result<SeedRow> {
             res.approach.iter().filter(|a| a.reach_s.is_some()).count(),
             res.approach.len(),
         ),
-        string_max_ratio: max_of(&|s| Some(s.max_l2_ratio.max(s.max_gain.unwrap_or(0.0)))),
-        string_max_peak_ratio: max_of(&|s| Some(s.max_peak_ratio)),
+        string_max_ratio: max_opt(
+            checked_string().map(|s| s.max_l2_ratio.max(s.max_gain.unwrap_or(0.0))),
+        ),
+        string_max_peak_ratio: max_opt(checked_string().map(|s| s.max_peak_ratio)),
         capacity_veh_h: capacity,
         lines,
         meets_all,

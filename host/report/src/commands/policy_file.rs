@@ -110,9 +110,9 @@ pub fn load(spec: &str, idm_set: IdmSet) -> Result<PolicyFile> {
     }
 }
 
-/// `cth` (the reference law's defaults) or `cth:K_S,K_V` (its gap gain
-/// and relative-speed gain, everything else default); `rest` is what
-/// follows `cth` in `spec`.
+/// `cth` (the reference law's defaults), `cth:K_S,K_V` (its gap gain
+/// and relative-speed gain, everything else default) or `cth:K_S,K_V,ALPHA`
+/// (and its command lag α); `rest` is what follows `cth` in `spec`.
 ///
 /// ```
 /// use headway_report::commands::{policy_file::{load, PolicyFile}, models::IdmSet};
@@ -120,6 +120,10 @@ pub fn load(spec: &str, idm_set: IdmSet) -> Result<PolicyFile> {
 /// assert_eq!((p.gap_gain_per_s2, p.rel_speed_gain), (0.1, 1.0));
 /// let e = format!("{:#}", load("cth:0.1", IdmSet::Spec).unwrap_err());
 /// assert!(e.contains("--policy cth:0.1") && e.contains("K_S,K_V"), "{e}");
+/// let PolicyFile::Reference(p) = load("cth:0.1,1.0,0.3", IdmSet::Spec).unwrap() else { panic!() };
+/// assert_eq!(p.smoothing, 0.3);
+/// let e = format!("{:#}", load("cth:0.1,1.0,0", IdmSet::Spec).unwrap_err());
+/// assert!(e.contains("smoothing"), "{e}");
 /// ```
 fn reference_law(spec: &str, rest: &str) -> Result<PolicyFile> {
     let mut p = CthParams::default();
@@ -130,12 +134,15 @@ fn reference_law(spec: &str, rest: &str) -> Result<PolicyFile> {
             .split(',')
             .map(|t| t.trim().parse().ok())
             .collect();
-        let [Some(k_s), Some(k_v)] = gains[..] else {
-            bail!(
-                "--policy {spec}: expected `cth` or `cth:K_S,K_V` (two numbers, e.g. cth:0.1,1.0)"
-            );
-        };
-        (p.gap_gain_per_s2, p.rel_speed_gain) = (k_s, k_v);
+        match gains[..] {
+            [Some(k_s), Some(k_v)] => (p.gap_gain_per_s2, p.rel_speed_gain) = (k_s, k_v),
+            [Some(k_s), Some(k_v), Some(alpha)] => {
+                (p.gap_gain_per_s2, p.rel_speed_gain, p.smoothing) = (k_s, k_v, alpha)
+            }
+            _ => bail!(
+                "--policy {spec}: expected `cth`, `cth:K_S,K_V` or `cth:K_S,K_V,ALPHA` (numbers, e.g. cth:0.1,1.0)"
+            ),
+        }
     }
     p.validate().with_context(|| format!("--policy {spec}"))?;
     Ok(PolicyFile::Reference(p))

@@ -329,6 +329,11 @@ impl Td3Config {
         if r.enabled() {
             r.law.validate().context("reference.law")?;
             ensure!(
+                r.law.smoothing == 1.0,
+                "reference.law.smoothing must be 1 (the prior is a function of the state; the state holds no previous command), got {}",
+                r.law.smoothing
+            );
+            ensure!(
                 !self.actor_half_batches,
                 "reference.weight > 0 needs actor_half_batches = false (the prior is taken over the whole batch at once)"
             );

@@ -55,6 +55,10 @@ pub struct CthParams {
     pub accel_min_mps2: f64,
     /// a_max, m/s² (2, the action range's top).
     pub accel_max_mps2: f64,
+    /// α, the share of the step from the previous command to the law's
+    /// acceleration taken each step (1: memoryless; below 1 a first-order
+    /// lag, `a_t = a_{t−1} + α (a_law − a_{t−1})`).
+    pub smoothing: f64,
 }
 
 impl Default for CthParams {
@@ -67,6 +71,7 @@ impl Default for CthParams {
             cruise_gain_per_s: 0.5,
             accel_min_mps2: -4.0,
             accel_max_mps2: 2.0,
+            smoothing: 1.0,
         }
     }
 }
@@ -97,6 +102,11 @@ impl CthParams {
             self.accel_min_mps2.is_finite() && self.accel_min_mps2 < 0.0,
             "reference law parameter accel_min_mps2 must be a negative number, got {}",
             self.accel_min_mps2
+        );
+        anyhow::ensure!(
+            self.smoothing > 0.0 && self.smoothing <= 1.0,
+            "reference law parameter smoothing must be in (0, 1], got {}",
+            self.smoothing
         );
         Ok(())
     }
@@ -157,13 +167,18 @@ pub fn cth_accel(
 #[derive(Debug, Clone)]
 pub struct Cth {
     params: CthParams,
+    /// Each batch position's previous command (0 before the first step).
+    previous_mps2: Vec<f64>,
 }
 
 impl Cth {
     /// A model with validated parameters.
     pub fn new(params: CthParams) -> anyhow::Result<Self> {
         params.validate()?;
-        Ok(Self { params })
+        Ok(Self {
+            params,
+            previous_mps2: Vec::new(),
+        })
     }
 
     /// The parameters.
@@ -178,14 +193,18 @@ impl CarFollowingModel for Cth {
     }
 
     fn accelerations(&mut self, input: &BatchInputs<'_>, out: &mut [f64]) {
+        self.previous_mps2.resize(out.len(), 0.0);
         for (i, a) in out.iter_mut().enumerate() {
-            *a = cth_accel(
+            let law = cth_accel(
                 &self.params,
                 input.speed_mps[i],
                 input.rel_speed_mps[i],
                 input.gap_m[i],
                 input.time_gap_s[i],
             );
+            let prev = self.previous_mps2[i];
+            *a = prev + self.params.smoothing * (law - prev);
+            self.previous_mps2[i] = *a;
         }
     }
 }
@@ -236,6 +255,42 @@ mod tests {
                 "T {} s: margin {margin}",
                 row.time_gap_s
             );
+        }
+    }
+
+    /// With α < 1 the command moves a share α of the way from the previous
+    /// one to the law's each step (from 0 at the start), per batch position.
+    #[test]
+    fn smoothing_is_a_first_order_lag_per_vehicle() {
+        let p = CthParams {
+            smoothing: 0.25,
+            ..CthParams::default()
+        };
+        let mut m = Cth::new(p).unwrap();
+        let (v, dv, s, t) = ([20.0, 10.0], [-1.0, 0.5], [30.0, 40.0], [1.0, 1.5]);
+        let input = BatchInputs {
+            speed_mps: &v,
+            rel_speed_mps: &dv,
+            gap_m: &s,
+            time_gap_s: &t,
+        };
+        let law: Vec<f64> = (0..2).map(|i| cth_accel(&p, v[i], dv[i], s[i], t[i])).collect();
+        let mut out = [0.0; 2];
+        m.accelerations(&input, &mut out);
+        for i in 0..2 {
+            assert!((out[i] - 0.25 * law[i]).abs() < 1e-12);
+        }
+        let first = out;
+        m.accelerations(&input, &mut out);
+        for i in 0..2 {
+            assert!((out[i] - (first[i] + 0.25 * (law[i] - first[i]))).abs() < 1e-12);
+        }
+        for bad in [0.0, -0.5, 1.5, f64::NAN] {
+            let q = CthParams {
+                smoothing: bad,
+                ..CthParams::default()
+            };
+            assert!(Cth::new(q).is_err(), "smoothing {bad}");
         }
     }
 

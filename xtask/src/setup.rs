@@ -12,6 +12,11 @@ pub const PYTHON_PACKAGES: &[&str] = &[
     "pyserial",
     "onnxruntime",
     "numpy",
+    // The Python package (python/): its build backend, the gymnasium API
+    // it implements, and onnx for the outside-actor test.
+    "maturin>=1.9.4,<2",
+    "gymnasium>=1.0",
+    "onnx",
 ];
 
 /// Debian packages the tests use.

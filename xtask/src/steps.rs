@@ -161,6 +161,36 @@ pub fn standalone_runs() -> Result<(), String> {
     Ok(())
 }
 
+/// Build the Python package's wheel into `target/wheels` (maturin, the
+/// workspace's release profile), install it into the test venv, and run
+/// its tests (`python/tests`: gymnasium's `check_env`, the science
+/// functions against the `headway` binary, an outside ONNX actor through
+/// export to the firmware).
+pub fn python_package(env: &Env) -> Result<(), String> {
+    let wheels = setup::target_dir().join("wheels");
+    // Only this build's wheel in the folder, so the install below is it.
+    let _ = std::fs::remove_dir_all(&wheels);
+    run(Command::new(&env.python)
+        .current_dir(root().join("python"))
+        .args(["-m", "maturin", "build", "--release", "--interpreter"])
+        .arg(&env.python)
+        .arg("--out")
+        .arg(&wheels))?;
+    let wheel = std::fs::read_dir(&wheels)
+        .map_err(|e| format!("cannot list {}: {e}", wheels.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "whl"))
+        .ok_or_else(|| format!("maturin wrote no wheel into {}", wheels.display()))?;
+    run(Command::new(&env.python)
+        .args(["-m", "pip", "install", "-q", "--disable-pip-version-check"])
+        .args(["--force-reinstall", "--no-deps"])
+        .arg(&wheel))?;
+    run(Command::new(&env.python)
+        .current_dir(root())
+        .args(["-m", "unittest", "discover", "-s", "python/tests", "-v"])
+        .env("HEADWAY_BIN", setup::release_bin("headway")?))
+}
+
 /// Wall time of each step, printed at the end (`docs/benchmarks.md`
 /// quotes it for the fresh-clone run).
 struct Clock {
@@ -270,6 +300,9 @@ pub fn test(_args: &[String]) -> Result<(), String> {
             eprintln!("xtask: vcan guest: skipped: {why}");
             Ok(())
         }
+    })?;
+    clock.step("Python package (wheel, install, tests)", || {
+        python_package(&env)
     })?;
     clock.step(
         "plain-clone runs (reproduce, eval, train, ...)",

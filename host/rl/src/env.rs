@@ -11,6 +11,8 @@
 //!   from [`EnvConfig::time_gaps_s`]; a collision (`S' ≤ 0`) terminates with
 //!   the collision reward, the end of the event truncates (TD3 bootstraps).
 
+use std::sync::Arc;
+
 use anyhow::{bail, ensure, Result};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -174,7 +176,8 @@ pub struct Step {
 /// ```
 #[derive(Debug, Clone)]
 pub struct CarFollowingEnv {
-    events: Vec<Event>,
+    /// Shared: a vector of environments holds one copy of the events.
+    events: Arc<Vec<Event>>,
     cfg: EnvConfig,
     event: usize,
     i: usize,
@@ -190,11 +193,28 @@ pub struct CarFollowingEnv {
 impl CarFollowingEnv {
     /// An environment over `events` (each at least 2 samples, time step = `cfg.reward.dt_s`).
     pub fn new(events: Vec<Event>, cfg: EnvConfig) -> Result<Self> {
+        Self::shared(Arc::new(events), cfg)
+    }
+
+    /// An environment over events shared with other environments (one
+    /// copy of the events for a whole vector of environments).
+    ///
+    /// ```
+    /// use headway_io::events::Event;
+    /// use headway_rl::env::{CarFollowingEnv, EnvConfig};
+    /// let e = Event { id: "c".into(), dt: 0.1, gap_m: vec![20.0; 5], follower_speed_mps: vec![10.0; 5],
+    ///     relative_speed_mps: vec![0.0; 5], leader_speed_mps: vec![10.0; 5] };
+    /// let events = std::sync::Arc::new(vec![e]);
+    /// let a = CarFollowingEnv::shared(events.clone(), EnvConfig::default()).unwrap();
+    /// let b = CarFollowingEnv::shared(events, EnvConfig::default()).unwrap();
+    /// assert!(std::ptr::eq(a.events(), b.events()));
+    /// ```
+    pub fn shared(events: Arc<Vec<Event>>, cfg: EnvConfig) -> Result<Self> {
         cfg.validate()?;
         if events.is_empty() {
             bail!("the environment needs at least one event");
         }
-        for e in &events {
+        for e in events.iter() {
             ensure!(
                 e.len() >= 2,
                 "event {} has {} samples; an episode needs 2",
@@ -247,6 +267,30 @@ impl CarFollowingEnv {
         let e = rng.random_range(0..self.events.len());
         let t = self.cfg.time_gaps_s[rng.random_range(0..self.cfg.time_gaps_s.len())];
         self.reset_to(e, t)
+    }
+
+    /// Start a training episode as `headway train` does: [`Self::reset`],
+    /// then, when `noise` is on, [`Self::perturb_leader`] (both draws from
+    /// `rng`, in that order).
+    ///
+    /// ```
+    /// use headway_sim::leaders::{noise::LeaderNoiseConfig, Event};
+    /// use headway_rl::env::{CarFollowingEnv, EnvConfig};
+    /// use rand::SeedableRng;
+    /// let e = Event { id: "c".into(), dt: 0.1, gap_m: vec![20.0; 50], follower_speed_mps: vec![10.0; 50],
+    ///     relative_speed_mps: vec![0.0; 50], leader_speed_mps: vec![10.0; 50] };
+    /// let mut env = CarFollowingEnv::new(vec![e], EnvConfig::default()).unwrap();
+    /// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    /// let o = env.reset_episode(&LeaderNoiseConfig::off(), &mut rng);
+    /// assert_eq!(o.gap_m, 20.0);
+    /// ```
+    pub fn reset_episode(&mut self, noise: &LeaderNoiseConfig, rng: &mut impl Rng) -> Obs {
+        let obs = self.reset(rng);
+        if noise.enabled() {
+            self.perturb_leader(noise, rng)
+        } else {
+            obs
+        }
     }
 
     /// Start an episode on event `event` with time gap `time_gap_s`

@@ -477,22 +477,28 @@ impl ValidationPlatoons {
     }
 }
 
-/// The training and validation events of a run.
-struct TrainingEvents {
+/// The training and validation events of a run: what `headway train`'s
+/// environment draws its episodes from (the Python environment uses the
+/// same).
+#[derive(Debug, Clone)]
+pub struct TrainingEvents {
     /// NGSIM training events, then the OU-leader windows and the
     /// steady-phase episodes.
-    train: Vec<Event>,
-    /// Of `train`, the NGSIM ones.
-    ngsim_train: usize,
-    validation: Vec<Event>,
+    pub train: Vec<Event>,
+    /// Of `train`, the NGSIM ones (the first `ngsim_train`).
+    pub ngsim_train: usize,
+    /// The validation events.
+    pub validation: Vec<Event>,
     /// Where they came from (`training.json`'s `data`).
-    source: String,
+    pub source: String,
 }
 
 impl TrainingEvents {
-    /// From the files of `opts`, or built from the data folder; then the
-    /// OU-leader windows of `cfg.ou_training`.
-    fn load(opts: &TrainOptions, cfg: &Td3Config) -> Result<Self> {
+    /// From the files of `opts` (`train`, `validation`), or built from the
+    /// data folder (`data`, `split_seed`); then the OU-leader windows of
+    /// `cfg.ou_training` and the steady phases of `cfg.steady_training`.
+    /// The other fields of `opts` are not read.
+    pub fn load(opts: &TrainOptions, cfg: &Td3Config) -> Result<Self> {
         let (mut train, validation, source) = match &opts.train {
             Some(path) => {
                 let train = read_events(path)

@@ -401,10 +401,7 @@ impl Td3 {
 
     /// [`Td3::run_episode`] on whichever thread Q2 is.
     fn episode(&mut self, env: &mut CarFollowingEnv) -> EpisodeLog {
-        let mut obs = env.reset(&mut self.env_rng);
-        if self.cfg.leader_noise.enabled() {
-            obs = env.perturb_leader(&self.cfg.leader_noise, &mut self.env_rng);
-        }
+        let mut obs = env.reset_episode(&self.cfg.leader_noise, &mut self.env_rng);
         let t_gap = obs.time_gap_s;
         let mut stats = EpisodeStats::new();
         let (mut closs, mut nc, mut aloss, mut na) = (0.0f64, 0u64, 0.0f64, 0u64);

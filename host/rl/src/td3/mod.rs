@@ -47,7 +47,7 @@ pub use checkpoint::{Checkpoint, RngState};
 pub use config::{PlatoonValidationConfig, SelectionConfig, Td3Config};
 pub use evaluate::{evaluate, evaluate_with, EvalNoise, EvalSummary};
 pub use learner::{EpisodeLog, Losses, Td3, ROW_SPLIT_MIN_MACS};
-pub use policy::Policy;
+pub use policy::{normalise_obs, Policy};
 pub use replay::{Batch, ReplayBuffer};
 
 /// Width of the state `(v, Δv, S, T)`.

@@ -10,6 +10,25 @@ use super::config::Td3Config;
 use super::OBS_DIM;
 use crate::nn::{Head, Mlp, MlpWork};
 
+/// Observation normalisation `(s - offset) / scale` in float32, as the
+/// policy and the environment's users see it (`docs/science.md` §2b).
+///
+/// ```
+/// let x = headway_rl::td3::normalise_obs(&[0.0; 4], &[25.0, 10.0, 100.0, 2.0], &[25.0, -5.0, 50.0, 1.0]);
+/// assert_eq!(x, [1.0, -0.5, 0.5, 0.5]);
+/// ```
+pub fn normalise_obs(
+    offset: &[f32; OBS_DIM],
+    scale: &[f32; OBS_DIM],
+    obs: &[f64; OBS_DIM],
+) -> [f32; OBS_DIM] {
+    let mut o = [0.0; OBS_DIM];
+    for i in 0..OBS_DIM {
+        o[i] = (obs[i] as f32 - offset[i]) / scale[i];
+    }
+    o
+}
+
 /// The exported policy: observation normalisation, the actor MLP (tanh
 /// head) and the output map `a = centre + half_range · tanh(z)`
 /// (`-1 + 3 tanh z` on [-4, 2], `docs/science.md` §2b). This whole struct travels into
@@ -56,11 +75,7 @@ impl Policy {
 
     /// Observation normalisation `(s - offset) / scale` (`docs/science.md` §2b).
     pub fn normalise(&self, obs: &[f64; OBS_DIM]) -> [f32; OBS_DIM] {
-        let mut o = [0.0; OBS_DIM];
-        for i in 0..OBS_DIM {
-            o[i] = (obs[i] as f32 - self.obs_offset[i]) / self.obs_scale[i];
-        }
-        o
+        normalise_obs(&self.obs_offset, &self.obs_scale, obs)
     }
 
     /// Output map `a = centre + half_range · ã` from `ã ∈ [-1, 1]` (`docs/science.md` §2b).

@@ -274,7 +274,9 @@ mod tests {
             gap_m: &s,
             time_gap_s: &t,
         };
-        let law: Vec<f64> = (0..2).map(|i| cth_accel(&p, v[i], dv[i], s[i], t[i])).collect();
+        let law: Vec<f64> = (0..2)
+            .map(|i| cth_accel(&p, v[i], dv[i], s[i], t[i]))
+            .collect();
         let mut out = [0.0; 2];
         m.accelerations(&input, &mut out);
         for i in 0..2 {

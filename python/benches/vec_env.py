@@ -25,15 +25,18 @@ import headway
 
 
 def rate(step, steps_per_call, seconds=2.0):
-    runs = []
+    """Median steps/s over 5 runs, by wall clock and by this thread's CPU time
+    (on a shared machine the second is the single-core speed)."""
+    wall, cpu = [], []
     for _ in range(5):
-        n, t0 = 0, time.perf_counter()
+        n, t0, c0 = 0, time.perf_counter(), time.thread_time()
         while time.perf_counter() - t0 < seconds:
             for _ in range(50):
                 step()
             n += 50 * steps_per_call
-        runs.append(n / (time.perf_counter() - t0))
-    return statistics.median(runs)
+        wall.append(n / (time.perf_counter() - t0))
+        cpu.append(n / (time.thread_time() - c0))
+    return statistics.median(wall), statistics.median(cpu)
 
 
 class PythonEnv:
@@ -94,11 +97,11 @@ def main():
     leader, _ = headway.ou_leader(1)
     py = PythonEnv(list(leader), float(leader[0]), 30.0)
     rows.append(("pure-Python step of the same dynamics", rate(lambda: py.step(0.0), 1)))
-    base = rows[-1][1]
-    print("| environment | steps/s (median of 5) | against pure Python |")
-    print("|---|---|---|")
-    for name, r in rows:
-        print(f"| {name} | {r / 1e6:.3f} M | {r / base:.0f}x |")
+    base = rows[-1][1][1]
+    print("| environment | steps/s, wall (median of 5) | steps/s, thread CPU time | against pure Python (CPU time) |")
+    print("|---|---|---|---|")
+    for name, (wall, cpu) in rows:
+        print(f"| {name} | {wall / 1e6:.3f} M | {cpu / 1e6:.3f} M | {cpu / base:.0f}x |")
 
 
 if __name__ == "__main__":

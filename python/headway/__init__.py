@@ -13,10 +13,18 @@ Every function runs the workspace's Rust code, the same the ``headway``
 command line runs.
 """
 
+import gymnasium
+
 from ._headway import Firmware, __version__
 from .ecu import export_onnx_actor
 from .envs import CarFollowingEnv, VecCarFollowingEnv
 from .science import edie_fd, fuel_rate, idm_accel, ou_leader, reward_terms, simulate_platoon
+
+gymnasium.register(
+    id="headway/CarFollowing-v0",
+    entry_point="headway.envs:CarFollowingEnv",
+    vector_entry_point="headway.envs:VecCarFollowingEnv",
+)
 
 __all__ = [
     "CarFollowingEnv",

@@ -85,25 +85,6 @@ class SingleEnvironment(unittest.TestCase):
             headway.CarFollowingEnv(leaders="ou").step([0.0])
 
 
-class VectorEnvironment(unittest.TestCase):
-    def test_rows_match_single_environments_and_autoreset_keeps_final_obs(self):
-        n = 4
-        venv = headway.VecCarFollowingEnv(n, leaders="ou", time_gap=1.0, seed=5)
-        obs, info = venv.reset(seed=5)
-        self.assertEqual(obs.shape, (n, 4))
-        self.assertEqual(obs.dtype, np.float32)
-        np.testing.assert_array_equal(info["time_gap_s"], [1.0] * n)
-        ended = 0
-        for _ in range(3000):
-            obs, r, term, trunc, info = venv.step(np.full(n, -0.5, np.float32))
-            self.assertEqual(r.shape, (n,))
-            if "final_obs" in info:
-                done = term | trunc
-                np.testing.assert_array_equal(info["_final_obs"], done)
-                ended += int(done.sum())
-        self.assertGreater(ended, 0, "no episode ended in 3000 steps")
-        self.assertTrue(venv.observation_space.contains(obs))
-
     def test_random_policy_loop_as_in_the_sb3_example(self):
         """python/README.md's loop with a random policy in place of TD3."""
         env = headway.CarFollowingEnv(seed=11)
@@ -121,6 +102,35 @@ class VectorEnvironment(unittest.TestCase):
         offset, scale = env.obs_normalisation
         np.testing.assert_array_equal(obs, (env.raw_obs().astype(np.float32) - offset) / scale)
 
+
+    def test_registered_with_gymnasium(self):
+        import gymnasium as gym
+
+        env = gym.make("headway/CarFollowing-v0", leaders="ou", time_gap=2.0, seed=3)
+        obs, info = env.reset(seed=3)
+        self.assertEqual((obs.shape, info["time_gap_s"]), ((4,), 2.0))
+        venv = gym.make_vec("headway/CarFollowing-v0", num_envs=3, vectorization_mode="vector_entry_point", leaders="ou")
+        self.assertEqual(venv.reset(seed=1)[0].shape, (3, 4))
+
+
+class VectorEnvironment(unittest.TestCase):
+    def test_autoreset_keeps_the_final_obs_of_every_ended_episode(self):
+        n = 4
+        venv = headway.VecCarFollowingEnv(n, leaders="ou", time_gap=1.0, seed=5)
+        obs, info = venv.reset(seed=5)
+        self.assertEqual(obs.shape, (n, 4))
+        self.assertEqual(obs.dtype, np.float32)
+        np.testing.assert_array_equal(info["time_gap_s"], [1.0] * n)
+        ended = 0
+        for _ in range(3000):
+            obs, r, term, trunc, info = venv.step(np.full(n, -0.5, np.float32))
+            self.assertEqual(r.shape, (n,))
+            if "final_obs" in info:
+                done = term | trunc
+                np.testing.assert_array_equal(info["_final_obs"], done)
+                ended += int(done.sum())
+        self.assertGreater(ended, 0, "no episode ended in 3000 steps")
+        self.assertTrue(venv.observation_space.contains(obs))
 
 class ScienceAgainstTheCommandLine(unittest.TestCase):
     def setUp(self):

@@ -20,6 +20,9 @@
 //!   tests, the closed loop and the bus-level faults) in a small Linux guest
 //!   under QEMU (x86-64, TCG) with the CAN modules of Debian's generic
 //!   kernel; a step of `test` (see `vcan/mod.rs`).
+//! - `cargo xtask python`: the Python package alone (a step of `test`):
+//!   the venv, the wheel into `target/wheels` (maturin), its install, and
+//!   `python/tests` against the release `headway` binary (build it first).
 //! - `cargo xtask mutants`: cargo-mutants over the E2E, envelope and
 //!   controller modules (kill rate; not part of `test`).
 
@@ -86,9 +89,15 @@ fn main() -> ExitCode {
         "bench-firmware" => bench::bench_firmware(),
         "mutants" => steps::mutants(),
         "vcan" => vcan::vcan(),
+        "python" => setup::python_venv().and_then(|python| {
+            steps::python_package(&setup::Env {
+                python,
+                qemu: std::path::PathBuf::new(),
+            })
+        }),
         "hil-all" => hil_all(args.get(1).map(String::as_str)),
         "help" | "--help" | "-h" => {
-            println!("usage: cargo xtask <test|setup|ecu|fuzz [SECONDS]|bench-firmware|mutants|hil-all [JOBS]|vcan>");
+            println!("usage: cargo xtask <test|setup|ecu|fuzz [SECONDS]|bench-firmware|mutants|hil-all [JOBS]|vcan|python>");
             Ok(())
         }
         other => Err(format!(

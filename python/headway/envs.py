@@ -21,6 +21,17 @@ from gymnasium.vector.utils import batch_space
 from . import _headway
 
 
+def _core_kwargs(config, leaders, time_gap, seed, data, split_seed):
+    return dict(
+        config=None if config is None else str(config),
+        leaders=str(leaders),
+        time_gap=time_gap,
+        seed=int(seed),
+        data=None if data is None else str(data),
+        split_seed=int(split_seed),
+    )
+
+
 def _spaces(core):
     low, high = core.action_range
     obs = spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float32)
@@ -49,14 +60,7 @@ class CarFollowingEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, config=None, leaders="train", time_gap=None, seed=0, data=None, split_seed=1):
-        self._core = _headway.Env(
-            config=None if config is None else str(config),
-            leaders=str(leaders),
-            time_gap=time_gap,
-            seed=int(seed),
-            data=None if data is None else str(data),
-            split_seed=int(split_seed),
-        )
+        self._core = _headway.Env(**_core_kwargs(config, leaders, time_gap, seed, data, split_seed))
         self.observation_space, self.action_space = _spaces(self._core)
         self.dt = self._core.dt
 
@@ -98,15 +102,7 @@ class VecCarFollowingEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, num_envs, config=None, leaders="train", time_gap=None, seed=0, data=None, split_seed=1):
-        self._core = _headway.VecEnv(
-            int(num_envs),
-            config=None if config is None else str(config),
-            leaders=str(leaders),
-            time_gap=time_gap,
-            seed=int(seed),
-            data=None if data is None else str(data),
-            split_seed=int(split_seed),
-        )
+        self._core = _headway.VecEnv(int(num_envs), **_core_kwargs(config, leaders, time_gap, seed, data, split_seed))
         self.num_envs = int(num_envs)
         self.single_observation_space, self.single_action_space = _spaces(self._core)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)

@@ -129,6 +129,50 @@ impl Norm {
     }
 }
 
+/// What one environment and a vector of them share: the config, how an
+/// episode starts and how the observation is normalised.
+struct Common {
+    cfg: Td3Config,
+    noise: LeaderNoiseConfig,
+    time_gap_s: Option<f64>,
+    norm: Norm,
+}
+
+impl Common {
+    /// The config and events of the constructor's arguments, and an
+    /// environment over those events.
+    fn new(
+        config: Option<PathBuf>,
+        leaders: &str,
+        time_gap: Option<f64>,
+        data: Option<PathBuf>,
+        split_seed: u64,
+    ) -> PyResult<(Self, CarFollowingEnv)> {
+        let time_gap_s = fixed_time_gap(time_gap)?;
+        let (events, cfg) = episodes(config.as_deref(), leaders, data.as_deref(), split_seed)
+            .map_err(value_error)?;
+        let env = CarFollowingEnv::shared(events, cfg.env.clone()).map_err(value_error)?;
+        let common = Self {
+            noise: cfg.leader_noise.clone(),
+            time_gap_s,
+            norm: Norm::of(&cfg),
+            cfg,
+        };
+        Ok((common, env))
+    }
+
+    /// Start an episode of `env`.
+    fn start(&self, env: &mut CarFollowingEnv, rng: &mut ChaCha8Rng) -> Obs {
+        start(env, &self.noise, self.time_gap_s, rng)
+    }
+
+    /// The action range `(a_min, a_max)`, m/s².
+    fn action_range(&self) -> (f64, f64) {
+        let r = &self.cfg.env.reward;
+        (r.accel_min_mps2, r.accel_max_mps2)
+    }
+}
+
 /// Every reward term of a step and what the step measured, as `info`.
 fn step_info<'py>(py: Python<'py>, s: &Step) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
@@ -159,11 +203,8 @@ fn step_info<'py>(py: Python<'py>, s: &Step) -> PyResult<Bound<'py, PyDict>> {
 #[pyclass(module = "headway._headway")]
 pub struct Env {
     env: CarFollowingEnv,
-    noise: LeaderNoiseConfig,
-    time_gap_s: Option<f64>,
+    common: Common,
     rng: ChaCha8Rng,
-    norm: Norm,
-    cfg: Td3Config,
     /// An episode is running (reset called, not yet ended).
     running: bool,
 }
@@ -180,17 +221,11 @@ impl Env {
         data: Option<PathBuf>,
         split_seed: u64,
     ) -> PyResult<Self> {
-        let time_gap_s = fixed_time_gap(time_gap)?;
-        let (events, cfg) = episodes(config.as_deref(), leaders, data.as_deref(), split_seed)
-            .map_err(value_error)?;
-        let env = CarFollowingEnv::shared(events, cfg.env.clone()).map_err(value_error)?;
+        let (common, env) = Common::new(config, leaders, time_gap, data, split_seed)?;
         Ok(Self {
             env,
-            noise: cfg.leader_noise.clone(),
-            time_gap_s,
+            common,
             rng: ChaCha8Rng::seed_from_u64(seed),
-            norm: Norm::of(&cfg),
-            cfg,
             running: false,
         })
     }
@@ -206,14 +241,14 @@ impl Env {
         if let Some(s) = seed {
             self.rng = ChaCha8Rng::seed_from_u64(s);
         }
-        let obs = start(&mut self.env, &self.noise, self.time_gap_s, &mut self.rng);
+        let obs = self.common.start(&mut self.env, &mut self.rng);
         self.running = true;
         let info = PyDict::new(py);
         let e = self.env.event_index();
         info.set_item("event", e)?;
         info.set_item("event_id", &self.env.events()[e].id)?;
         info.set_item("time_gap_s", obs.time_gap_s)?;
-        Ok((self.norm.apply(&obs).to_vec().into_pyarray(py), info))
+        Ok((self.common.norm.apply(&obs).to_vec().into_pyarray(py), info))
     }
 
     /// Apply `accel` (m/s²) for one step: `(obs, reward, terminated,
@@ -242,7 +277,7 @@ impl Env {
         }
         let s = self.env.step(accel);
         self.running = !(s.terminated || s.truncated);
-        let obs = self.norm.apply(&s.obs).to_vec().into_pyarray(py);
+        let obs = self.common.norm.apply(&s.obs).to_vec().into_pyarray(py);
         Ok((
             obs,
             s.reward.total,
@@ -266,26 +301,25 @@ impl Env {
     /// The action range `(a_min, a_max)`, m/s².
     #[getter]
     fn action_range(&self) -> (f64, f64) {
-        let r = &self.cfg.env.reward;
-        (r.accel_min_mps2, r.accel_max_mps2)
+        self.common.action_range()
     }
 
     /// The time step, s.
     #[getter]
     fn dt(&self) -> f64 {
-        self.cfg.env.reward.dt_s
+        self.common.cfg.env.reward.dt_s
     }
 
     /// The time gaps a drawn T comes from, s.
     #[getter]
     fn time_gaps(&self) -> Vec<f64> {
-        self.cfg.env.time_gaps_s.clone()
+        self.common.cfg.env.time_gaps_s.clone()
     }
 
     /// The normalisation `(offset, scale)` of `(v, Δv, S, T)`.
     #[getter]
     fn obs_normalisation(&self) -> ([f32; OBS_DIM], [f32; OBS_DIM]) {
-        (self.norm.offset, self.norm.scale)
+        (self.common.norm.offset, self.common.norm.scale)
     }
 }
 
@@ -295,10 +329,7 @@ impl Env {
 pub struct VecEnv {
     envs: Vec<CarFollowingEnv>,
     rngs: Vec<ChaCha8Rng>,
-    noise: LeaderNoiseConfig,
-    time_gap_s: Option<f64>,
-    norm: Norm,
-    cfg: Td3Config,
+    common: Common,
     started: bool,
 }
 
@@ -333,17 +364,11 @@ impl VecEnv {
         if num_envs == 0 {
             return Err(PyValueError::new_err("num_envs must be at least 1"));
         }
-        let time_gap_s = fixed_time_gap(time_gap)?;
-        let (events, cfg) = episodes(config.as_deref(), leaders, data.as_deref(), split_seed)
-            .map_err(value_error)?;
-        let first = CarFollowingEnv::shared(events, cfg.env.clone()).map_err(value_error)?;
+        let (common, first) = Common::new(config, leaders, time_gap, data, split_seed)?;
         Ok(Self {
             envs: vec![first; num_envs],
             rngs: (0..num_envs).map(|i| stream(seed, i)).collect(),
-            noise: cfg.leader_noise.clone(),
-            time_gap_s,
-            norm: Norm::of(&cfg),
-            cfg,
+            common,
             started: false,
         })
     }
@@ -362,8 +387,8 @@ impl VecEnv {
         let mut rows = Vec::with_capacity(self.envs.len() * OBS_DIM);
         let (mut events, mut gaps) = (Vec::new(), Vec::new());
         for (env, rng) in self.envs.iter_mut().zip(&mut self.rngs) {
-            let o = start(env, &self.noise, self.time_gap_s, rng);
-            rows.extend_from_slice(&self.norm.apply(&o));
+            let o = self.common.start(env, rng);
+            rows.extend_from_slice(&self.common.norm.apply(&o));
             events.push(env.event_index() as i64);
             gaps.push(o.time_gap_s);
         }
@@ -414,14 +439,14 @@ impl VecEnv {
             rewards.push(s.reward.total);
             term.push(s.terminated);
             trunc.push(s.truncated);
-            let obs = self.norm.apply(&s.obs);
+            let obs = self.common.norm.apply(&s.obs);
             if s.terminated || s.truncated {
                 let (f, mask) =
                     finals.get_or_insert_with(|| (vec![0.0; n * OBS_DIM], vec![false; n]));
                 f[i * OBS_DIM..(i + 1) * OBS_DIM].copy_from_slice(&obs);
                 mask[i] = true;
-                let o = start(env, &self.noise, self.time_gap_s, rng);
-                rows.extend_from_slice(&self.norm.apply(&o));
+                let o = self.common.start(env, rng);
+                rows.extend_from_slice(&self.common.norm.apply(&o));
             } else {
                 rows.extend_from_slice(&obs);
             }
@@ -449,7 +474,6 @@ impl VecEnv {
     /// The action range `(a_min, a_max)`, m/s².
     #[getter]
     fn action_range(&self) -> (f64, f64) {
-        let r = &self.cfg.env.reward;
-        (r.accel_min_mps2, r.accel_max_mps2)
+        self.common.action_range()
     }
 }

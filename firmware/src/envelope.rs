@@ -1202,7 +1202,16 @@ mod tests {
                     let in_range = last >= l.a_min_milli && last <= l.a_max_milli;
                     prop_assert!(moved <= step || d.interventions.contains(Interventions::TTC_GUARD) || !in_range);
                 }
-                prop_assert_eq!(d.interventions.is_empty(), d.command_milli == *raw);
+                // No intervention leaves the command as the policy asked;
+                // a changed command is always reported. (Not the converse:
+                // the jerk limit can hold a command back and the TTC guard
+                // cap it at exactly the raw value again, both reported.)
+                if d.interventions.is_empty() {
+                    prop_assert_eq!(d.command_milli, *raw);
+                }
+                if d.command_milli != *raw {
+                    prop_assert!(!d.interventions.is_empty());
+                }
             }
         }
     }

@@ -166,6 +166,7 @@ pub fn export(
         closed_loop: None,
         error_sources,
         worst_state_gain_per_lsb_mps2,
+        domain: Some(header.domain.clone()),
     };
     drop(policy);
     Ok(Exported {

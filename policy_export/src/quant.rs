@@ -28,7 +28,8 @@
 use anyhow::{bail, ensure, Context, Result};
 use headway_firmware::policy::blob::{ACT_MAX, MAX_SHIFT, OUTPUT_LIMIT_MILLI};
 use headway_firmware::policy::{
-    BlobBuilder, BlobError, BlobSpec, InputNorm, LayerParams, OutputRange, Policy,
+    BlobBuilder, BlobError, BlobSpec, InputDomain, InputNorm, InputRange, LayerParams, OutputRange,
+    Policy,
 };
 use serde::{Deserialize, Serialize};
 
@@ -318,6 +319,25 @@ impl Quantised {
 /// assert!(err.to_string().contains("5 inputs"));
 /// ```
 pub fn build(actor: &FloatActor, shifts: &Shifts) -> Result<Quantised> {
+    build_with_domain(actor, shifts, InputDomain::unbounded(actor.n_inputs()))
+}
+
+/// [`build`] with `domain` as the blob's validated domain.
+///
+/// ```
+/// use headway_policy_export::quant::{build_with_domain, Shifts};
+/// use headway_firmware::policy::{InputDomain, InputRange};
+/// let mut d = InputDomain::unbounded(4);
+/// d.time_gap_s = InputRange { min: 1.0, max: 2.0 };
+/// let a = headway_policy_export::FloatActor::zeros(4, &[8]);
+/// let q = build_with_domain(&a, &Shifts { input: 12, hidden_out: vec![10] }, d.clone()).unwrap();
+/// assert_eq!(q.policy().unwrap().header().domain, d);
+/// ```
+pub fn build_with_domain(
+    actor: &FloatActor,
+    shifts: &Shifts,
+    domain: InputDomain,
+) -> Result<Quantised> {
     actor.validate()?;
     if actor.n_inputs() != 4 {
         bail!(
@@ -338,6 +358,7 @@ pub fn build(actor: &FloatActor, shifts: &Shifts) -> Result<Quantised> {
         .collect();
     let mut spec = BlobSpec::new(&input_norm(actor), &widths, output_range(actor)?)
         .map_err(|e| anyhow::anyhow!("the actor does not fit the blob format: {e}"))?;
+    spec.domain = domain;
     spec.input_shift = shifts.input;
     for (l, &s) in spec.layers.iter_mut().zip(&shifts.hidden_out) {
         l.out_shift = s;
@@ -451,5 +472,44 @@ pub fn quantise(actor: &FloatActor, calib: &Calibration, cfg: &QuantConfig) -> R
     actor.validate()?;
     ensure!(calib.all().next().is_some(), "no calibration states");
     let shifts = calibrated_shifts(actor, calib.all(), cfg.activation_headroom);
-    build(actor, &shifts).context("building the blob with the calibrated shifts")
+    let domain = calibration_domain(calib).context("the calibration states' domain")?;
+    build_with_domain(actor, &shifts, domain).context("building the blob with the calibrated shifts")
+}
+
+/// Index of the desired time gap T in the state `(v, Δv, S, T)`.
+const TIME_GAP_INPUT: usize = 3;
+
+/// The validated domain of a blob calibrated on `calib`: per input, the
+/// smallest and largest value over every calibration state (the states
+/// the open-loop error is measured on); the time-gap range is that of T,
+/// i.e. of the calibration's time gaps (`GridConfig::time_gaps_s`, the
+/// training config's `env.time_gaps_s`).
+///
+/// ```
+/// use headway_policy_export::{calib::{Calibration, EventRow, GridConfig}, quant::calibration_domain};
+/// let rows = [EventRow { gap_m: 300.0, speed_mps: 10.0, rel_speed_mps: -12.0 }];
+/// let d = calibration_domain(&Calibration::new(&rows, &GridConfig::default())).unwrap();
+/// assert_eq!((d.inputs[2].min, d.inputs[2].max), (0.5, 300.0)); // the grid's 0.5 m, the row's 300 m
+/// assert_eq!((d.inputs[1].min, d.inputs[1].max), (-12.0, 25.0)); // 25: the no-target state at v = 0
+/// assert_eq!((d.time_gap_s.min, d.time_gap_s.max), (1.0, 2.0));
+/// ```
+pub fn calibration_domain(calib: &Calibration) -> Result<InputDomain> {
+    let mut domain = InputDomain::unbounded(4);
+    for (i, r) in domain.inputs.iter_mut().enumerate() {
+        let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
+        for s in calib.all() {
+            min = min.min(s[i]);
+            max = max.max(s[i]);
+        }
+        ensure!(
+            min.is_finite() && max.is_finite(),
+            "input {i}: no finite calibration value"
+        );
+        *r = InputRange { min, max };
+    }
+    domain.time_gap_s = domain.inputs[TIME_GAP_INPUT];
+    domain
+        .validate(4)
+        .map_err(|e| anyhow::anyhow!("the calibration's time gaps give no valid range: {e:?}"))?;
+    Ok(domain)
 }

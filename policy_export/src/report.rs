@@ -142,6 +142,11 @@ pub struct QuantReport {
     /// ([`WIRE_LSB`]) at the worst state, m/s² ([`crate::attrib::sensitivity`]).
     #[serde(default)]
     pub worst_state_gain_per_lsb_mps2: [f64; 4],
+    /// The validated domain written into the blob (per input `[min, max]`
+    /// over the calibration states, and the time-gap range), which the ECU
+    /// enforces.
+    #[serde(default)]
+    pub domain: Option<headway_firmware::policy::InputDomain>,
 }
 
 impl QuantReport {
@@ -175,6 +180,18 @@ impl QuantReport {
             o.grid.states,
             self.reading_vs_tract_max_abs_diff_mps2
         ));
+        if let Some(d) = &self.domain {
+            s.push_str("## Validated domain (in the blob; the ECU clamps T into its range and falls back outside the others)\n\n| input | min | max |\n|---|---|---|\n");
+            let names = ["v (m/s)", "Δv (m/s)", "S (m)", "T (s)"];
+            for (i, r) in d.inputs.iter().enumerate() {
+                let name = names.get(i).map_or_else(|| format!("input {i}"), |n| n.to_string());
+                s.push_str(&format!("| {name} | {} | {} |\n", r.min, r.max));
+            }
+            s.push_str(&format!(
+                "\nTime gaps T: [{}, {}] s.\n\n",
+                d.time_gap_s.min, d.time_gap_s.max
+            ));
+        }
         s.push_str("## Fixed-point scales\n\n| layer | shape | weight shift | in shift | out shift | max abs weight | calib max output |\n|---|---|---|---|---|---|---|\n");
         s.push_str(&format!(
             "| input | {} | | | {} | | {:.3} |\n",

@@ -37,6 +37,8 @@
 //! | 6 | the policy's forward pass failed |
 //! | 7 | the policy blob failed its checks (Fault) |
 //! | 8 | the configuration failed its checks (Fault) |
+//! | 9 | `TimeGap` outside the blob's validated range, clamped into it |
+//! | 10 | a policy input beyond the blob's validated domain: the policy not run (no engagement; Fallback) |
 //!
 //! The bits are per cycle; the running count of each envelope rule is
 //! [`Controller::interventions`] (the `EcuStatus` layout of `headway.dbc` has
@@ -48,7 +50,7 @@ mod supervisor;
 pub use node::{BlobPolicy, Controller, TxFrames, MAX_TX_FRAMES};
 
 pub use supervisor::{
-    policy_state, AccelPolicy, ControllerConfig, CycleInputs, CycleOutput, EgoInput, Faults,
+    domain_check, policy_state, AccelPolicy, DomainVerdict, ControllerConfig, CycleInputs, CycleOutput, EgoInput, Faults,
     PolicyState, RadarInput, Supervisor,
 };
 

@@ -49,6 +49,11 @@ impl AccelPolicy for BlobPolicy<'_> {
             .ok()
             .map(|o| o.accel_milli)
     }
+
+    /// The blob's validated domain.
+    fn domain(&self) -> Option<&crate::policy::InputDomain> {
+        self.0.as_ref().map(|p| &p.header().domain)
+    }
 }
 
 /// The last usable `RadarTarget` and its status.

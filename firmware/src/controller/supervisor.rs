@@ -46,6 +46,7 @@ use crate::envelope::{
     Envelope, EnvelopeConfig, GuardInputs, InterventionCounters, Interventions, MilliAccel, Mode,
 };
 use crate::plausibility::PlausibilityConfig;
+use crate::policy::InputDomain;
 
 /// Controller configuration; `Default` gives the documented defaults.
 ///
@@ -149,6 +150,20 @@ impl Faults {
     /// assert_eq!(headway_firmware::controller::Faults::CONFIG_INVALID.bits(), 1 << 8);
     /// ```
     pub const CONFIG_INVALID: Self = Self(0x0100);
+    /// `TimeGap` was outside the blob's validated time-gap range and was
+    /// clamped into it this cycle ([`crate::policy::InputDomain::time_gap_s`]).
+    ///
+    /// ```
+    /// assert_eq!(headway_firmware::controller::Faults::TIME_GAP_CLAMPED.bits(), 1 << 9);
+    /// ```
+    pub const TIME_GAP_CLAMPED: Self = Self(0x0200);
+    /// A policy input was beyond the blob's validated domain this cycle: the
+    /// policy was not run (no engagement; Fallback when engaged).
+    ///
+    /// ```
+    /// assert_eq!(headway_firmware::controller::Faults::OUT_OF_DOMAIN.bits(), 1 << 10);
+    /// ```
+    pub const OUT_OF_DOMAIN: Self = Self(0x0400);
 
     /// Every defined bit with the name the `Faults` comment of `headway.dbc`
     /// gives it (`bit N NAME: ...`), in bit order: the envelope's
@@ -163,9 +178,9 @@ impl Faults {
     ///     assert_eq!(f.bits(), 1 << i); // one bit each, no gaps
     ///     all |= f.bits();
     /// }
-    /// assert_eq!(all, 0x01ff);
+    /// assert_eq!(all, 0x07ff);
     /// ```
-    pub const NAMED: [(Self, &'static str); 9] = [
+    pub const NAMED: [(Self, &'static str); 11] = [
         (
             Self::from_interventions(Interventions::CLAMP_HIGH),
             "CLAMP_HIGH",
@@ -184,6 +199,8 @@ impl Faults {
         (Self::POLICY_ERROR, "POLICY_ERROR"),
         (Self::BLOB_INVALID, "BLOB_INVALID"),
         (Self::CONFIG_INVALID, "CONFIG_INVALID"),
+        (Self::TIME_GAP_CLAMPED, "TIME_GAP_CLAMPED"),
+        (Self::OUT_OF_DOMAIN, "OUT_OF_DOMAIN"),
     ];
 
     /// Faults from raw bits.
@@ -306,6 +323,15 @@ pub struct PolicyState {
 }
 
 impl PolicyState {
+    /// Index of the gap S in [`PolicyState::physical`].
+    ///
+    /// ```
+    /// use headway_firmware::controller::PolicyState;
+    /// let s = PolicyState { v_cms: 0, dv_cms: 0, gap_cm: 4_200, t_ds: 10 };
+    /// assert_eq!(s.physical()[PolicyState::GAP_INPUT], 42.0);
+    /// ```
+    pub const GAP_INPUT: usize = 2;
+
     /// `(v, Δv, S, T)` in m/s, m/s, m, s. One IEEE-754 division per value
     /// (correctly rounded, so the same on every target).
     ///
@@ -365,6 +391,121 @@ pub fn policy_state(config: &ControllerConfig, radar: &RadarInput, ego: &EgoInpu
 pub trait AccelPolicy {
     /// The command for `state` in milli-m/s², or `None` if inference failed.
     fn accel_milli(&mut self, state: &PolicyState) -> Option<MilliAccel>;
+
+    /// The domain the policy was validated on, which the [`Supervisor`]
+    /// enforces ([`domain_check`]); `None` (the default): every state.
+    fn domain(&self) -> Option<&InputDomain> {
+        None
+    }
+}
+
+/// What [`domain_check`] made of a state.
+///
+/// ```
+/// use headway_firmware::controller::{domain_check, PolicyState};
+/// let s = PolicyState { v_cms: 2_000, dv_cms: 0, gap_cm: 3_000, t_ds: 15 };
+/// let v = domain_check(None, s);
+/// assert_eq!((v.state, v.time_gap_clamped, v.outside), (s, false, None));
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DomainVerdict {
+    /// The state the policy gets: `TimeGap` clamped into the domain's range.
+    pub state: PolicyState,
+    /// `TimeGap` was outside the range (and clamped).
+    pub time_gap_clamped: bool,
+    /// The first input (index into [`PolicyState::physical`]) beyond its
+    /// range, after the clamp; `None`: the state is inside the domain.
+    pub outside: Option<usize>,
+}
+
+/// The domain rules of a state (`domain` `None`: any state is inside):
+/// 1. `TimeGap` outside the domain's time-gap range is clamped to the
+///    nearest raw value inside it (the driver's request is limited to what
+///    the policy was trained for);
+/// 2. a gap beyond the domain's largest gap is taken as that largest gap
+///    (a far target, as the no-target virtual leader is: the policy sees
+///    the leader nearer than it is, which only makes it more cautious; the
+///    relative speed stays as measured);
+/// 3. a state with any input beyond its range is outside: the policy is
+///    not run on it (no extrapolation).
+///
+/// ```
+/// use headway_firmware::controller::{domain_check, PolicyState};
+/// use headway_firmware::policy::{InputDomain, InputRange};
+/// let mut d = InputDomain::unbounded(4);
+/// d.time_gap_s = InputRange { min: 1.0, max: 2.0 };
+/// d.inputs[0] = InputRange { min: 0.0, max: 30.0 };
+/// d.inputs[2] = InputRange { min: 0.5, max: 200.0 };
+/// let s = PolicyState { v_cms: 2_000, dv_cms: 0, gap_cm: 3_000, t_ds: 50 };
+/// let v = domain_check(Some(&d), s);
+/// assert_eq!((v.state.t_ds, v.time_gap_clamped, v.outside), (20, true, None));
+/// let v = domain_check(Some(&d), PolicyState { gap_cm: 30_000, ..s });
+/// assert_eq!((v.state.gap_cm, v.outside), (20_000, None)); // a far target: 200 m
+/// let v = domain_check(Some(&d), PolicyState { gap_cm: 30, ..s });
+/// assert_eq!(v.outside, Some(2)); // 0.3 m: nearer than the validated gaps
+/// let v = domain_check(Some(&d), PolicyState { v_cms: 3_500, ..s });
+/// assert_eq!(v.outside, Some(0)); // 35 m/s: faster than validated
+/// ```
+pub fn domain_check(domain: Option<&InputDomain>, state: PolicyState) -> DomainVerdict {
+    let Some(d) = domain else {
+        return DomainVerdict {
+            state,
+            time_gap_clamped: false,
+            outside: None,
+        };
+    };
+    let mut state = state;
+    let mut time_gap_clamped = false;
+    // A loaded blob always has limits (the loader checks); without them no
+    // time gap is inside.
+    match d.time_gap_limits_ds() {
+        Some((lo, hi)) => {
+            let (lo, hi) = (
+                i32::try_from(lo).unwrap_or(i32::MAX),
+                i32::try_from(hi).unwrap_or(i32::MAX),
+            );
+            let t = state.t_ds.clamp(lo, hi.max(lo));
+            time_gap_clamped = t != state.t_ds;
+            state.t_ds = t;
+        }
+        None => {
+            return DomainVerdict {
+                state,
+                time_gap_clamped,
+                outside: Some(3),
+            }
+        }
+    }
+    if let Some(far) = d.inputs.get(PolicyState::GAP_INPUT) {
+        state.gap_cm = state.gap_cm.min(largest_cm_within(far.max));
+    }
+    DomainVerdict {
+        state,
+        time_gap_clamped,
+        outside: d.first_outside(&state.physical()),
+    }
+}
+
+/// The largest `cm` whose `cm as f32 / 100.0` is at most `max_m` (0 for a
+/// negative or NaN `max_m`, `i32::MAX` for a huge one).
+fn largest_cm_within(max_m: f32) -> i32 {
+    if !(max_m >= 0.0) {
+        return 0;
+    }
+    // A saturating cast, corrected by a step or two (bounded: beyond 2^24
+    // cm the f32 grid is coarser than 1 cm and a few cm do not matter).
+    let mut cm = (max_m * 100.0) as i32;
+    for _ in 0..4 {
+        if cm > 0 && cm as f32 / 100.0 > max_m {
+            cm -= 1;
+        }
+    }
+    for _ in 0..4 {
+        if cm < i32::MAX && (cm + 1) as f32 / 100.0 <= max_m {
+            cm += 1;
+        }
+    }
+    cm
 }
 
 /// What one cycle decided.
@@ -494,29 +635,41 @@ impl Supervisor {
         if inputs.ego.is_none() {
             faults.insert(Faults::EGO_LOST);
         }
+        // The state and its domain verdict, when both inputs are usable.
+        let state = match (inputs.radar, inputs.ego) {
+            (Some(radar), Some(ego)) => {
+                let v = domain_check(policy.domain(), policy_state(&self.config, &radar, &ego));
+                if v.time_gap_clamped {
+                    faults.insert(Faults::TIME_GAP_CLAMPED);
+                }
+                if v.outside.is_some() {
+                    faults.insert(Faults::OUT_OF_DOMAIN);
+                }
+                Some(v)
+            }
+            _ => None,
+        };
+        let in_domain = state.is_some_and(|v| v.outside.is_none());
         let engaging = self.mode == Mode::Standby;
-        self.mode = self.next_mode(inputs);
+        self.mode = self.next_mode(inputs, in_domain);
 
         let mut raw = 0;
         if self.mode == Mode::Active {
-            match (inputs.radar, inputs.ego) {
-                (Some(radar), Some(ego)) => {
-                    let state = policy_state(&self.config, &radar, &ego);
-                    match policy.accel_milli(&state) {
-                        Some(a) => raw = a,
-                        None => {
-                            faults.insert(Faults::POLICY_ERROR);
-                            if engaging {
-                                // Never engage on a failing policy.
-                                self.mode = Mode::Standby;
-                            } else {
-                                self.enter_fallback();
-                            }
+            match state {
+                Some(v) => match policy.accel_milli(&v.state) {
+                    Some(a) => raw = a,
+                    None => {
+                        faults.insert(Faults::POLICY_ERROR);
+                        if engaging {
+                            // Never engage on a failing policy.
+                            self.mode = Mode::Standby;
+                        } else {
+                            self.enter_fallback();
                         }
                     }
-                }
+                },
                 // next_mode only enters Active with both inputs.
-                _ => self.enter_fallback(),
+                None => self.enter_fallback(),
             }
         }
         if self.mode == Mode::Fallback {
@@ -552,9 +705,10 @@ impl Supervisor {
         self.good_cycles = 0;
     }
 
-    /// The transition of this cycle.
-    fn next_mode(&mut self, inputs: &CycleInputs) -> Mode {
-        let inputs_ok = inputs.radar.is_some() && inputs.ego.is_some();
+    /// The transition of this cycle (`in_domain`: the state is inside the
+    /// policy's validated domain, [`domain_check`]).
+    fn next_mode(&mut self, inputs: &CycleInputs, in_domain: bool) -> Mode {
+        let inputs_ok = inputs.radar.is_some() && inputs.ego.is_some() && in_domain;
         let engage = inputs.ego.map(|e| e.engage);
         match self.mode {
             Mode::Fault => Mode::Fault,

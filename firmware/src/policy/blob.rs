@@ -1,6 +1,6 @@
 //! The `.hwp` policy blob: byte layout, limits and the validating loader.
 //!
-//! # Layout (format version 3)
+//! # Layout (format version 4)
 //!
 //! All integers little-endian. Offsets are relative to the start of the blob.
 //!
@@ -8,7 +8,7 @@
 //! |---|---|
 //! | `0..4` | [`MAGIC`] `b"HWP\x01"` |
 //! | `4..6` | format version, `u16` LE ([`FORMAT_VERSION`]) |
-//! | `6..h` | [`BlobHeader`], postcard-encoded (shapes, shifts, normalisation, output range) |
+//! | `6..h` | [`BlobHeader`], postcard-encoded (shapes, shifts, normalisation, output range, validated domain) |
 //! | `h..p` | zero padding so that `p` is a multiple of 4 |
 //! | `p..p+L` | parameter section (weights then biases per layer, see below), read in place |
 //! | `p+L..p+L+4` | CRC-32/ISO-HDLC of bytes `0..p+L`, `u32` LE (the `PolicyId`) |
@@ -73,10 +73,18 @@
 //! tanh head's 0.001 m/s², at one SMLAL per MAC. This firmware refuses
 //! versions 1 and 2 ([`BlobError::UnsupportedVersion`]): their layout differs.
 //! The measurements behind this are in `docs/decisions/0003-blob-format-3.md`.
+//!
+//! Version 4 keeps version 3's layout and appends the policy's validated
+//! domain to the header ([`InputDomain`]: one range per input and the range
+//! of desired time gaps), which the controller enforces; a version 3 blob
+//! has none, so it is refused as well
+//! (`docs/decisions/0008-blob-format-4.md`).
 
 use crc::{Crc, CRC_32_ISO_HDLC};
 use heapless::Vec;
 use serde::{Deserialize, Serialize};
+
+use super::domain::{DomainError, InputDomain};
 
 /// The four magic bytes that open every policy blob.
 ///
@@ -88,9 +96,9 @@ pub const MAGIC: [u8; 4] = *b"HWP\x01";
 /// The blob format version this firmware reads.
 ///
 /// ```
-/// assert_eq!(headway_firmware::policy::FORMAT_VERSION, 3);
+/// assert_eq!(headway_firmware::policy::FORMAT_VERSION, 4);
 /// ```
-pub const FORMAT_VERSION: u16 = 3;
+pub const FORMAT_VERSION: u16 = 4;
 
 /// Most hidden layers a blob may have.
 ///
@@ -318,7 +326,8 @@ pub struct LayerSpec {
 /// ```
 /// use headway_firmware::policy::{BlobHeader, OutputRange};
 /// let h = BlobHeader { n_inputs: 0, input_shift: 0, norm: Default::default(),
-///     layers: Default::default(), output: OutputRange::default() };
+///     layers: Default::default(), output: OutputRange::default(),
+///     domain: headway_firmware::policy::InputDomain::unbounded(0) };
 /// assert_eq!(h.hidden_layers(), 0);
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -333,6 +342,9 @@ pub struct BlobHeader {
     pub layers: Vec<LayerSpec, WIRE_MAX_LAYERS>,
     /// The range the tanh head is mapped onto.
     pub output: OutputRange,
+    /// The validated domain: a range per input and the time-gap range
+    /// (format 4; last, so the fields before keep their place).
+    pub domain: InputDomain,
 }
 
 impl BlobHeader {
@@ -341,7 +353,8 @@ impl BlobHeader {
     /// ```
     /// # use headway_firmware::policy::{BlobHeader, OutputRange};
     /// # let h = BlobHeader { n_inputs: 0, input_shift: 0, norm: Default::default(),
-    /// #     layers: Default::default(), output: OutputRange::default() };
+    /// #     layers: Default::default(), output: OutputRange::default(),
+    /// #     domain: headway_firmware::policy::InputDomain::unbounded(4) };
     /// assert_eq!(h.hidden_layers(), 0);
     /// ```
     pub fn hidden_layers(&self) -> usize {
@@ -353,7 +366,8 @@ impl BlobHeader {
     /// ```
     /// # use headway_firmware::policy::{BlobHeader, LayerSpec, OutputRange};
     /// # let mut h = BlobHeader { n_inputs: 4, input_shift: 0, norm: Default::default(),
-    /// #     layers: Default::default(), output: OutputRange::default() };
+    /// #     layers: Default::default(), output: OutputRange::default(),
+    /// #     domain: headway_firmware::policy::InputDomain::unbounded(4) };
     /// h.layers.push(LayerSpec { n_out: 8, weight_shift: 0, out_shift: 0 }).unwrap();
     /// assert_eq!(h.layer_inputs(0), Some(4));
     /// assert_eq!(h.layer_inputs(1), None);
@@ -373,7 +387,8 @@ impl BlobHeader {
     /// ```
     /// # use headway_firmware::policy::{BlobHeader, LayerSpec, OutputRange};
     /// # let mut h = BlobHeader { n_inputs: 4, input_shift: 11, norm: Default::default(),
-    /// #     layers: Default::default(), output: OutputRange::default() };
+    /// #     layers: Default::default(), output: OutputRange::default(),
+    /// #     domain: headway_firmware::policy::InputDomain::unbounded(4) };
     /// h.layers.push(LayerSpec { n_out: 8, weight_shift: 0, out_shift: 9 }).unwrap();
     /// assert_eq!(h.layer_in_shift(0), Some(11));
     /// assert_eq!(h.layer_in_shift(1), Some(9));
@@ -391,7 +406,8 @@ impl BlobHeader {
     /// ```
     /// # use headway_firmware::policy::{BlobHeader, LayerSpec, OutputRange};
     /// # let mut h = BlobHeader { n_inputs: 4, input_shift: 0, norm: Default::default(),
-    /// #     layers: Default::default(), output: OutputRange::default() };
+    /// #     layers: Default::default(), output: OutputRange::default(),
+    /// #     domain: headway_firmware::policy::InputDomain::unbounded(4) };
     /// h.layers.push(LayerSpec { n_out: 2, weight_shift: 0, out_shift: 12 }).unwrap();
     /// assert_eq!(h.params_len(), Some(2 * 4 * 4 + 2 * 8));
     /// ```
@@ -510,6 +526,8 @@ pub enum BlobError {
         /// Row (output) index.
         row: usize,
     },
+    /// The validated domain ([`InputDomain`]) fails its checks.
+    BadDomain(DomainError),
 }
 
 impl core::fmt::Display for BlobError {
@@ -572,6 +590,18 @@ impl core::fmt::Display for BlobError {
                 f,
                 "policy blob: bias of layer {layer} row {row} beyond ±2^61"
             ),
+            Self::BadDomain(DomainError::Count { ranges }) => write!(
+                f,
+                "policy blob: {ranges} domain ranges (one per input expected)"
+            ),
+            Self::BadDomain(DomainError::Input { input }) => write!(
+                f,
+                "policy blob: domain range of input {input} not finite or inverted"
+            ),
+            Self::BadDomain(DomainError::TimeGap) => write!(
+                f,
+                "policy blob: time-gap range not finite, inverted, outside [0, 25.5] s or without a 0.1 s step"
+            ),
         }
     }
 }
@@ -624,7 +654,7 @@ fn read_u32(bytes: &[u8], off: usize) -> Option<u32> {
 impl<'a> Policy<'a> {
     /// Validates `blob` and borrows it. Checks, in order: length, magic, CRC,
     /// version, header decoding, shapes and limits, shifts, normalisation,
-    /// output range, padding, exact length, alignment, weight padding and
+    /// output range, domain, padding, exact length, alignment, weight padding and
     /// bias range.
     /// Never panics.
     ///
@@ -823,7 +853,9 @@ pub(crate) fn validate_header(h: &BlobHeader) -> Result<(), BlobError> {
     {
         return Err(BlobError::BadOutputRange);
     }
-    Ok(())
+    h.domain
+        .validate(usize::from(h.n_inputs))
+        .map_err(BlobError::BadDomain)
 }
 
 /// Splits the parameter section into per-layer slices and checks the weight

@@ -7,6 +7,7 @@ use super::blob::{
     BLOB_CRC, FORMAT_VERSION, MAGIC, MAX_INPUTS, MAX_SHIFT, MAX_WIDTH, PARAMS_ALIGN, PREAMBLE_LEN,
     WIRE_MAX_LAYERS, Z_SHIFT,
 };
+use super::domain::InputDomain;
 use heapless::Vec;
 use serde::{Deserialize, Serialize};
 
@@ -51,6 +52,9 @@ pub struct BlobSpec {
     pub layers: Vec<LayerSpec, WIRE_MAX_LAYERS>,
     /// The range the tanh head maps onto.
     pub output: OutputRange,
+    /// The validated domain written into the blob ([`InputDomain::unbounded`]
+    /// unless set, e.g. with [`BlobSpec::with_domain`]).
+    pub domain: InputDomain,
 }
 
 /// The docs/science.md §2b observation scaling `(v/25, Δv/10, S/100, T/2)` as
@@ -126,11 +130,13 @@ impl BlobSpec {
                     hidden: hidden.len(),
                 })
             })?;
+        let domain = InputDomain::unbounded(norm.len());
         let spec = Self {
             input_shift: DEFAULT_INPUT_SHIFT,
             norm,
             layers,
             output,
+            domain,
         };
         validate_header(&spec.header()).map_err(BuildError::Spec)?;
         Ok(spec)
@@ -149,7 +155,26 @@ impl BlobSpec {
             norm: self.norm.clone(),
             layers: self.layers.clone(),
             output: self.output,
+            domain: self.domain.clone(),
         }
+    }
+
+    /// This spec with `domain` as its validated domain, checked like a blob
+    /// header.
+    ///
+    /// ```
+    /// use headway_firmware::policy::{BlobError, BlobSpec, BuildError, InputDomain, InputRange};
+    /// let mut d = InputDomain::unbounded(4);
+    /// d.time_gap_s = InputRange { min: 1.0, max: 2.0 };
+    /// let s = BlobSpec::spec_default(&[8]).unwrap().with_domain(d).unwrap();
+    /// assert_eq!(s.domain.time_gap_limits_ds(), Some((10, 20)));
+    /// let e = BlobSpec::spec_default(&[8]).unwrap().with_domain(InputDomain::unbounded(3));
+    /// assert!(matches!(e, Err(BuildError::Spec(BlobError::BadDomain(_)))));
+    /// ```
+    pub fn with_domain(mut self, domain: InputDomain) -> Result<Self, BuildError> {
+        self.domain = domain;
+        validate_header(&self.header()).map_err(BuildError::Spec)?;
+        Ok(self)
     }
 
     /// Sets every layer's `weight_shift` to the finest (largest) value at

@@ -13,6 +13,7 @@
 //! - [`kernel`]: the dot-product kernels (portable, SMLAL DSP, and the host
 //!   semantic model of the DSP kernel) and the [`Kernel`] selection.
 //! - [`mlp`]: the fixed-point forward pass and the fixed-point tanh head.
+//! - [`domain`]: the validated domain the blob carries ([`InputDomain`]).
 //! - [`builder`]: [`BlobBuilder`], which quantises float weights into a blob
 //!   (no allocation; writes into the caller's buffer).
 //! - `reference` (feature `std` or tests): the float reference forward pass
@@ -40,6 +41,7 @@
 
 pub mod blob;
 pub mod builder;
+pub mod domain;
 pub mod kernel;
 pub mod mlp;
 #[cfg(any(test, feature = "std"))]
@@ -51,6 +53,7 @@ pub use blob::{
     AlignedBuf, BlobError, BlobHeader, InputNorm, LayerSpec, OutputRange, Policy, FORMAT_VERSION,
     MAGIC, MAX_HIDDEN, MAX_INPUTS, MAX_LAYERS, MAX_WIDTH,
 };
+pub use domain::{InputDomain, InputRange};
 pub use builder::{BlobBuilder, BlobSpec, BuildError, LayerParams};
 pub use kernel::Kernel;
 pub use mlp::{ForwardError, PolicyOutput};

@@ -207,7 +207,7 @@ fn crc_flip_at_every_byte_and_bit() {
 fn unsupported_version() {
     let (h, p) = small();
     assert!(raw_blob(FORMAT_VERSION, &h, &p, 0).load().is_ok());
-    for v in [1, 2, 4] {
+    for v in [1, 2, 3, 5] {
         assert_eq!(
             raw_blob(v, &h, &p, 0).load().unwrap_err(),
             BlobError::UnsupportedVersion(v)
@@ -539,11 +539,12 @@ fn the_largest_sums_accumulate_exactly() {
 }
 
 #[test]
-fn blobs_of_format_versions_1_and_2_are_refused() {
+fn blobs_of_format_versions_1_to_3_are_refused() {
+    // Version 3 has the layout of 4 without the domain at the header's end.
     let net = TestNet::generate(4, &[8], 3);
     let mut blob = TestBlob::from_net(&net);
     assert!(blob.load().is_ok());
-    for v in [1u16, 2] {
+    for v in [1u16, 2, 3] {
         blob.bytes_mut()[4..6].copy_from_slice(&v.to_le_bytes());
         blob.fix_crc();
         assert_eq!(blob.load().unwrap_err(), BlobError::UnsupportedVersion(v));

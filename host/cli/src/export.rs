@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 
 use crate::flags::DataArg;
-use headway_report::commands::export::export_to;
+use headway_report::commands::export::export_with;
 
 /// Flags of `headway export`.
 #[derive(Debug, clap::Args)]
@@ -24,12 +24,18 @@ pub struct Args {
     /// Data folder (for the default events).
     #[command(flatten)]
     pub data: DataArg,
+    /// The actor's training config (TOML): its `env.time_gaps_s` becomes
+    /// the blob's validated time-gap range, which the ECU enforces
+    /// (default: `td3.toml` beside the ONNX file, else the defaults of
+    /// `configs/td3.toml`).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
 }
 
 /// Run `headway export`.
 pub fn run(args: &Args) -> Result<()> {
     let events = args.data.events_or_test_events(args.events.as_ref())?;
-    let report = export_to(&args.onnx, &events, &args.out)?;
+    let report = export_with(&args.onnx, &events, args.config.as_deref(), &args.out)?;
     let r = &report;
     let o = &r.open_loop;
     println!(

@@ -225,17 +225,62 @@ pub fn closed_loop(
 /// divergence over the events of `events_path` (`closed_loop.csv`); nothing
 /// is written when any step fails.
 pub fn export_to(onnx: &Path, events_path: &Path, out: &Path) -> Result<QuantReport> {
+    export_with(onnx, events_path, None, out)
+}
+
+/// The training config of the actor at `onnx`: `config` if given, else
+/// `td3.toml` beside the ONNX file if there is one, else the defaults
+/// (`configs/td3.toml` parses to them); with the file it came from.
+///
+/// ```
+/// use headway_report::commands::export::training_config_for;
+/// let dir = tempfile::tempdir().unwrap();
+/// let (cfg, from) = training_config_for(&dir.path().join("actor.onnx"), None).unwrap();
+/// assert_eq!((cfg.env.time_gaps_s, from), (vec![1.0, 1.5, 2.0], None));
+/// std::fs::write(dir.path().join("td3.toml"), "[env]\ntime_gaps_s = [1.2, 1.8]\n").unwrap();
+/// let (cfg, from) = training_config_for(&dir.path().join("actor.onnx"), None).unwrap();
+/// assert_eq!(cfg.env.time_gaps_s, vec![1.2, 1.8]);
+/// assert!(from.unwrap().ends_with("td3.toml"));
+/// ```
+pub fn training_config_for(
+    onnx: &Path,
+    config: Option<&Path>,
+) -> Result<(headway_rl::td3::Td3Config, Option<std::path::PathBuf>)> {
+    let beside = onnx.with_file_name("td3.toml");
+    let path = match config {
+        Some(p) => Some(p.to_path_buf()),
+        None => beside.is_file().then_some(beside),
+    };
+    match path {
+        Some(p) => Ok((headway_rl::td3::Td3Config::load(&p)?, Some(p))),
+        None => Ok((headway_rl::td3::Td3Config::default(), None)),
+    }
+}
+
+/// [`export_to`] with the training config `config` (see
+/// [`training_config_for`]): its `env` is the closed loop's environment and
+/// its `env.time_gaps_s` the calibration's time gaps, so the blob's
+/// validated time-gap range is the one the policy was trained on.
+pub fn export_with(
+    onnx: &Path,
+    events_path: &Path,
+    config: Option<&Path>,
+    out: &Path,
+) -> Result<QuantReport> {
     let events = read_events(events_path)?;
     if events.is_empty() {
         bail!("{}: no events", events_path.display());
     }
     let rows = event_rows(&events);
-    let cfg = ExportConfig::default();
+    let (training, training_file) = training_config_for(onnx, config)?;
+    let mut cfg = ExportConfig::default();
+    cfg.grid.time_gaps_s = training.env.time_gaps_s.iter().map(|&t| t as f32).collect();
     let env_cfg = EnvConfig::default();
     let time_gaps: Vec<f64> = cfg.grid.time_gaps_s.iter().map(|&t| f64::from(t)).collect();
     let config = serde_json::json!({
         "onnx": onnx.display().to_string(),
         "events": events_path.display().to_string(),
+        "training_config": training_file.as_ref().map(|p| p.display().to_string()),
         "export": &cfg,
         "env": &env_cfg,
         "controller": "ControllerConfig::default() with envelope.enabled = false",

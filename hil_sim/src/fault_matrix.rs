@@ -24,7 +24,7 @@ use headway_io::output::{OutDir, RunInfo};
 use crate::ecu::native::Blob;
 use crate::sim::faults::{FaultKind, FaultSpec, Target};
 use crate::sim::run::StepRow;
-use crate::sim::session::{run_session, SessionConfig, SessionResult};
+use crate::sim::session::{preflight, run_session, SessionConfig, SessionResult};
 
 /// What a fault is expected to do.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -201,6 +201,31 @@ pub fn sample(events: &[Event], n: usize) -> Vec<Event> {
         .collect()
 }
 
+/// [`sample`] of `n` events, refusing what it would silently change:
+/// `n = 0`, or more events than there are (errors name `--sample`).
+///
+/// ```
+/// let ev: Vec<headway_io::events::Event> = (0..10).map(|i| headway_io::events::Event { id: i.to_string(), dt: 0.1,
+///     gap_m: vec![], follower_speed_mps: vec![], relative_speed_mps: vec![], leader_speed_mps: vec![] }).collect();
+/// use headway_hil::fault_matrix::sample_checked;
+/// assert_eq!(sample_checked(&ev, 10).unwrap().len(), 10);
+/// assert!(sample_checked(&ev, 0).unwrap_err().to_string().contains("--sample 0"));
+/// let e = sample_checked(&ev, 11).unwrap_err().to_string();
+/// assert!(e.contains("--sample 11") && e.contains("10 events"), "{e}");
+/// ```
+pub fn sample_checked(events: &[Event], n: usize) -> Result<Vec<Event>> {
+    if n == 0 {
+        anyhow::bail!("--sample 0: the sample needs at least 1 event");
+    }
+    if n > events.len() {
+        anyhow::bail!(
+            "--sample {n}: the events file has {} events; give at most that many",
+            events.len()
+        );
+    }
+    Ok(sample(events, n))
+}
+
 /// One row of `faults.json`.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct FaultResult {
@@ -252,6 +277,12 @@ pub struct FaultsReport {
     pub run: RunInfo,
     /// Events of the sample.
     pub sample_events: Vec<String>,
+    /// The faults planned (the baseline not counted), in run order.
+    #[serde(default)]
+    pub planned: Vec<String>,
+    /// Every planned fault has run (`false` in [`PARTIAL_FILE`]).
+    #[serde(default)]
+    pub complete: bool,
     /// Per fault, the baseline first.
     pub faults: Vec<FaultResult>,
 }
@@ -355,15 +386,60 @@ pub fn evaluate(
     }
 }
 
-/// Run the matrix (or the faults named in `only`) over `events`.
+/// The faults of the matrix to run: all, or those named in `only` (each
+/// name checked), each checked with [`preflight`] on `session`, all before
+/// anything runs. Errors name the flag or the fault.
+///
+/// ```
+/// use headway_hil::fault_matrix::{planned, MatrixConfig};
+/// use headway_hil::sim::session::{EcuKind, SessionConfig};
+/// let c = MatrixConfig::default();
+/// let s = SessionConfig::new(EcuKind::Native);
+/// assert_eq!(planned(&c, &s, &[]).unwrap().len(), headway_hil::fault_matrix::matrix(&c).len());
+/// let e = planned(&c, &s, &["no_such".into()]).unwrap_err();
+/// assert!(e.to_string().contains("--only no_such"), "{e}");
+/// // --ecu qemu without QEMU: refused before anything runs.
+/// let e = planned(&c, &SessionConfig::new(EcuKind::Qemu), &["ecu_reset".into()]).unwrap_err();
+/// assert!(format!("{e:#}").contains("--ecu qemu needs"), "{e:#}");
+/// ```
+pub fn planned(
+    c: &MatrixConfig,
+    session: &SessionConfig,
+    only: &[String],
+) -> Result<Vec<(FaultSpec, Expectation)>> {
+    let all = matrix(c);
+    for o in only {
+        if !all.iter().any(|(s, _)| &s.name == o) {
+            anyhow::bail!(
+                "--only {o}: no such fault (known: {})",
+                all.iter().map(|(s, _)| s.name.as_str()).collect::<Vec<_>>().join(", ")
+            );
+        }
+    }
+    let plan: Vec<_> = all
+        .into_iter()
+        .filter(|(s, _)| only.is_empty() || only.contains(&s.name))
+        .collect();
+    preflight(session, &FaultSpec::none()).context("the baseline")?;
+    for (spec, _) in &plan {
+        preflight(session, spec).with_context(|| format!("fault {}", spec.name))?;
+    }
+    Ok(plan)
+}
+
+/// Run `plan` (from [`planned`]) over `events`, the baseline first;
+/// `done` gets the results so far after each (to write them as they
+/// come).
 pub fn run_matrix(
     events: &[Event],
     blob: &Blob,
     session: &SessionConfig,
     c: &MatrixConfig,
-    only: &[String],
+    plan: &[(FaultSpec, Expectation)],
+    mut done: impl FnMut(&[FaultResult]) -> Result<()>,
 ) -> Result<Vec<FaultResult>> {
-    let none = run_session(events, blob, session, &FaultSpec::none(), |_| ())?;
+    let none = run_session(events, blob, session, &FaultSpec::none(), |_| ())
+        .context("the baseline (no fault)")?;
     let mut out = vec![evaluate(
         &FaultSpec::none(),
         Expectation::Measured,
@@ -371,36 +447,39 @@ pub fn run_matrix(
         None,
         c,
     )];
-    for (spec, exp) in matrix(c) {
-        if !only.is_empty() && !only.contains(&spec.name) {
-            continue;
-        }
-        let r = run_session(events, blob, session, &spec, |_| ())
+    done(&out)?;
+    for (spec, exp) in plan {
+        let r = run_session(events, blob, session, spec, |_| ())
             .with_context(|| format!("fault {}", spec.name))?;
-        let res = evaluate(&spec, exp, &r, Some(&none), c);
+        let res = evaluate(spec, *exp, &r, Some(&none), c);
         eprintln!(
             "hil-sim faults: {:<22} collisions {} bounds {} jerk {} fallback {:>4} detected {:?} e2e {} dev {:.3} meets {}",
             spec.name, res.collisions, res.accel_bound_violations, res.jerk_violations, res.fallback_cycles,
             res.detection_latency_cycles, res.e2e_reported, res.max_accel_dev_mps2, res.meets_expectation
         );
         out.push(res);
+        done(&out)?;
     }
     Ok(out)
 }
 
+/// The file the results so far go to while `hil-sim faults` runs
+/// (atomically, after each fault); removed once `faults.json` is written,
+/// so an interrupted run keeps what finished and leaves an earlier
+/// `faults.json` as it was.
+///
+/// ```
+/// assert_eq!(headway_hil::fault_matrix::PARTIAL_FILE, "faults.partial.json");
+/// ```
+pub const PARTIAL_FILE: &str = "faults.partial.json";
+
 /// `hil-sim faults`: run and write `faults.json`.
 pub fn run(inputs: &FaultsInputs) -> Result<()> {
     let events = headway_io::events::read_events(&inputs.events_file)?;
-    let sample = sample(&events, inputs.sample);
     let c = MatrixConfig::default();
-    let known: Vec<String> = matrix(&c).into_iter().map(|(s, _)| s.name).collect();
-    for o in &inputs.only {
-        if !known.contains(o) {
-            anyhow::bail!("--only {o}: no such fault (known: {})", known.join(", "));
-        }
-    }
-    let results = run_matrix(&sample, &inputs.blob, &inputs.session, &c, &inputs.only)?;
-    let report = FaultsReport {
+    let plan = planned(&c, &inputs.session, &inputs.only)?;
+    let sample = sample_checked(&events, inputs.sample)?;
+    let report_of = |faults: Vec<FaultResult>, complete: bool| FaultsReport {
         run: RunInfo::new(
             "hil-sim faults",
             Some(c.seed),
@@ -408,10 +487,19 @@ pub fn run(inputs: &FaultsInputs) -> Result<()> {
                 "events_file": inputs.events_file.display().to_string() }),
         ),
         sample_events: sample.iter().map(|e| e.id.clone()).collect(),
-        faults: results,
+        planned: plan.iter().map(|(s, _)| s.name.clone()).collect(),
+        complete,
+        faults,
     };
     let out = OutDir::create(&inputs.out)?;
+    let results = run_matrix(&sample, &inputs.blob, &inputs.session, &c, &plan, |so_far| {
+        out.write_json(PARTIAL_FILE, &report_of(so_far.to_vec(), false))
+            .map(|_| ())
+    })?;
+    let report = report_of(results, true);
     let p = out.write_json("faults.json", &report)?;
+    std::fs::remove_file(out.join(PARTIAL_FILE))
+        .with_context(|| format!("remove {}", out.join(PARTIAL_FILE).display()))?;
     let failing: Vec<&str> = report
         .faults
         .iter()
@@ -605,6 +693,7 @@ mod tests {
             bus_stats: BusStats::default(),
             wall_s: 1.0,
             cycles_per_s: 1.0,
+            ecu_resets: 0,
         }
     }
 

@@ -48,4 +48,5 @@ pub mod bench;
 pub mod bus;
 pub mod ecu;
 pub mod fault_matrix;
+pub mod signals;
 pub mod sim;

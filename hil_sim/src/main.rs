@@ -234,6 +234,9 @@ struct BenchArgs {
 }
 
 fn main() -> Result<()> {
+    // Before any thread starts: every thread then leaves SIGTERM and
+    // SIGINT to the handler, which stops the QEMU children and exits.
+    headway_hil::signals::install()?;
     match Cli::parse().command {
         Cmd::Bus {
             command:
@@ -355,11 +358,10 @@ fn session_config(
     ecu: EcuKind,
     mode: LoopMode,
     time_gap: f64,
+    blob: &Blob,
     c: &Common,
 ) -> Result<SessionConfig> {
-    if !(time_gap.is_finite() && time_gap > 0.0 && time_gap <= 25.5) {
-        bail!("--time-gap {time_gap}: expected a time gap in (0, 25.5] s (EgoMotion.TimeGap)");
-    }
+    headway_hil::ecu::native::check_time_gap(blob.bytes(), time_gap)?;
     let mut cfg = SessionConfig::new(ecu);
     cfg.run.mode = mode;
     cfg.run.plant.time_gap_s = time_gap;
@@ -380,7 +382,7 @@ fn cmd_run(a: RunArgs) -> Result<()> {
     }
     let (blob, name) = load_blob(a.common.blob.as_deref())?;
     let id = check_blob(blob.bytes()).with_context(|| format!("--blob {name}"))?;
-    let mut cfg = session_config(a.ecu, a.mode, a.time_gap, &a.common)?;
+    let mut cfg = session_config(a.ecu, a.mode, a.time_gap, &blob, &a.common)?;
     cfg.bus_listen = a.bus_listen.clone();
     cfg.wait_clients = a.wait_clients;
     cfg.bus = a.bus.clone();
@@ -419,7 +421,7 @@ fn faults_inputs(a: FaultArgs) -> Result<headway_hil::fault_matrix::FaultsInputs
     let path = events_path(a.common.events.as_deref())?;
     let (blob, name) = load_blob(a.common.blob.as_deref())?;
     check_blob(blob.bytes()).with_context(|| format!("--blob {name}"))?;
-    let mut cfg = session_config(a.ecu, LoopMode::Lockstep, a.time_gap, &a.common)?;
+    let mut cfg = session_config(a.ecu, LoopMode::Lockstep, a.time_gap, &blob, &a.common)?;
     cfg.bus = a.bus;
     if let Some(iface) = headway_hil::sim::session::external_iface(&cfg)? {
         cfg.channel = iface;
@@ -469,7 +471,7 @@ fn cmd_qemu(a: QemuRunArgs) -> Result<()> {
     } else {
         Trace::Off
     };
-    let mut cmd = cfg.command(&a.elf, uart0, trace)?;
+    let cmd = cfg.command(&a.elf, uart0, trace)?;
     if a.print {
         println!("{cmd:?}");
         return Ok(());
@@ -480,6 +482,7 @@ fn cmd_qemu(a: QemuRunArgs) -> Result<()> {
             a.elf.display()
         );
     }
+    let mut cmd = headway_hil::ecu::qemu::process::guarded(&cmd);
     eprintln!("hil-sim qemu: $ {cmd:?}");
     let mut qemu = QemuProcess::spawn(&mut cmd, "QEMU")?;
     let status = qemu.wait_timeout(Duration::from_secs(a.timeout_s))?;

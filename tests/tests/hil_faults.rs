@@ -82,3 +82,34 @@ fn small_fault_matrix_meets_the_expectations() {
     }
     assert_eq!(seen, wanted.len());
 }
+
+/// `ecu_reset` on the QEMU ECU: the QEMU process is restarted at the
+/// fault's step of every event, the run is
+/// replay-identical, and it gives the native ECU's commands (both reset to
+/// a fresh controller); `hil-sim faults` checks every fault before the first
+/// run.
+#[test]
+fn ecu_reset_restarts_the_qemu_ecu_and_matches_the_native_reset() {
+    let Some(q) = headway_tests::qemu::config() else {
+        return;
+    };
+    let all = headway_tests::ngsim_test_events();
+    let events = headway_hil::fault_matrix::sample(&all, 1);
+    let blob = Blob::embedded();
+    let c = MatrixConfig::default();
+    let mut session = SessionConfig::new(EcuKind::Qemu);
+    session.qemu = Some(q);
+    let plan = headway_hil::fault_matrix::planned(&c, &session, &["ecu_reset".into()]).unwrap();
+    let (spec, _) = plan[0].clone();
+    let base = run_session(&events, &blob, &session, &FaultSpec::none(), |_| ()).unwrap();
+    let reset = run_session(&events, &blob, &session, &spec, |_| ()).unwrap();
+    assert!(reset.replay.identical, "the replay reproduces the QEMU reset");
+    assert_eq!(base.ecu_resets, 0);
+    assert_eq!(reset.ecu_resets, events.len() as u64, "one QEMU restart per event");
+    let native = run_session(&events, &blob, &SessionConfig::new(EcuKind::Native), &spec, |_| ()).unwrap();
+    assert_eq!(native.ecu_resets, events.len() as u64);
+    let cmds = |r: &headway_hil::sim::session::SessionResult| -> Vec<Option<f64>> {
+        r.out.rows.iter().map(|row| row.accel_cmd_mps2).collect()
+    };
+    assert_eq!(cmds(&reset), cmds(&native));
+}

@@ -414,3 +414,46 @@ pub fn check_blob(blob: &[u8]) -> Result<u32> {
         .map(|p| p.id())
         .map_err(|e| anyhow::anyhow!("{e}"))
 }
+
+/// The raw `EgoMotion.TimeGap` (0.1 s steps) `time_gap_s` goes out as, once
+/// checked: it must be a whole number of 0.1 s steps (otherwise the wire
+/// would quietly send another value, e.g. 0.04 s as 0.0 s) and inside the
+/// time gaps `blob`'s policy was validated for (the ECU would clamp it).
+/// Errors name `--time-gap`.
+///
+/// ```
+/// use headway_hil::ecu::native::{check_time_gap, Blob};
+/// let blob = Blob::embedded();
+/// assert_eq!(check_time_gap(blob.bytes(), 1.5).unwrap(), 15);
+/// let e = check_time_gap(blob.bytes(), 0.04).unwrap_err().to_string();
+/// assert!(e.contains("--time-gap 0.04") && e.contains("0.1 s steps"), "{e}");
+/// let e = check_time_gap(blob.bytes(), 5.0).unwrap_err().to_string();
+/// assert!(e.contains("--time-gap 5") && e.contains("[1, 2] s"), "{e}");
+/// ```
+pub fn check_time_gap(blob: &[u8], time_gap_s: f64) -> Result<u8> {
+    let max = f64::from(headway_firmware::policy::domain::TIME_GAP_WIRE_MAX_S);
+    if !(time_gap_s.is_finite() && time_gap_s > 0.0 && time_gap_s <= max) {
+        anyhow::bail!("--time-gap {time_gap_s}: expected a time gap in (0, {max}] s (EgoMotion.TimeGap)");
+    }
+    let raw = (time_gap_s * 10.0).round();
+    if (raw / 10.0 - time_gap_s).abs() > 1e-6 {
+        anyhow::bail!(
+            "--time-gap {time_gap_s}: EgoMotion.TimeGap has 0.1 s steps, so it would go out as {} s; give a multiple of 0.1 s",
+            raw / 10.0
+        );
+    }
+    let policy = Policy::load(blob).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let t = policy.header().domain.time_gap_s;
+    let sent = raw / 10.0;
+    if !(sent >= f64::from(t.min) - 1e-6 && sent <= f64::from(t.max) + 1e-6) {
+        anyhow::bail!(
+            "--time-gap {time_gap_s}: outside the time gaps [{}, {}] s the policy (PolicyId {:#010x}) was \
+             trained and validated for; the ECU would clamp it into that range",
+            t.min,
+            t.max,
+            policy.id()
+        );
+    }
+    // raw <= 255: checked against the wire's maximum above.
+    Ok(raw as u8)
+}

@@ -169,6 +169,9 @@ pub struct Hooks<'a> {
     /// count and whether to reset it first); `None` for other ECUs, which
     /// then cannot be reset.
     pub announce: Option<&'a dyn Fn(Announce)>,
+    /// Reset an ECU that is not announced (the QEMU ECU: restart its
+    /// process), called before the frames of the cycle it resets.
+    pub reset: Option<&'a mut dyn FnMut() -> Result<()>>,
     /// The rogue node's bus handle (a fault).
     pub rogue: Option<&'a mut dyn CanBus>,
     /// Called after each event with (events done, total).
@@ -255,7 +258,11 @@ pub fn run_loop(
             if let Some(k) = step {
                 reset_before = injector.reset_before(k);
                 if reset_before && hooks.announce.is_none() {
-                    bail!("fault `{}`: this ECU runner cannot be reset", fault.name);
+                    match hooks.reset.as_deref_mut() {
+                        Some(reset) => reset()
+                            .with_context(|| format!("fault `{}`: reset the ECU", fault.name))?,
+                        None => bail!("fault `{}`: this ECU runner cannot be reset", fault.name),
+                    }
                 }
                 if let (Some((id, n)), Some(rogue)) =
                     (injector.flood(k), hooks.rogue.as_deref_mut())

@@ -38,7 +38,7 @@ use crate::bus::socketcand::Client;
 use crate::bus::{BusUrl, CanBus};
 use crate::ecu::native::Blob;
 use crate::ecu::on_bus::{spawn_with_bus, BusClock, OnBusConfig};
-use crate::ecu::qemu::{QemuConfig, QemuEcu};
+use crate::ecu::qemu::{QemuBridge, QemuConfig, QemuEcu};
 use headway_firmware::wire::MessageKind;
 
 /// Which ECU runner.
@@ -122,6 +122,9 @@ pub struct SessionResult {
     pub wall_s: f64,
     /// Control cycles per wall second.
     pub cycles_per_s: f64,
+    /// ECU resets done (the native ECU's fresh controllers, the QEMU ECU's
+    /// restarted processes).
+    pub ecu_resets: u64,
 }
 
 /// The SocketCAN interface of `cfg.bus`, or an error naming the flag.
@@ -222,6 +225,78 @@ impl SessionBus {
     }
 }
 
+/// What must hold before a session with `fault` on `cfg` can run, checked
+/// without running anything (`hil-sim faults` checks every fault of its list
+/// before the first run): the QEMU and ECU files of `--ecu qemu`, a bus the
+/// runner can use, and a runner that can do the fault (an ECU reset: both
+/// runners; the QEMU ECU is restarted).
+///
+/// ```
+/// use headway_hil::sim::session::{preflight, EcuKind, SessionConfig};
+/// use headway_hil::sim::faults::FaultSpec;
+/// assert!(preflight(&SessionConfig::new(EcuKind::Native), &FaultSpec::none()).is_ok());
+/// let e = preflight(&SessionConfig::new(EcuKind::Qemu), &FaultSpec::none()).unwrap_err();
+/// assert!(e.to_string().contains("--ecu qemu needs"), "{e}");
+/// ```
+pub fn preflight(cfg: &SessionConfig, fault: &FaultSpec) -> Result<()> {
+    external_iface(cfg)?;
+    if cfg.ecu == EcuKind::Qemu {
+        let q = qemu_of(cfg)?;
+        let q = match cfg.run.mode {
+            LoopMode::Lockstep => q.lockstep()?,
+            LoopMode::Realtime => q.clone(),
+        };
+        if !q.elf.is_file() {
+            bail!(
+                "ECU ELF {} not found (build it with `cargo xtask ecu`, or set HEADWAY_ECU_ELF / --elf)",
+                q.elf.display()
+            );
+        }
+        if cfg.run.mode == LoopMode::Realtime && fault.kind == super::faults::FaultKind::EcuReset {
+            bail!("fault `{}`: a QEMU reset restarts the process, which a realtime run's board clock cannot wait for; run it in lockstep", fault.name);
+        }
+    }
+    Ok(())
+}
+
+fn qemu_of(cfg: &SessionConfig) -> Result<&QemuConfig> {
+    cfg.qemu
+        .as_ref()
+        .context("--ecu qemu needs QEMU and the ECU ELF")
+}
+
+/// `err` with what became of QEMU, when it has exited: a dead QEMU
+/// otherwise shows only as a missing `AccelCommand`.
+///
+/// ```
+/// use std::os::unix::process::ExitStatusExt;
+/// let st = std::process::ExitStatus::from_raw(9); // killed by signal 9
+/// let e = headway_hil::sim::session::explain_qemu_exit(anyhow::anyhow!("no AccelCommand within 3s"), Some(st));
+/// let text = format!("{e:#}");
+/// assert!(text.starts_with("QEMU exited (signal: 9"), "{text}");
+/// assert!(text.contains("no AccelCommand"), "{text}");
+/// ```
+pub fn explain_qemu_exit(
+    err: anyhow::Error,
+    status: Option<std::process::ExitStatus>,
+) -> anyhow::Error {
+    match status {
+        Some(st) => err.context(format!("QEMU exited ({st}) during the run")),
+        None => err,
+    }
+}
+
+/// Boot the QEMU ECU of `q` and bridge it onto the session's bus at `addr`.
+fn boot_qemu(q: &QemuConfig, mode: LoopMode, addr: &str, channel: &str) -> Result<QemuBridge> {
+    match mode {
+        // The lockstep build: no cycle before the first inputs, the
+        // native lockstep time stamps, so no phase to sync on.
+        LoopMode::Lockstep => QemuEcu::boot(&q.lockstep()?)?.bridge(addr, channel),
+        // The timer build: inputs go out right after its cycle.
+        LoopMode::Realtime => QemuEcu::boot(q)?.bridge(addr, channel),
+    }
+}
+
 /// Run `events` with `fault` on a fresh bus and ECU. `on_listening` gets the
 /// address of the session's own bus once it listens (to start loggers); it
 /// is not called on a SocketCAN bus ([`SessionConfig::bus`]).
@@ -238,7 +313,9 @@ pub fn run_session(
     }
     let mut run_cfg = cfg.run.clone();
     let mut native_ecu = None;
-    let mut _qemu = None;
+    let mut _qemu: Option<QemuBridge> = None;
+    let mut qemu_addr = String::new();
+    let mut qemu_resets = 0u64;
     match cfg.ecu {
         EcuKind::Native => {
             let native = OnBusConfig {
@@ -256,24 +333,14 @@ pub fn run_session(
             native_ecu = Some(spawn_with_bus(move || Ok(node), blob.clone(), native)?);
         }
         EcuKind::Qemu => {
-            let q = cfg
-                .qemu
-                .as_ref()
-                .context("--ecu qemu needs QEMU and the ECU ELF")?;
-            if fault.kind == super::faults::FaultKind::EcuReset {
-                bail!("the QEMU runner has no reset hook; run ECU-reset faults with --ecu native");
-            }
+            preflight(cfg, fault)?;
+            let q = qemu_of(cfg)?;
             let SessionBus::Own(server) = &bus else {
                 bail!("the QEMU ECU runs on the session's own socketcand bus");
             };
-            let addr = server.addr().to_string();
-            if cfg.run.mode == LoopMode::Lockstep {
-                // The lockstep build: no cycle before the first inputs, the
-                // native lockstep time stamps, so no phase to sync on.
-                _qemu = Some(QemuEcu::boot(&q.lockstep()?)?.bridge(&addr, &cfg.channel)?);
-            } else {
-                // The timer build: inputs go out right after its cycle.
-                _qemu = Some(QemuEcu::boot(q)?.bridge(&addr, &cfg.channel)?);
+            qemu_addr = server.addr().to_string();
+            _qemu = Some(boot_qemu(q, cfg.run.mode, &qemu_addr, &cfg.channel)?);
+            if cfg.run.mode == LoopMode::Realtime {
                 run_cfg.sync_first = true;
             }
         }
@@ -296,16 +363,48 @@ pub fn run_session(
             c.announce(a);
         }
     };
+    // The QEMU ECU's reset: a new QEMU process (the old one killed), on
+    // the same bus; the ECU boots as after power-on.
+    let mut reset_qemu = || -> Result<()> {
+        let server = match &bus {
+            SessionBus::Own(server) => server,
+            SessionBus::SocketCan { .. } => bail!("the QEMU ECU runs on the session's own bus"),
+        };
+        let clients = server.ready_clients();
+        qemu_resets += 1;
+        drop(_qemu.take());
+        // The old bridge's client leaves the bus before the new one joins,
+        // and the frames of the reset cycle go out only once it has.
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while server.ready_clients() >= clients && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        let q = qemu_of(cfg)?;
+        _qemu = Some(boot_qemu(q, cfg.run.mode, &qemu_addr, &cfg.channel)?);
+        server.wait_ready(clients, Duration::from_secs(5))
+    };
     let hooks = Hooks {
         announce: (cfg.ecu == EcuKind::Native && cfg.run.mode == LoopMode::Lockstep)
             .then_some(&announce as &dyn Fn(_)),
+        reset: (cfg.ecu == EcuKind::Qemu)
+            .then_some(&mut reset_qemu as &mut dyn FnMut() -> Result<()>),
         rogue: rogue.as_mut().map(|r| r.as_mut() as &mut dyn CanBus),
         progress: None,
     };
     let start = Instant::now();
-    let out = run_loop(plant.as_mut(), events, &run_cfg, fault, hooks)?;
+    let looped = run_loop(plant.as_mut(), events, &run_cfg, fault, hooks);
+    drop(reset_qemu);
+    let out = match looped {
+        Ok(out) => out,
+        Err(e) => {
+            let status = _qemu.as_mut().and_then(|b| b.ecu().exit_status());
+            return Err(explain_qemu_exit(e, status));
+        }
+    };
     let wall_s = start.elapsed().as_secs_f64();
+    let mut ecu_resets = qemu_resets;
     if let Some(e) = native_ecu {
+        ecu_resets += e.control().resets.load(std::sync::atomic::Ordering::Relaxed);
         e.stop()?;
     }
     drop(_qemu);
@@ -337,5 +436,6 @@ pub fn run_session(
         out,
         wall_s,
         cycles_per_s: cycles as f64 / wall_s.max(1e-9),
+        ecu_resets,
     })
 }

@@ -9,7 +9,9 @@
 //!   the timeouts and which ELF (the board-timer build or the lockstep one,
 //!   [`QemuConfig::lockstep`]).
 //! - [`process::QemuProcess`]: the child, killed and reaped on drop and on
-//!   timeout, so no QEMU is left behind.
+//!   timeout, started under [`process::guarded`] (the kernel kills it when
+//!   hil-sim dies, even by SIGKILL) and killed by the SIGTERM/SIGINT
+//!   handler ([`crate::signals`]), so no QEMU is left behind.
 //! - [`QemuEcu`]: an ECU booted with UART0 on a loopback TCP port (the SLCAN
 //!   link), ready to connect to; [`QemuEcu::bridge`] puts it on a socketcand
 //!   bus ([`bridge::QemuBridge`]).
@@ -239,7 +241,7 @@ impl QemuConfig {
     /// such as `kernel-check`. Its stdout is captured, stderr inherited.
     pub fn run_to_exit(&self, elf: &Path) -> Result<RunOutput> {
         check_file(elf, "ELF")?;
-        let mut cmd = self.command(elf, Uart0::Off, Trace::Off)?;
+        let mut cmd = process::guarded(&self.command(elf, Uart0::Off, Trace::Off)?);
         cmd.stdout(Stdio::piped()).stderr(Stdio::inherit());
         QemuProcess::spawn(&mut cmd, &format!("QEMU ({})", elf.display()))?
             .run_to_exit(Duration::from_millis(self.run_timeout_ms))
@@ -336,7 +338,7 @@ impl QemuEcu {
     pub fn boot(cfg: &QemuConfig) -> Result<Self> {
         check_file(&cfg.elf, "ECU ELF")?;
         let port = free_port()?;
-        let mut cmd = cfg.command(&cfg.elf, Uart0::Tcp { port }, Trace::Off)?;
+        let mut cmd = process::guarded(&cfg.command(&cfg.elf, Uart0::Tcp { port }, Trace::Off)?);
         cmd.stdout(semihosting_out()).stderr(Stdio::inherit());
         let mut process = QemuProcess::spawn(&mut cmd, &format!("QEMU ({})", cfg.elf.display()))?;
         let deadline = Instant::now() + Duration::from_millis(cfg.boot_timeout_ms);
@@ -392,6 +394,11 @@ impl QemuEcu {
     /// Whether QEMU is still running.
     pub fn is_running(&mut self) -> bool {
         self.process.is_running()
+    }
+
+    /// How QEMU exited, once it has (`None` while it runs).
+    pub fn exit_status(&mut self) -> Option<std::process::ExitStatus> {
+        self.process.exit_status()
     }
 
     /// Kill QEMU now (drop does it too).

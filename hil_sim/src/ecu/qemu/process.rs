@@ -1,5 +1,12 @@
 //! A QEMU child process that cannot outlive its owner: killed (and reaped)
-//! on drop and on timeout.
+//! on drop and on timeout; killed by the kernel when hil-sim dies, even by
+//! SIGKILL ([`guarded`]: `PR_SET_PDEATHSIG` through util-linux's `setpriv`,
+//! so no `unsafe` here); and killed by [`kill_all`] from the SIGTERM/SIGINT
+//! handler ([`crate::signals`]).
+//!
+//! The parent-death signal fires when the *thread* that started the child
+//! exits, so a QEMU must be started by the thread that owns it (as every
+//! session does: it boots, runs and drops its QEMU on one thread).
 //!
 //! ```
 //! use headway_hil::ecu::qemu::process::QemuProcess;
@@ -12,11 +19,118 @@
 //! # Ok::<(), anyhow::Error>(())
 //! ```
 
+use std::ffi::OsStr;
 use std::io::Read;
-use std::process::{Child, Command, ExitStatus};
+use std::path::PathBuf;
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::{Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
+
+/// The process ids of the running [`QemuProcess`]es, for [`kill_all`].
+static RUNNING: Mutex<Vec<u32>> = Mutex::new(Vec::new());
+
+/// `setpriv` (util-linux) on `PATH`, once; `None` when absent.
+fn setpriv() -> Option<&'static PathBuf> {
+    static SETPRIV: OnceLock<Option<PathBuf>> = OnceLock::new();
+    SETPRIV
+        .get_or_init(|| {
+            let path = std::env::var_os("PATH")?;
+            std::env::split_paths(&path)
+                .map(|d| d.join("setpriv"))
+                .find(|p| p.is_file())
+        })
+        .as_ref()
+}
+
+/// `cmd` (program, arguments, environment and working folder; stdin
+/// null, the other stdio left to the caller) run under `setpriv
+/// --pdeathsig KILL`, which sets `PR_SET_PDEATHSIG` and execs the program
+/// in the same process: the kernel kills it when the thread that spawned
+/// it exits, even if hil-sim is killed with SIGKILL. Without `setpriv` on
+/// `PATH` the command runs as it is, with a warning on stderr.
+///
+/// ```
+/// use headway_hil::ecu::qemu::process::guarded;
+/// let mut cmd = std::process::Command::new("qemu-system-arm");
+/// cmd.args(["-machine", "mps2-an386"]).env("X", "1");
+/// let g = guarded(&cmd);
+/// let args: Vec<_> = g.get_args().map(|a| a.to_string_lossy().into_owned()).collect();
+/// assert!(args.ends_with(&["-machine".to_string(), "mps2-an386".to_string()]));
+/// if g.get_program() != "qemu-system-arm" {
+///     assert_eq!(args[..4], ["--pdeathsig", "KILL", "--", "qemu-system-arm"]);
+/// }
+/// ```
+pub fn guarded(cmd: &Command) -> Command {
+    let mut out = match setpriv() {
+        Some(sp) => {
+            let mut c = Command::new(sp);
+            c.args(["--pdeathsig", "KILL", "--"]).arg(cmd.get_program());
+            c
+        }
+        None => {
+            static WARNED: OnceLock<()> = OnceLock::new();
+            WARNED.get_or_init(|| {
+                eprintln!(
+                    "hil-sim: setpriv (util-linux) not on PATH: a QEMU may outlive a hil-sim killed with SIGKILL"
+                )
+            });
+            Command::new(cmd.get_program())
+        }
+    };
+    out.args(cmd.get_args());
+    for (k, v) in cmd.get_envs() {
+        match v {
+            Some(v) => out.env(k, v),
+            None => out.env_remove(k),
+        };
+    }
+    if let Some(d) = cmd.get_current_dir() {
+        out.current_dir(d);
+    }
+    out.stdin(Stdio::null());
+    out
+}
+
+/// Kill (SIGKILL) every running [`QemuProcess`]: the signal handler's
+/// last act before hil-sim exits. Returns how many it signalled.
+pub fn kill_all() -> usize {
+    let pids = RUNNING.lock().map(|v| v.clone()).unwrap_or_default();
+    for &pid in &pids {
+        if let Ok(pid) = i32::try_from(pid) {
+            let _ = nix::sys::signal::kill(
+                nix::unistd::Pid::from_raw(pid),
+                nix::sys::signal::Signal::SIGKILL,
+            );
+        }
+    }
+    pids.len()
+}
+
+fn register(pid: u32) {
+    if let Ok(mut v) = RUNNING.lock() {
+        v.push(pid);
+    }
+}
+
+fn unregister(pid: u32) {
+    if let Ok(mut v) = RUNNING.lock() {
+        v.retain(|&p| p != pid);
+    }
+}
+
+/// The program a command runs, for messages (`setpriv`'s target when
+/// [`guarded`]).
+fn program_name(cmd: &Command) -> &OsStr {
+    let mut args = cmd.get_args();
+    if args.next().is_some_and(|a| a == "--pdeathsig") {
+        if let Some(target) = args.nth(2) {
+            return target;
+        }
+    }
+    cmd.get_program()
+}
 
 /// A running QEMU (or whatever `Command` was given); killed on drop.
 #[derive(Debug)]
@@ -40,7 +154,8 @@ impl QemuProcess {
     pub fn spawn(cmd: &mut Command, what: &str) -> Result<Self> {
         let child = cmd
             .spawn()
-            .with_context(|| format!("start {what} ({:?})", cmd.get_program()))?;
+            .with_context(|| format!("start {what} ({:?})", program_name(cmd)))?;
+        register(child.id());
         Ok(Self {
             child,
             what: what.to_string(),
@@ -66,6 +181,7 @@ impl QemuProcess {
         match self.child.try_wait() {
             Ok(Some(s)) => {
                 self.status = Some(s);
+                unregister(self.child.id());
                 false
             }
             Ok(None) => true,
@@ -80,7 +196,14 @@ impl QemuProcess {
             if let Ok(s) = self.child.wait() {
                 self.status = Some(s);
             }
+            unregister(self.child.id());
         }
+    }
+
+    /// How it exited, once it has (`None` while running).
+    pub fn exit_status(&mut self) -> Option<ExitStatus> {
+        self.is_running();
+        self.status
     }
 
     /// Wait for it to exit, at most `timeout`; past that it is killed and

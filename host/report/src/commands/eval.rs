@@ -34,6 +34,7 @@ pub fn eval_to(
     time_gap_s: f64,
     out: &Path,
 ) -> Result<EvalReport> {
+    policy.check_time_gap(time_gap_s)?;
     let events = read_events(events_file)?;
     let cfg = EvalConfig::default();
     let mut model = policy.model()?;

@@ -203,6 +203,83 @@ impl PolicyFile {
         })
     }
 
+    /// The time gaps T the policy was trained and validated for, s, and
+    /// where that range comes from: a blob's validated domain, or the
+    /// training config of a float policy (the `run.config` of an
+    /// actor.json; for an ONNX actor the `td3.toml` or `actor.json` beside
+    /// it). `None`: no range is known (IDM, the reference law, a bare
+    /// policy file).
+    ///
+    /// ```
+    /// use headway_report::commands::{policy_file::load, models::IdmSet};
+    /// assert_eq!(load("idm", IdmSet::Spec).unwrap().validated_time_gaps().unwrap(), None);
+    /// ```
+    pub fn validated_time_gaps(&self) -> Result<Option<(f64, f64, String)>> {
+        let range = |gaps: &[f64], from: String| {
+            let lo = gaps.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = gaps.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            (lo.is_finite() && hi.is_finite()).then_some((lo, hi, from))
+        };
+        Ok(match self {
+            PolicyFile::Idm(_) | PolicyFile::Reference(_) => None,
+            PolicyFile::Firmware { path, blob, .. } => {
+                let p = headway_firmware::policy::Policy::load(blob.bytes())
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+                let t = p.header().domain.time_gap_s;
+                Some((
+                    f64::from(t.min),
+                    f64::from(t.max),
+                    format!("the validated domain of {}", path.display()),
+                ))
+            }
+            PolicyFile::Float { path, .. } => {
+                let beside_toml = path.with_file_name("td3.toml");
+                let beside_json = path.with_file_name("actor.json");
+                if path.extension().is_some_and(|e| e == "json") {
+                    training_config(path)?.and_then(|c| {
+                        range(&c.env.time_gaps_s, format!("env.time_gaps_s of {}", path.display()))
+                    })
+                } else if beside_toml.is_file() {
+                    let c = headway_rl::td3::Td3Config::load(&beside_toml)?;
+                    range(&c.env.time_gaps_s, format!("env.time_gaps_s of {}", beside_toml.display()))
+                } else if beside_json.is_file() {
+                    training_config(&beside_json)?.and_then(|c| {
+                        range(&c.env.time_gaps_s, format!("env.time_gaps_s of {}", beside_json.display()))
+                    })
+                } else {
+                    None
+                }
+            }
+        })
+    }
+
+    /// `Ok` when `time_gap_s` is within [`PolicyFile::validated_time_gaps`]
+    /// (or no range is known); otherwise an error naming `--time-gap`, the
+    /// range and where it comes from.
+    ///
+    /// ```
+    /// use headway_report::commands::{policy_file::load, models::IdmSet};
+    /// let p = load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../policies/td3-i80/policy.hwp"), IdmSet::Spec).unwrap();
+    /// assert!(p.check_time_gap(1.5).is_ok());
+    /// let e = p.check_time_gap(5.0).unwrap_err().to_string();
+    /// assert!(e.contains("--time-gap 5") && e.contains("[1, 2] s"), "{e}");
+    /// ```
+    pub fn check_time_gap(&self, time_gap_s: f64) -> Result<()> {
+        // The wire carries T in 0.1 s steps: compare with a margin far
+        // below that step.
+        const EPS: f64 = 1e-6;
+        if let Some((lo, hi, from)) = self.validated_time_gaps()? {
+            if !(time_gap_s >= lo - EPS && time_gap_s <= hi + EPS) {
+                bail!(
+                    "--time-gap {time_gap_s}: outside the time gaps [{lo}, {hi}] s the policy was \
+                     trained and validated for ({from}); beyond them it extrapolates (the ECU \
+                     clamps T into this range)"
+                );
+            }
+        }
+        Ok(())
+    }
+
     /// Short name: `idm`, `cth`, `td3` or `firmware`.
     pub fn kind(&self) -> &'static str {
         match self {

@@ -17,6 +17,18 @@
 //! | [`Rule::RelSpeedRange`] | `RadarTarget` | \|`RelSpeed`\| > 70 m/s |
 //! | [`Rule::GapStuck`] | `RadarTarget` | `Gap` unchanged over the last 2 frames while \|`RelSpeed`\| ≥ 1 m/s |
 //!
+//! Domain rules: the policy blob (format 4) carries the domain its policy
+//! was validated on ([`crate::policy::InputDomain`]), and the controller
+//! checks the state `(v, Δv, S, T)` it would give the policy against it
+//! ([`crate::controller::domain_check`]; tests that break each:
+//! `firmware/tests/domain_rules.rs`):
+//!
+//! | rule | inputs | when | then |
+//! |---|---|---|---|
+//! | time gap | `EgoMotion.TimeGap` | outside the blob's time-gap range (the training config's T, 1-2 s for the shipped policy) | clamped to the nearest 0.1 s step inside it; `Faults` bit 9 `TIME_GAP_CLAMPED` |
+//! | far gap | `RadarTarget.Gap` | beyond the domain's largest gap (200 m) | taken as that gap: the leader seen nearer, so no less cautious |
+//! | domain | the state | any input beyond its range after the two above (v 0-30 m/s, Δv −10..25 m/s, S from 0.072 m) | the policy is not run: no engagement, Fallback when engaged, Active again after `recovery_cycles` inside; `Faults` bit 10 `OUT_OF_DOMAIN` |
+//!
 //! The stuck rules are cheap derivative checks: a gap closing or opening at
 //! 1 m/s moves 10 cm (10 counts) per 100 ms cycle, a speed under 1 m/s²
 //! 10 cm/s, so an unchanged value over three frames means the value is not

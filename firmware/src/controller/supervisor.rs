@@ -83,6 +83,15 @@ pub struct ControllerConfig {
     /// `EcuStatus` is sent every this many cycles. Default 10: 1 Hz, the
     /// message's `GenMsgCycleTime` of 1000 ms in `headway.dbc`; 0: never.
     pub status_period_cycles: u16,
+    /// Enforce the policy's validated domain ([`domain_check`]). Default
+    /// on; off (as `envelope.enabled`) only for experiments that measure
+    /// the bare fixed-point policy, such as `headway export`'s closed loop.
+    #[serde(default = "enforce_domain_default")]
+    pub enforce_domain: bool,
+}
+
+fn enforce_domain_default() -> bool {
+    true
 }
 
 impl Default for ControllerConfig {
@@ -96,6 +105,7 @@ impl Default for ControllerConfig {
             no_target_gap_cm: 20_000,
             speed_limit_cms: 2_500,
             status_period_cycles: 10,
+            enforce_domain: true,
         }
     }
 }
@@ -638,7 +648,12 @@ impl Supervisor {
         // The state and its domain verdict, when both inputs are usable.
         let state = match (inputs.radar, inputs.ego) {
             (Some(radar), Some(ego)) => {
-                let v = domain_check(policy.domain(), policy_state(&self.config, &radar, &ego));
+                let domain = if self.config.enforce_domain {
+                    policy.domain()
+                } else {
+                    None
+                };
+                let v = domain_check(domain, policy_state(&self.config, &radar, &ego));
                 if v.time_gap_clamped {
                     faults.insert(Faults::TIME_GAP_CLAMPED);
                 }

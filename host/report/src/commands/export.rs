@@ -53,10 +53,13 @@ impl<'a> FirmwareLoop<'a> {
     const SCHEDULE: CycleSchedule = CycleSchedule::frames_then_poll(100, 1);
 
     /// A controller on `blob` with [`ControllerConfig::default`] but the
-    /// envelope disabled (never so on the ECU).
+    /// envelope and the domain rules disabled (never so on the ECU).
     pub fn new(blob: &'a [u8]) -> Result<Self> {
         let mut cfg = ControllerConfig::default();
         cfg.envelope.enabled = false;
+        // The bare fixed-point policy everywhere, also beyond the domain
+        // the export validates (the closed loop measures quantisation).
+        cfg.enforce_domain = false;
         let ecu = CycleDriver::new(cfg, blob, Self::SCHEDULE);
         if let Some(e) = ecu.controller().blob_error() {
             bail!("the controller refuses the blob: {e}");
@@ -283,7 +286,7 @@ pub fn export_with(
         "training_config": training_file.as_ref().map(|p| p.display().to_string()),
         "export": &cfg,
         "env": &env_cfg,
-        "controller": "ControllerConfig::default() with envelope.enabled = false",
+        "controller": "ControllerConfig::default() with envelope.enabled = false and enforce_domain = false",
     });
     let run = RunInfo::new("export", None, config);
     let out = OutDir::create(out)?;

@@ -300,3 +300,40 @@ fn a_serial_slcan_device_that_is_not_there_is_a_clear_error() {
     );
     assert!(headway_hil::bus::open("http://x").is_err());
 }
+
+#[test]
+fn silent_clients_are_closed_after_the_handshake_timeout_so_others_get_in() {
+    let cfg = ServerConfig {
+        max_clients: 1,
+        handshake_timeout_ms: 300,
+        ..ServerConfig::default()
+    };
+    let server = BusServer::spawn("127.0.0.1:0", cfg).unwrap();
+    let addr = server.addr().to_string();
+    let mut silent = TcpStream::connect(&addr).unwrap();
+    let got = read_until(&mut silent, T, |s| s.contains("closing"));
+    assert_eq!(got, "< hi >< error no rawmode within 300 ms, closing >");
+    assert_eq!(read_once(&mut silent, T), "", "closed");
+    // Its place is free again: a real client opens a channel.
+    let start = Instant::now();
+    loop {
+        let mut c = TcpStream::connect(&addr).unwrap();
+        let hello = read_until(&mut c, T, |s| s.contains('>'));
+        if hello == "< hi >" {
+            break;
+        }
+        assert!(start.elapsed() < T, "{hello:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn error_replies_keep_quoted_brackets_readable() {
+    let server = BusServer::spawn("127.0.0.1:0", ServerConfig::default()).unwrap();
+    let mut raw = TcpStream::connect(server.addr()).unwrap();
+    read_until(&mut raw, T, |s| s.contains("< hi >"));
+    raw.write_all(b"junk").unwrap();
+    raw.write_all(b"< echo >").unwrap();
+    let reply = read_until(&mut raw, T, |s| s.contains("echo"));
+    assert!(reply.contains("< error text outside `[ ]` >"), "{reply:?}");
+}

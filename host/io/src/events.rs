@@ -149,6 +149,11 @@ struct Row {
 /// let cfg = headway_io::events::EventsConfig::default();
 /// let err = headway_io::events::parse_events(csv.as_bytes(), "mem.csv", &cfg).unwrap_err();
 /// assert!(format!("{err:#}").contains("mem.csv:3"));
+/// // A negative gap anywhere in an event, as a NaN is.
+/// let csv = "event,step,t_s,gap_m,follower_speed_mps,relative_speed_mps,leader_speed_mps\n\
+///     1,0,0.0,10,5,1,6\n1,1,0.1,-0.5,5,1,6\n1,2,0.2,10,5,1,6\n";
+/// let err = format!("{:#}", headway_io::events::parse_events(csv.as_bytes(), "mem.csv", &cfg).unwrap_err());
+/// assert!(err.contains("mem.csv:3") && err.contains("gap_m") && err.contains("negative gap"), "{err}");
 /// ```
 pub fn parse_events(bytes: &[u8], name: &str, cfg: &EventsConfig) -> Result<Vec<Event>> {
     let mut rdr = csv::ReaderBuilder::new()
@@ -245,6 +250,11 @@ pub fn parse_events(bytes: &[u8], name: &str, cfg: &EventsConfig) -> Result<Vec<
                     cfg.max_speed_mps
                 );
             }
+        }
+        if gap < 0.0 {
+            bail!(
+                "{name}:{line}: column `gap_m`: negative gap {gap} m (a bumper-to-bumper gap is at least 0 m; the vehicles overlap)"
+            );
         }
         if (dv - (vl - vf)).abs() > cfg.relative_speed_tolerance_mps {
             bail!(

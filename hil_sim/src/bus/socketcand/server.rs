@@ -40,7 +40,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{bail, Context, Result};
 use headway_firmware::wire::CanFrame;
 
-use super::session::{Action, Session};
+use super::session::{Action, Session, State};
 use super::{format_frame, Splitter};
 
 /// Limits and timing of the server.
@@ -48,6 +48,7 @@ use super::{format_frame, Splitter};
 /// ```
 /// let c = headway_hil::bus::socketcand::server::ServerConfig::default();
 /// assert_eq!((c.max_clients, c.max_line, c.queue_frames), (16, 256, 4096));
+/// assert_eq!(c.handshake_timeout_ms, 5_000);
 /// ```
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct ServerConfig {
@@ -64,6 +65,15 @@ pub struct ServerConfig {
     pub ready_delay_ms: u64,
     /// Keep every frame in the bus log.
     pub log_frames: bool,
+    /// A client that has not reached raw mode this long after it connected
+    /// is told so and closed, so silent connections cannot hold every
+    /// place. ms.
+    #[serde(default = "default_handshake_timeout_ms")]
+    pub handshake_timeout_ms: u64,
+}
+
+fn default_handshake_timeout_ms() -> u64 {
+    5_000
 }
 
 impl Default for ServerConfig {
@@ -74,7 +84,38 @@ impl Default for ServerConfig {
             queue_frames: 4096,
             ready_delay_ms: 50,
             log_frames: true,
+            handshake_timeout_ms: default_handshake_timeout_ms(),
         }
+    }
+}
+
+impl ServerConfig {
+    /// Limits a server can work with: at least one client, one queued
+    /// frame, a line that holds a frame and a handshake time (errors name
+    /// the field and the `hil-sim bus serve` flag).
+    ///
+    /// ```
+    /// use headway_hil::bus::socketcand::server::ServerConfig;
+    /// assert!(ServerConfig::default().validate().is_ok());
+    /// let e = ServerConfig { max_clients: 0, ..Default::default() }.validate().unwrap_err();
+    /// assert!(e.to_string().contains("--max-clients 0"), "{e}");
+    /// let e = ServerConfig { queue_frames: 0, ..Default::default() }.validate().unwrap_err();
+    /// assert!(e.to_string().contains("--queue-frames 0"), "{e}");
+    /// ```
+    pub fn validate(&self) -> Result<()> {
+        if self.max_clients == 0 {
+            bail!("--max-clients 0 (max_clients): the bus needs at least 1 client");
+        }
+        if self.queue_frames == 0 {
+            bail!("--queue-frames 0 (queue_frames): every frame to a client would be dropped; give at least 1");
+        }
+        if self.max_line < 40 {
+            bail!("max_line {}: a `< send 7FF 8 ... >` message is 40 bytes", self.max_line);
+        }
+        if self.handshake_timeout_ms == 0 {
+            bail!("handshake_timeout_ms 0: no client could open a channel");
+        }
+        Ok(())
     }
 }
 
@@ -134,6 +175,7 @@ impl BusServer {
     /// Bind `addr` (port 0 picks one, see [`BusServer::addr`]) and serve on
     /// background threads.
     pub fn spawn(addr: impl ToSocketAddrs, config: ServerConfig) -> Result<Self> {
+        config.validate()?;
         let listener = TcpListener::bind(addr).context("bind the socketcand listen address")?;
         let addr = listener.local_addr().context("local address")?;
         listener
@@ -324,7 +366,19 @@ fn read_loop(
     let mut buf = [0u8; 4096];
     let mut session = Session::new();
     let _ = stream.set_read_timeout(Some(Duration::from_millis(100)));
+    let handshake_deadline = Instant::now() + Duration::from_millis(config.handshake_timeout_ms);
     while !stop.load(Ordering::Relaxed) {
+        if !matches!(session.state(), State::Raw(_)) && Instant::now() > handshake_deadline {
+            shared.errors.fetch_add(1, Ordering::Relaxed);
+            let _ = stream.write_all(
+                format!(
+                    "< error no rawmode within {} ms, closing >",
+                    config.handshake_timeout_ms
+                )
+                .as_bytes(),
+            );
+            return;
+        }
         let n = match stream.read(&mut buf) {
             Ok(0) => return,
             Ok(n) => n,
@@ -365,15 +419,20 @@ fn read_loop(
     }
 }
 
-/// Error text without the characters that delimit messages.
+/// Error text without the characters that delimit messages: `<` and `>`
+/// become `[` and `]` (so a quoted `< open CHANNEL >` stays readable),
+/// other non-ASCII and control characters `?`.
+///
+/// ```ignore
+/// assert_eq!(sanitize("expected `< open CH >`"), "expected `[ open CH ]`");
+/// ```
 fn sanitize(s: &str) -> String {
     s.chars()
-        .map(|c| {
-            if c == '<' || c == '>' || !c.is_ascii() || c.is_ascii_control() {
-                '?'
-            } else {
-                c
-            }
+        .map(|c| match c {
+            '<' => '[',
+            '>' => ']',
+            c if !c.is_ascii() || c.is_ascii_control() => '?',
+            c => c,
         })
         .take(120)
         .collect()

@@ -386,6 +386,34 @@ fn bad_input_gives_clear_errors() {
     let err = onnx::read_bytes(&m.encode_to_vec(), "w5.onnx").unwrap_err();
     let msg = err.to_string();
     assert!(msg.contains("w5.onnx") && msg.contains("5"), "{msg}");
+    // A declared output shape that differs from what the graph computes.
+    let with_output_dims = |dims: &[i64]| {
+        let mut m = ModelProto::decode(&bytes[..]).unwrap();
+        let output = &mut m.graph.as_mut().unwrap().output[0];
+        let Some(type_proto::Value::TensorType(t)) =
+            output.r#type.as_mut().unwrap().value.as_mut()
+        else {
+            panic!()
+        };
+        let shape = t.shape.as_mut().unwrap();
+        shape.dim.truncate(1);
+        for &d in dims {
+            shape.dim.push(tensor_shape_proto::Dimension {
+                value: Some(tensor_shape_proto::dimension::Value::DimValue(d)),
+                ..Default::default()
+            });
+        }
+        m.encode_to_vec()
+    };
+    assert!(onnx::read_bytes(&with_output_dims(&[1]), "out1.onnx").is_ok());
+    let err = onnx::read_bytes(&with_output_dims(&[3]), "out3.onnx").unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        msg.contains("out3.onnx") && msg.contains("declared [batch, 3]") && msg.contains("[batch, 1]"),
+        "{msg}"
+    );
+    let err = onnx::read_bytes(&with_output_dims(&[1, 1]), "rank3.onnx").unwrap_err();
+    assert!(err.to_string().contains("rank 3"), "{err}");
     // A consistent 5-input actor reads, but is not a car-following policy.
     let five = FloatActor::zeros(5, &[8]);
     let p5 = dir.path().join("five.onnx");

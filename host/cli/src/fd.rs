@@ -41,7 +41,8 @@ pub struct Args {
     /// Number of followers behind the leader (`docs/science.md` §5: 100).
     #[arg(long, default_value_t = 100, value_parser = parse_followers)]
     pub followers: usize,
-    /// Length of the OU leader's run, s (§4: 900).
+    /// Length of the OU leader's run, s (§4: 900; at least 720, so that its
+    /// 19 levels and 2 stops fit).
     #[arg(long, value_name = "S", default_value_t = 900.0, value_parser = parse_duration, allow_negative_numbers = true)]
     pub duration: f64,
     /// Data window: `platoon` (between leader and last follower, §6 default) or `bbox` (bounding box) [default: platoon, or the --fd-config file's window].

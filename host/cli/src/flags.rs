@@ -162,21 +162,37 @@ pub fn parse_fraction(s: &str) -> Result<f64, String> {
     Ok(v)
 }
 
-/// Parse a duration in seconds within 60..=86400.
+/// Shortest `fd --duration`, s: the OU leader (`docs/science.md` §4) holds
+/// 19 speed levels and 2 stops for U[20, 60] s each (840 s on average) and
+/// must fit them into the run. Measured with `headway fd --model idm
+/// --duration D --seed S`: at 720 s every seed of 1-30 draws a leader, at
+/// 700 s seed 8 does not, at 650 s seed 1 does not, at 640 s none of 2-6.
+///
+/// ```
+/// assert_eq!(headway_cli::flags::MIN_FD_DURATION_S, 720.0);
+/// ```
+pub const MIN_FD_DURATION_S: f64 = 720.0;
+
+/// Parse a duration in seconds within [`MIN_FD_DURATION_S`]..=86400.
 ///
 /// ```
 /// assert_eq!(headway_cli::flags::parse_duration("900"), Ok(900.0));
 /// assert!(headway_cli::flags::parse_duration("-5").is_err());
+/// let e = headway_cli::flags::parse_duration("600").unwrap_err();
+/// assert!(e.contains("720..=86400") && e.contains("OU leader"), "{e}");
 /// ```
 pub fn parse_duration(s: &str) -> Result<f64, String> {
     let v: f64 = s
         .trim()
         .parse()
         .map_err(|_| format!("`{s}` is not a number of seconds"))?;
-    if v.is_finite() && (60.0..=86_400.0).contains(&v) {
+    if v.is_finite() && (MIN_FD_DURATION_S..=86_400.0).contains(&v) {
         Ok(v)
     } else {
-        Err(format!("duration must be within 60..=86400 s, got {s}"))
+        Err(format!(
+            "duration must be within {MIN_FD_DURATION_S}..=86400 s, got {s} (the OU leader's 19 levels and 2 stops, \
+             held 20-60 s each, need about that long)"
+        ))
     }
 }
 

@@ -212,12 +212,13 @@ impl Reader {
             }
         };
         let declared_width = self.check_input(input)?;
-        let output = match graph.output.as_slice() {
-            [one] => one.name.clone(),
+        let output_info = match graph.output.as_slice() {
+            [one] => one,
             other => {
                 return Err(self.graph_error(format!("expected one output, found {}", other.len())))
             }
         };
+        let output = output_info.name.clone();
 
         let mut current = input.name.clone();
         let mut stage = Stage::Input;
@@ -394,6 +395,7 @@ impl Reader {
                 "the actor must end in Tanh followed only by the output map (Mul/Add)",
             ));
         }
+        self.check_output(output_info, width)?;
         self.finish(norm, layers, affine)
     }
 
@@ -435,6 +437,50 @@ impl Reader {
             }
             _ => None,
         })
+    }
+
+    /// Checks the graph output's declared type and shape, when it has one,
+    /// against what the graph computes: float, rank 2 `[batch, width]` with
+    /// `width` the running width at the end of the chain (1 for an actor).
+    fn check_output(
+        &self,
+        output: &tract_onnx::pb::ValueInfoProto,
+        width: Option<usize>,
+    ) -> Result<(), OnnxError> {
+        let Some(type_proto::Value::TensorType(t)) =
+            output.r#type.as_ref().and_then(|t| t.value.as_ref())
+        else {
+            return Ok(());
+        };
+        if t.elem_type != DataType::Float as i32 {
+            return Err(self.graph_error(format!(
+                "output '{}' is declared with element type {} (the graph computes float32)",
+                output.name,
+                DataType::try_from(t.elem_type)
+                    .map(|d| d.as_str_name().to_string())
+                    .unwrap_or_else(|_| t.elem_type.to_string())
+            )));
+        }
+        let Some(shape) = &t.shape else {
+            return Ok(());
+        };
+        if shape.dim.len() != 2 {
+            return Err(self.graph_error(format!(
+                "output '{}' is declared with rank {} (the graph computes [batch, 1])",
+                output.name,
+                shape.dim.len()
+            )));
+        }
+        use tract_onnx::pb::tensor_shape_proto::dimension::Value;
+        if let (Some(Value::DimValue(v)), Some(w)) = (&shape.dim[1].value, width) {
+            if usize::try_from(*v).ok() != Some(w) {
+                return Err(self.graph_error(format!(
+                    "output '{}' is declared [batch, {v}], but the graph computes [batch, {w}]",
+                    output.name
+                )));
+            }
+        }
+        Ok(())
     }
 
     /// A Gemm or MatMul as a layer (`n_out × n_in` weights, bias).

@@ -29,10 +29,11 @@ pub struct PlanArgs {
     /// (e.g. `T1.5,fuel-idm`); the report marks the rest as not run.
     #[arg(long, value_name = "WORD,...", value_delimiter = ',')]
     pub only: Vec<String>,
-    /// Folder of the policy: `actor.json` (float TD3) and `policy.hwp` (firmware);
-    /// a missing folder or file skips the parts that need it.
-    #[arg(long = "policy-dir", value_name = "DIR", default_value = DEFAULT_POLICY_DIR)]
-    pub policy_dir: PathBuf,
+    /// Folder of the policy: `actor.json` (float TD3) and `policy.hwp` (firmware)
+    /// [default: policies/td3-i80 of the workspace]; a missing folder is an
+    /// error, a missing file skips the parts that need it.
+    #[arg(long = "policy-dir", value_name = "DIR")]
+    pub policy_dir: Option<PathBuf>,
     /// Data folder (for the fuel comparison on the NGSIM test events).
     #[command(flatten)]
     pub data: DataArg,
@@ -40,15 +41,17 @@ pub struct PlanArgs {
 
 impl PlanArgs {
     /// The plan these flags ask for.
-    pub fn request(&self) -> PlanRequest {
-        PlanRequest {
+    pub fn request(&self) -> anyhow::Result<PlanRequest> {
+        Ok(PlanRequest {
             seeds: self.seeds,
             quick: self.quick,
             followers: self.followers,
             only: self.only.clone(),
-            policy_dir: self.policy_dir.clone(),
+            policy_dir: headway_report::commands::reproduce::plan::policy_dir(
+                self.policy_dir.as_deref(),
+            )?,
             data: self.data.data.clone(),
-        }
+        })
     }
 }
 
@@ -73,7 +76,7 @@ pub struct Args {
 
 /// Run `headway reproduce`.
 pub fn run(args: &Args) -> Result<()> {
-    let merged = reproduce_to(&args.plan.request(), &args.out)?;
+    let merged = reproduce_to(&args.plan.request()?, &args.out)?;
     print_summary(&merged, &args.out);
     if let Some(file) = &args.results {
         // The program by its name, not the path it was started from.

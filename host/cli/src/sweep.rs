@@ -53,7 +53,7 @@ pub fn run(args: &Args) -> Result<()> {
     match &args.step {
         Step::Plan { out, plan } => {
             let o = OutDir::create(out)?;
-            let p = Plan::new(&plan.request())?;
+            let p = Plan::new(&plan.request()?)?;
             p.write(&o)?;
             println!(
                 "sweep: {} jobs in {} ({} skipped part(s))",

@@ -26,6 +26,39 @@ use headway_sim::models::PolicyInfo;
 /// Default folder of the shipped policy (`actor.json`, `policy.hwp`).
 pub const DEFAULT_POLICY_DIR: &str = "policies/td3-i80";
 
+/// The files `merge` writes from a plan's results, removed by
+/// [`Plan::write`] when a new plan replaces the old one.
+///
+/// ```
+/// assert!(headway_report::commands::reproduce::plan::REPORT_FILES.contains(&"report.md"));
+/// ```
+pub const REPORT_FILES: [&str; 3] = ["report.md", "report.json", "timing.json"];
+
+/// The policy folder of `flag`, or [`DEFAULT_POLICY_DIR`] in the workspace
+/// (as the data folder is found relative to it, so a run from another
+/// folder finds the shipped policy); an error naming `--policy-dir` when
+/// the folder does not exist.
+///
+/// ```
+/// use headway_report::commands::reproduce::plan::policy_dir;
+/// assert!(policy_dir(None).unwrap().join("policy.hwp").is_file());
+/// let e = policy_dir(Some("/no/such/dir".as_ref())).unwrap_err().to_string();
+/// assert!(e.contains("--policy-dir /no/such/dir"), "{e}");
+/// ```
+pub fn policy_dir(flag: Option<&Path>) -> Result<PathBuf> {
+    let dir = match flag {
+        Some(d) => d.to_path_buf(),
+        None => headway_io::data_dir::workspace_root().join(DEFAULT_POLICY_DIR),
+    };
+    if !dir.is_dir() {
+        anyhow::bail!(
+            "--policy-dir {}: no such folder (it holds actor.json and policy.hwp; the shipped policy is {DEFAULT_POLICY_DIR} in the repository)",
+            dir.display()
+        );
+    }
+    Ok(dir)
+}
+
 /// What defines a plan (the flags of `reproduce` and `sweep plan`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanRequest {
@@ -546,6 +579,17 @@ impl Plan {
 
     /// Write `plan.json` and `plan.jsonl` into `out`.
     pub fn write(&self, out: &OutDir) -> Result<()> {
+        // A report merged from an earlier plan would look complete beside
+        // this one while its jobs run (or after they are killed): it goes
+        // first, and `merge` writes the new one last.
+        for stale in REPORT_FILES {
+            let p = out.join(stale);
+            if p.is_file() {
+                std::fs::remove_file(&p)
+                    .with_context(|| format!("cannot remove the earlier {}", p.display()))?;
+                eprintln!("reproduce: removed the earlier {} (a new plan starts)", p.display());
+            }
+        }
         let mut lines = Vec::new();
         for j in &self.jobs {
             serde_json::to_writer(&mut lines, j).context("cannot serialise a job")?;
@@ -680,4 +724,33 @@ pub fn policy_path(header: &PlanHeader, driver: Driver) -> Result<Option<PathBuf
             Some(dir.join("policy.hwp"))
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_new_plan_removes_the_report_of_the_old_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = OutDir::create(dir.path()).unwrap();
+        for f in REPORT_FILES {
+            std::fs::write(out.join(f), "from the previous plan").unwrap();
+        }
+        std::fs::write(out.join("keep.txt"), "other files stay").unwrap();
+        let plan = Plan::new(&PlanRequest {
+            seeds: 1,
+            quick: true,
+            followers: Some(2),
+            only: vec!["fuel-idm".into()],
+            policy_dir: policy_dir(None).unwrap(),
+            data: None,
+        })
+        .unwrap();
+        plan.write(&out).unwrap();
+        for f in REPORT_FILES {
+            assert!(!out.join(f).exists(), "{f} outlived the new plan");
+        }
+        assert!(out.join("plan.json").is_file() && out.join("keep.txt").is_file());
+    }
 }

@@ -8,7 +8,9 @@
 use std::cell::RefCell;
 use std::rc::Rc;
 
-use headway_firmware::controller::{AccelPolicy, Controller, ControllerConfig, Faults, PolicyState};
+use headway_firmware::controller::{
+    AccelPolicy, Controller, ControllerConfig, Faults, PolicyState,
+};
 use headway_firmware::envelope::{Mode, TX_LIMITS};
 use headway_firmware::policy::reference::TestNet;
 use headway_firmware::policy::{AlignedBuf, InputDomain, InputRange, Policy};
@@ -23,9 +25,18 @@ use proptest::prelude::*;
 /// Δv −10..25 m/s, S 0.5-200 m, T 1-2 s.
 fn domain() -> InputDomain {
     let mut d = InputDomain::unbounded(4);
-    d.inputs[0] = InputRange { min: 0.0, max: 30.0 };
-    d.inputs[1] = InputRange { min: -10.0, max: 25.0 };
-    d.inputs[2] = InputRange { min: 0.5, max: 200.0 };
+    d.inputs[0] = InputRange {
+        min: 0.0,
+        max: 30.0,
+    };
+    d.inputs[1] = InputRange {
+        min: -10.0,
+        max: 25.0,
+    };
+    d.inputs[2] = InputRange {
+        min: 0.5,
+        max: 200.0,
+    };
     d.inputs[3] = InputRange { min: 1.0, max: 2.0 };
     d.time_gap_s = InputRange { min: 1.0, max: 2.0 };
     d
@@ -54,7 +65,10 @@ fn spy() -> (Controller<Spy>, Rc<RefCell<Vec<PolicyState>>>) {
         domain: domain(),
         seen: Rc::clone(&seen),
     };
-    (Controller::with_policy(ControllerConfig::default(), p, 1), seen)
+    (
+        Controller::with_policy(ControllerConfig::default(), p, 1),
+        seen,
+    )
 }
 
 fn radar(gap: f32, rel_speed: f32) -> RadarTargetRepr {
@@ -101,13 +115,24 @@ fn has(a: &AccelCommandRepr, f: Faults) -> bool {
 
 #[test]
 fn a_time_gap_outside_the_blob_range_is_clamped_into_it_and_reported() {
-    for (sent, used, clamped) in [(1.5, 15, false), (5.0, 20, true), (0.0, 10, true), (0.4, 10, true), (25.5, 20, true), (1.0, 10, false)] {
+    for (sent, used, clamped) in [
+        (1.5, 15, false),
+        (5.0, 20, true),
+        (0.0, 10, true),
+        (0.4, 10, true),
+        (25.5, 20, true),
+        (1.0, 10, false),
+    ] {
         let (mut c, seen) = spy();
         let a = cycle(&mut c, 0, radar(30.0, 0.0), ego(15.0, sent));
         assert_eq!(a.mode, Mode::Active, "T = {sent}");
         assert_eq!(has(&a, Faults::TIME_GAP_CLAMPED), clamped, "T = {sent}");
         assert!(!has(&a, Faults::OUT_OF_DOMAIN), "T = {sent}");
-        assert_eq!(seen.borrow().last().map(|s| s.t_ds), Some(used), "T = {sent}");
+        assert_eq!(
+            seen.borrow().last().map(|s| s.t_ds),
+            Some(used),
+            "T = {sent}"
+        );
     }
 }
 
@@ -115,30 +140,47 @@ fn a_time_gap_outside_the_blob_range_is_clamped_into_it_and_reported() {
 fn a_state_beyond_the_domain_never_engages_and_sends_an_engaged_ecu_to_fallback() {
     // Each input beyond its range in turn (all plausible per RULES).
     let beyond = [
-        (radar(30.0, 0.0), ego(31.0, 1.5)),  // v above 30 m/s
+        (radar(30.0, 0.0), ego(31.0, 1.5)),   // v above 30 m/s
         (radar(29.0, -11.0), ego(15.0, 1.5)), // Δv below −10 m/s (a gap that moves: not stuck)
-        (radar(0.3, 0.0), ego(15.0, 1.5)),   // S below 0.5 m
+        (radar(0.3, 0.0), ego(15.0, 1.5)),    // S below 0.5 m
     ];
     for (i, (r, e)) in beyond.into_iter().enumerate() {
         let (mut c, seen) = spy();
         let a = cycle(&mut c, 0, r, e);
-        assert_eq!(a.mode, Mode::Standby, "case {i}: engaged outside the domain");
+        assert_eq!(
+            a.mode,
+            Mode::Standby,
+            "case {i}: engaged outside the domain"
+        );
         assert!(has(&a, Faults::OUT_OF_DOMAIN), "case {i}");
-        assert!(seen.borrow().is_empty(), "case {i}: the policy ran outside its domain");
+        assert!(
+            seen.borrow().is_empty(),
+            "case {i}: the policy ran outside its domain"
+        );
         // Engaged inside, then beyond: Fallback at once, the policy not run.
         let (mut c, seen) = spy();
         for k in 0..5 {
-            assert_eq!(cycle(&mut c, k, radar(30.0, 0.0), ego(15.0, 1.5)).mode, Mode::Active);
+            assert_eq!(
+                cycle(&mut c, k, radar(30.0, 0.0), ego(15.0, 1.5)).mode,
+                Mode::Active
+            );
         }
         let runs = seen.borrow().len();
         let a = cycle(&mut c, 5, r, e);
         assert_eq!(a.mode, Mode::Fallback, "case {i}");
         assert!(has(&a, Faults::OUT_OF_DOMAIN), "case {i}");
-        assert_eq!(seen.borrow().len(), runs, "case {i}: the policy ran outside its domain");
+        assert_eq!(
+            seen.borrow().len(),
+            runs,
+            "case {i}: the policy ran outside its domain"
+        );
         // Back inside: Active after the recovery cycles, not before.
         let recovery = u32::from(ControllerConfig::default().recovery_cycles);
         for k in 6..6 + recovery - 1 {
-            assert_eq!(cycle(&mut c, k, radar(30.0, 0.0), ego(15.0, 1.5)).mode, Mode::Fallback);
+            assert_eq!(
+                cycle(&mut c, k, radar(30.0, 0.0), ego(15.0, 1.5)).mode,
+                Mode::Fallback
+            );
         }
         let a = cycle(&mut c, 6 + recovery - 1, radar(30.0, 0.0), ego(15.0, 1.5));
         assert_eq!(a.mode, Mode::Active, "case {i}");
@@ -148,11 +190,23 @@ fn a_state_beyond_the_domain_never_engages_and_sends_an_engaged_ecu_to_fallback(
 #[test]
 fn a_gap_beyond_the_domain_is_taken_as_its_largest_gap() {
     let (mut c, seen) = spy();
-    for (k, (sent, used)) in [(240.0, 20_000), (200.0, 20_000), (199.99, 19_999), (30.0, 3_000)].into_iter().enumerate() {
+    for (k, (sent, used)) in [
+        (240.0, 20_000),
+        (200.0, 20_000),
+        (199.99, 19_999),
+        (30.0, 3_000),
+    ]
+    .into_iter()
+    .enumerate()
+    {
         let a = cycle(&mut c, k as u32, radar(sent, -1.0), ego(15.0, 1.5));
         assert_eq!(a.mode, Mode::Active, "S = {sent}");
         assert!(!has(&a, Faults::OUT_OF_DOMAIN), "S = {sent}");
-        assert_eq!(seen.borrow().last().map(|s| s.gap_cm), Some(used), "S = {sent}");
+        assert_eq!(
+            seen.borrow().last().map(|s| s.gap_cm),
+            Some(used),
+            "S = {sent}"
+        );
     }
 }
 
@@ -167,7 +221,10 @@ fn a_blob_carries_its_domain_to_the_controller() {
     let mut c = Controller::new(ControllerConfig::default(), &buf.0[..n]);
     assert_eq!(c.policy().domain(), Some(&domain()));
     let a = cycle(&mut c, 0, radar(30.0, 0.0), ego(35.0, 1.5));
-    assert_eq!((a.mode, has(&a, Faults::OUT_OF_DOMAIN)), (Mode::Standby, true));
+    assert_eq!(
+        (a.mode, has(&a, Faults::OUT_OF_DOMAIN)),
+        (Mode::Standby, true)
+    );
     let a = cycle(&mut c, 1, radar(30.0, 0.0), ego(15.0, 9.0));
     assert_eq!(a.mode, Mode::Active);
     assert!(has(&a, Faults::TIME_GAP_CLAMPED));
@@ -175,7 +232,11 @@ fn a_blob_carries_its_domain_to_the_controller() {
 
 /// A frame of `kind` with the given raw signal values (every bit pattern
 /// the signals can carry) and a valid E2E trailer.
-fn raw_frame(kind: MessageKind, set: &[(&headway_firmware::wire::Signal, i64)], counter: u8) -> CanFrame {
+fn raw_frame(
+    kind: MessageKind,
+    set: &[(&headway_firmware::wire::Signal, i64)],
+    counter: u8,
+) -> CanFrame {
     // Start from a valid frame of the message, then overwrite the signals
     // and protect it again.
     let base = match kind {

@@ -412,7 +412,10 @@ pub fn planned(
         if !all.iter().any(|(s, _)| &s.name == o) {
             anyhow::bail!(
                 "--only {o}: no such fault (known: {})",
-                all.iter().map(|(s, _)| s.name.as_str()).collect::<Vec<_>>().join(", ")
+                all.iter()
+                    .map(|(s, _)| s.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             );
         }
     }
@@ -492,10 +495,17 @@ pub fn run(inputs: &FaultsInputs) -> Result<()> {
         faults,
     };
     let out = OutDir::create(&inputs.out)?;
-    let results = run_matrix(&sample, &inputs.blob, &inputs.session, &c, &plan, |so_far| {
-        out.write_json(PARTIAL_FILE, &report_of(so_far.to_vec(), false))
-            .map(|_| ())
-    })?;
+    let results = run_matrix(
+        &sample,
+        &inputs.blob,
+        &inputs.session,
+        &c,
+        &plan,
+        |so_far| {
+            out.write_json(PARTIAL_FILE, &report_of(so_far.to_vec(), false))
+                .map(|_| ())
+        },
+    )?;
     let report = report_of(results, true);
     let p = out.write_json("faults.json", &report)?;
     std::fs::remove_file(out.join(PARTIAL_FILE))

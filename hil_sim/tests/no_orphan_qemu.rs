@@ -109,7 +109,10 @@ fn sigterm_and_sigint_stop_qemu_and_exit_128_plus_the_signal() {
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(code), "SIG{sig}: {stderr}");
         assert!(stderr.contains("stopped 1 QEMU"), "SIG{sig}: {stderr}");
-        assert!(gone_within(pid, Duration::from_secs(5)), "SIG{sig}: QEMU {pid} left running");
+        assert!(
+            gone_within(pid, Duration::from_secs(5)),
+            "SIG{sig}: QEMU {pid} left running"
+        );
     }
 }
 
@@ -121,7 +124,10 @@ fn sigkill_of_hil_sim_takes_qemu_with_it() {
         .status()
         .is_ok_and(|s| s.success());
     if !has_setpriv {
-        assert!(std::env::var("CI").is_err(), "setpriv (util-linux) missing under CI");
+        assert!(
+            std::env::var("CI").is_err(),
+            "setpriv (util-linux) missing under CI"
+        );
         eprintln!("skipped: setpriv (util-linux) not installed");
         return;
     }

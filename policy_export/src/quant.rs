@@ -473,7 +473,8 @@ pub fn quantise(actor: &FloatActor, calib: &Calibration, cfg: &QuantConfig) -> R
     ensure!(calib.all().next().is_some(), "no calibration states");
     let shifts = calibrated_shifts(actor, calib.all(), cfg.activation_headroom);
     let domain = calibration_domain(calib).context("the calibration states' domain")?;
-    build_with_domain(actor, &shifts, domain).context("building the blob with the calibrated shifts")
+    build_with_domain(actor, &shifts, domain)
+        .context("building the blob with the calibrated shifts")
 }
 
 /// Index of the desired time gap T in the state `(v, Δv, S, T)`.

@@ -184,7 +184,9 @@ impl QuantReport {
             s.push_str("## Validated domain (in the blob; the ECU clamps T into its range and falls back outside the others)\n\n| input | min | max |\n|---|---|---|\n");
             let names = ["v (m/s)", "Δv (m/s)", "S (m)", "T (s)"];
             for (i, r) in d.inputs.iter().enumerate() {
-                let name = names.get(i).map_or_else(|| format!("input {i}"), |n| n.to_string());
+                let name = names
+                    .get(i)
+                    .map_or_else(|| format!("input {i}"), |n| n.to_string());
                 s.push_str(&format!("| {name} | {} | {} |\n", r.min, r.max));
             }
             s.push_str(&format!(

@@ -390,8 +390,7 @@ fn bad_input_gives_clear_errors() {
     let with_output_dims = |dims: &[i64]| {
         let mut m = ModelProto::decode(&bytes[..]).unwrap();
         let output = &mut m.graph.as_mut().unwrap().output[0];
-        let Some(type_proto::Value::TensorType(t)) =
-            output.r#type.as_mut().unwrap().value.as_mut()
+        let Some(type_proto::Value::TensorType(t)) = output.r#type.as_mut().unwrap().value.as_mut()
         else {
             panic!()
         };
@@ -409,7 +408,9 @@ fn bad_input_gives_clear_errors() {
     let err = onnx::read_bytes(&with_output_dims(&[3]), "out3.onnx").unwrap_err();
     let msg = err.to_string();
     assert!(
-        msg.contains("out3.onnx") && msg.contains("declared [batch, 3]") && msg.contains("[batch, 1]"),
+        msg.contains("out3.onnx")
+            && msg.contains("declared [batch, 3]")
+            && msg.contains("[batch, 1]"),
         "{msg}"
     );
     let err = onnx::read_bytes(&with_output_dims(&[1, 1]), "rank3.onnx").unwrap_err();

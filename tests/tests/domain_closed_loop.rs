@@ -62,7 +62,11 @@ fn run(blob: &[u8], s: Scenario) -> (f64, i32, i32, usize) {
         };
         let target = if t < s.t_brake { s.v0 } else { s.v1 };
         let step = s.rate.abs() * dt;
-        vl = if vl < target { (vl + step).min(target) } else { (vl - step).max(target) };
+        vl = if vl < target {
+            (vl + step).min(target)
+        } else {
+            (vl - step).max(target)
+        };
         let f = follow(v, gap, cmd, vl, dt);
         (v, gap, a) = (f.speed_mps, f.gap_m, f.accel_mps2);
         min_gap = min_gap.min(gap);
@@ -87,9 +91,20 @@ fn scenario() -> impl Strategy<Value = Scenario> {
             // Braking to any lower speed (to a stop included), or speeding
             // up to at most 25 m/s; a start gap between T = 1 s and
             // T = 2 s at v0 (plus the 2 m standstill gap) and 20 m more.
-            let v1 = if brake { v0 * f1 } else { v0 + (25.0 - v0) * f1 };
+            let v1 = if brake {
+                v0 * f1
+            } else {
+                v0 + (25.0 - v0) * f1
+            };
             let gap0 = 2.0 + v0 * (1.0 + g) + 20.0 * g;
-            Scenario { v0, v1, rate, t_brake, gap0, t_raw }
+            Scenario {
+                v0,
+                v1,
+                rate,
+                t_brake,
+                gap0,
+                t_raw,
+            }
         })
 }
 
@@ -116,7 +131,14 @@ fn the_issue_scenario_t_5_s_is_clamped_to_the_trained_range() {
     // A leader braking at 2 m/s² from 20 to 5 m/s, the follower at T = 5 s
     // on the wire: the ECU drives it as T = 2 s.
     let blob = shipped_blob();
-    let s = Scenario { v0: 20.0, v1: 5.0, rate: 2.0, t_brake: 10.0, gap0: 42.0, t_raw: 50 };
+    let s = Scenario {
+        v0: 20.0,
+        v1: 5.0,
+        rate: 2.0,
+        t_brake: 10.0,
+        gap0: 42.0,
+        t_raw: 50,
+    };
     let (min_gap, _, _, clamped) = run(&blob, s);
     let as_2 = run(&blob, Scenario { t_raw: 20, ..s });
     assert!(min_gap > 0.0 && clamped > 0);

@@ -103,10 +103,24 @@ fn ecu_reset_restarts_the_qemu_ecu_and_matches_the_native_reset() {
     let (spec, _) = plan[0].clone();
     let base = run_session(&events, &blob, &session, &FaultSpec::none(), |_| ()).unwrap();
     let reset = run_session(&events, &blob, &session, &spec, |_| ()).unwrap();
-    assert!(reset.replay.identical, "the replay reproduces the QEMU reset");
+    assert!(
+        reset.replay.identical,
+        "the replay reproduces the QEMU reset"
+    );
     assert_eq!(base.ecu_resets, 0);
-    assert_eq!(reset.ecu_resets, events.len() as u64, "one QEMU restart per event");
-    let native = run_session(&events, &blob, &SessionConfig::new(EcuKind::Native), &spec, |_| ()).unwrap();
+    assert_eq!(
+        reset.ecu_resets,
+        events.len() as u64,
+        "one QEMU restart per event"
+    );
+    let native = run_session(
+        &events,
+        &blob,
+        &SessionConfig::new(EcuKind::Native),
+        &spec,
+        |_| (),
+    )
+    .unwrap();
     assert_eq!(native.ecu_resets, events.len() as u64);
     let cmds = |r: &headway_hil::sim::session::SessionResult| -> Vec<Option<f64>> {
         r.out.rows.iter().map(|row| row.accel_cmd_mps2).collect()

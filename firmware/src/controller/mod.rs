@@ -50,8 +50,8 @@ mod supervisor;
 pub use node::{BlobPolicy, Controller, TxFrames, MAX_TX_FRAMES};
 
 pub use supervisor::{
-    domain_check, policy_state, AccelPolicy, DomainVerdict, ControllerConfig, CycleInputs, CycleOutput, EgoInput, Faults,
-    PolicyState, RadarInput, Supervisor,
+    domain_check, policy_state, AccelPolicy, ControllerConfig, CycleInputs, CycleOutput,
+    DomainVerdict, EgoInput, Faults, PolicyState, RadarInput, Supervisor,
 };
 
 #[cfg(test)]

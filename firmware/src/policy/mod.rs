@@ -53,7 +53,7 @@ pub use blob::{
     AlignedBuf, BlobError, BlobHeader, InputNorm, LayerSpec, OutputRange, Policy, FORMAT_VERSION,
     MAGIC, MAX_HIDDEN, MAX_INPUTS, MAX_LAYERS, MAX_WIDTH,
 };
-pub use domain::{InputDomain, InputRange};
 pub use builder::{BlobBuilder, BlobSpec, BuildError, LayerParams};
+pub use domain::{InputDomain, InputRange};
 pub use kernel::Kernel;
 pub use mlp::{ForwardError, PolicyOutput};

@@ -433,7 +433,9 @@ pub fn check_blob(blob: &[u8]) -> Result<u32> {
 pub fn check_time_gap(blob: &[u8], time_gap_s: f64) -> Result<u8> {
     let max = f64::from(headway_firmware::policy::domain::TIME_GAP_WIRE_MAX_S);
     if !(time_gap_s.is_finite() && time_gap_s > 0.0 && time_gap_s <= max) {
-        anyhow::bail!("--time-gap {time_gap_s}: expected a time gap in (0, {max}] s (EgoMotion.TimeGap)");
+        anyhow::bail!(
+            "--time-gap {time_gap_s}: expected a time gap in (0, {max}] s (EgoMotion.TimeGap)"
+        );
     }
     let raw = (time_gap_s * 10.0).round();
     if (raw / 10.0 - time_gap_s).abs() > 1e-6 {

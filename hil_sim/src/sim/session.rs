@@ -404,7 +404,10 @@ pub fn run_session(
     let wall_s = start.elapsed().as_secs_f64();
     let mut ecu_resets = qemu_resets;
     if let Some(e) = native_ecu {
-        ecu_resets += e.control().resets.load(std::sync::atomic::Ordering::Relaxed);
+        ecu_resets += e
+            .control()
+            .resets
+            .load(std::sync::atomic::Ordering::Relaxed);
         e.stop()?;
     }
     drop(_qemu);

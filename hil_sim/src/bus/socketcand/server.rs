@@ -110,7 +110,10 @@ impl ServerConfig {
             bail!("--queue-frames 0 (queue_frames): every frame to a client would be dropped; give at least 1");
         }
         if self.max_line < 40 {
-            bail!("max_line {}: a `< send 7FF 8 ... >` message is 40 bytes", self.max_line);
+            bail!(
+                "max_line {}: a `< send 7FF 8 ... >` message is 40 bytes",
+                self.max_line
+            );
         }
         if self.handshake_timeout_ms == 0 {
             bail!("handshake_timeout_ms 0: no client could open a channel");

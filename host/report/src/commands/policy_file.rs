@@ -237,14 +237,23 @@ impl PolicyFile {
                 let beside_json = path.with_file_name("actor.json");
                 if path.extension().is_some_and(|e| e == "json") {
                     training_config(path)?.and_then(|c| {
-                        range(&c.env.time_gaps_s, format!("env.time_gaps_s of {}", path.display()))
+                        range(
+                            &c.env.time_gaps_s,
+                            format!("env.time_gaps_s of {}", path.display()),
+                        )
                     })
                 } else if beside_toml.is_file() {
                     let c = headway_rl::td3::Td3Config::load(&beside_toml)?;
-                    range(&c.env.time_gaps_s, format!("env.time_gaps_s of {}", beside_toml.display()))
+                    range(
+                        &c.env.time_gaps_s,
+                        format!("env.time_gaps_s of {}", beside_toml.display()),
+                    )
                 } else if beside_json.is_file() {
                     training_config(&beside_json)?.and_then(|c| {
-                        range(&c.env.time_gaps_s, format!("env.time_gaps_s of {}", beside_json.display()))
+                        range(
+                            &c.env.time_gaps_s,
+                            format!("env.time_gaps_s of {}", beside_json.display()),
+                        )
                     })
                 } else {
                     None

@@ -587,7 +587,10 @@ impl Plan {
             if p.is_file() {
                 std::fs::remove_file(&p)
                     .with_context(|| format!("cannot remove the earlier {}", p.display()))?;
-                eprintln!("reproduce: removed the earlier {} (a new plan starts)", p.display());
+                eprintln!(
+                    "reproduce: removed the earlier {} (a new plan starts)",
+                    p.display()
+                );
             }
         }
         let mut lines = Vec::new();

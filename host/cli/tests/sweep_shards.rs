@@ -172,14 +172,33 @@ fn three_shards_merge_to_the_unsharded_report() {
 fn without_a_policy_the_idm_parts_run_and_the_report_says_what_was_skipped() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
+    // A policy folder that does not exist is an error naming the flag
+    // (issue 17: outside the repository every RL part was skipped with
+    // exit 0); an empty one skips what needs its files.
     let missing = tmp.path().join("no-such-policy");
+    let bad = Command::new(env!("CARGO_BIN_EXE_headway"))
+        .args(["reproduce", "--quick", "--only", "idm-T1.5", "--policy-dir"])
+        .arg(&missing)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains("--policy-dir") && err.contains("no-such-policy"),
+        "{err}"
+    );
+    assert!(!out.join("report.json").exists());
+    let empty = tmp.path().join("empty-policy");
+    std::fs::create_dir_all(&empty).unwrap();
     headway(&[
         "reproduce",
         "--quick",
         "--only",
         "idm-T1.5",
         "--policy-dir",
-        missing.to_str().unwrap(),
+        empty.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
     ]);

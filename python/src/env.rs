@@ -15,7 +15,7 @@ use anyhow::{ensure, Context};
 use headway_io::events::{read_events, Event};
 use headway_rl::env::{CarFollowingEnv, Obs, Step};
 use headway_rl::td3::{normalise_obs, Td3Config, OBS_DIM};
-use headway_rl::trainer::{TrainOptions, TrainingEvents};
+use headway_rl::trainer::{EventSources, TrainingEvents};
 use headway_sim::leaders::noise::LeaderNoiseConfig;
 use headway_sim::leaders::ou::training_windows;
 use numpy::ndarray::Array2;
@@ -46,19 +46,12 @@ fn episodes(
     };
     let events = match leaders {
         "train" | "ngsim" => {
-            let opts = TrainOptions {
-                config: PathBuf::new(),
-                out: PathBuf::new(),
-                data: data.map(Path::to_path_buf),
-                train: None,
-                validation: None,
+            let sources = EventSources {
+                data,
                 split_seed,
-                episodes: None,
-                steps: None,
-                seed: None,
-                resume: false,
+                ..EventSources::default()
             };
-            let mut ev = TrainingEvents::load(&opts, &cfg)?;
+            let mut ev = TrainingEvents::load(&sources, &cfg)?;
             if leaders == "ngsim" {
                 ev.train.truncate(ev.ngsim_train);
             }

@@ -493,17 +493,42 @@ pub struct TrainingEvents {
     pub source: String,
 }
 
+/// Where a run's events come from: event files, or the data folder's
+/// split (the event options of [`TrainOptions`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct EventSources<'a> {
+    /// Training events in the test-set format (`--train`).
+    pub train: Option<&'a Path>,
+    /// Validation events (`--validation`, with `train` only).
+    pub validation: Option<&'a Path>,
+    /// The data folder (`--data`; none: the default folder).
+    pub data: Option<&'a Path>,
+    /// Seed of the train/validation split built from the data.
+    pub split_seed: u64,
+}
+
+impl TrainOptions {
+    /// The options that say where the events come from.
+    pub fn sources(&self) -> EventSources<'_> {
+        EventSources {
+            train: self.train.as_deref(),
+            validation: self.validation.as_deref(),
+            data: self.data.as_deref(),
+            split_seed: self.split_seed,
+        }
+    }
+}
+
 impl TrainingEvents {
     /// From the files of `opts` (`train`, `validation`), or built from the
     /// data folder (`data`, `split_seed`); then the OU-leader windows of
     /// `cfg.ou_training` and the steady phases of `cfg.steady_training`.
-    /// The other fields of `opts` are not read.
-    pub fn load(opts: &TrainOptions, cfg: &Td3Config) -> Result<Self> {
-        let (mut train, validation, source) = match &opts.train {
+    pub fn load(opts: &EventSources<'_>, cfg: &Td3Config) -> Result<Self> {
+        let (mut train, validation, source) = match opts.train {
             Some(path) => {
                 let train = read_events(path)
                     .with_context(|| format!("reading --train {}", path.display()))?;
-                let validation = match &opts.validation {
+                let validation = match opts.validation {
                     Some(p) => read_events(p)
                         .with_context(|| format!("reading --validation {}", p.display()))?,
                     None => Vec::new(),
@@ -514,7 +539,7 @@ impl TrainingEvents {
                 if opts.validation.is_some() {
                     bail!("--validation needs --train (without --train both sets are built from the data)");
                 }
-                let data = headway_io::data_dir::resolve(opts.data.as_deref())?;
+                let data = headway_io::data_dir::resolve(opts.data)?;
                 let split = Split::of(&data, opts.split_seed);
                 if headway_io::data_dir::teryzh_pairs(&data).is_dir() {
                     let bar = ProgressBar::new(0);
@@ -603,7 +628,7 @@ impl Trainer {
         }
         ensure!(cfg.episodes > 0, "--episodes / episodes must be positive");
         let out = OutDir::create(&opts.out)?;
-        let events = TrainingEvents::load(opts, &cfg)?;
+        let events = TrainingEvents::load(&opts.sources(), &cfg)?;
         let env = CarFollowingEnv::new(events.train.clone(), cfg.env.clone())
             .context("training events")?;
         let platoons = ValidationPlatoons::new(&cfg.platoon_validation, &cfg.env.time_gaps_s)?;

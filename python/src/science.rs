@@ -244,12 +244,16 @@ pub fn simulate_platoon<'py>(
         .collect::<PyResult<Vec<_>>>()?;
     let mut refs: Vec<&mut dyn CarFollowingModel> =
         boxed.iter_mut().map(|b| b.as_mut() as _).collect();
-    let mut cfg = PlatoonConfig::uniform(slot_model.len(), 1.5, seed);
-    cfg.slots = slot_model
-        .iter()
-        .zip(&time_gaps)
-        .map(|(&model, &time_gap_s)| Slot { model, time_gap_s })
-        .collect();
+    // `headway simulate`'s platoon (lengths, initial gaps from `seed`),
+    // with one slot per follower.
+    let cfg = PlatoonConfig {
+        slots: slot_model
+            .iter()
+            .zip(&time_gaps)
+            .map(|(&model, &time_gap_s)| Slot { model, time_gap_s })
+            .collect(),
+        ..PlatoonConfig::uniform(0, 0.0, seed)
+    };
     let leader = Leader {
         dt,
         speed_mps: leader_speed,

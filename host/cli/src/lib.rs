@@ -12,6 +12,7 @@ pub mod export;
 pub mod fd;
 pub mod flags;
 pub mod fuel;
+pub mod jerk_floor;
 pub mod reproduce;
 pub mod seeds;
 pub mod simulate;
@@ -56,6 +57,8 @@ pub enum Command {
     Export(export::Args),
     /// A controller's steady state, approach and string stability on synthetic leaders (docs/science.md §9).
     Characterize(characterize::Args),
+    /// The lowest jerk a string-stable follower can have behind the events' leaders (docs/science.md §9.8).
+    JerkFloor(jerk_floor::Args),
 }
 
 impl Command {
@@ -73,6 +76,7 @@ impl Command {
             Command::Seeds(a) => seeds::run(a),
             Command::Export(a) => export::run(a),
             Command::Characterize(a) => characterize::run(a),
+            Command::JerkFloor(a) => jerk_floor::run(a),
         }
     }
 }

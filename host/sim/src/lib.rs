@@ -18,16 +18,19 @@
 //! - [`sensor`]: the radar a controller sees: no target beyond its range;
 //! - [`characterize`]: the controller in closed loop on synthetic leaders:
 //!   steady state, approach, a leader above v_lim, string stability
-//!   (`docs/science.md` §9).
+//!   (`docs/science.md` §9);
+//! - [`jerk_floor`]: the lowest jerk a string-stable follower can have
+//!   behind given leaders, against the reference law's (§9.8).
 //!
 //! Dependency order inside the crate (no module reaches up):
 //! `leaders` → `models`, `vehicle` → `sensor`, `platoon`, `trajectory` →
-//! `fd`, `fuel`, `reward` → `eval`, `characterize`.
+//! `fd`, `fuel`, `reward` → `eval`, `characterize`, `jerk_floor`.
 
 pub mod characterize;
 pub mod eval;
 pub mod fd;
 pub mod fuel;
+pub mod jerk_floor;
 pub mod leaders;
 pub mod models;
 pub mod platoon;

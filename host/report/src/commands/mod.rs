@@ -9,6 +9,7 @@
 //! - [`export`]: an ONNX actor to the firmware's policy blob, with its quantisation report;
 //! - [`fd`]: a platoon's fundamental diagram, `fd.json` and figures;
 //! - [`fuel`]: fuel per speed bin on the test events, `fuel.json` and figures;
+//! - [`jerk_floor`]: what string stability costs in jerk behind the test leaders (`docs/science.md` §9.8), `jerk_floor.json` and a figure;
 //! - [`models`]: the model choices the commands share;
 //! - [`policy_file`]: `--policy PATH`, one loader for every kind of policy;
 //! - [`reproduce`]: every experiment of the paper as plan, jobs and merge (`reproduce`, `sweep`);
@@ -22,6 +23,7 @@ pub mod eval;
 pub mod export;
 pub mod fd;
 pub mod fuel;
+pub mod jerk_floor;
 pub mod models;
 pub mod policy_file;
 pub mod reproduce;

@@ -381,7 +381,7 @@ pub fn read_rows<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<Vec<T>> {
 /// let evals = [row(50, 800.0, 0, 1), row(100, 950.0, 2, 0), row(150, 850.0, 0, 4)];
 /// let best = |rule| best_evaluation(&evals, &rule).map(|b| b.episode);
 /// assert_eq!(best(SelectionConfig::default()), Some(150));
-/// assert_eq!(best(SelectionConfig { characterize: true, prefer_low_jerk: true }), Some(50));
+/// assert_eq!(best(SelectionConfig { characterize: true, prefer_low_jerk: true, ..Default::default() }), Some(50));
 /// ```
 pub fn best_evaluation<'a>(
     evals: &'a [EvalRow],
@@ -780,7 +780,7 @@ impl Trainer {
             .cfg
             .selection
             .characterize
-            .then(|| selection_check(actor))
+            .then(|| selection_check(actor, &self.cfg.selection))
             .transpose()?;
         self.validation_s += t0.elapsed().as_secs_f64();
         EvalRow::of(self.td3.episodes, &e, platoon_collisions, check.as_ref()).map(Some)
@@ -951,6 +951,7 @@ mod tests {
         let rule = SelectionConfig {
             characterize: true,
             prefer_low_jerk: true,
+            full_platoons: false,
         };
         let best = |r: SelectionConfig| best_evaluation(&evals, &r).map(|b| b.episode);
         assert_eq!(best(rule), Some(150));
@@ -963,6 +964,7 @@ mod tests {
         let jerk_only = SelectionConfig {
             characterize: false,
             prefer_low_jerk: true,
+            full_platoons: false,
         };
         assert_eq!(best(jerk_only), Some(250));
         // The reward-only rule ignores the characterisation and the jerk.

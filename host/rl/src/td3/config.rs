@@ -128,8 +128,15 @@ pub struct Td3Config {
 /// back hundreds of metres at speed score close to IDM's validation reward.
 ///
 /// ```
+/// With `full_platoons` the selection's platoons are as long as the
+/// report's and see three frequencies (`crate::trainer::selection_grid`):
+/// the preference for low jerk favours the least damped actor, and a
+/// platoon of 10 at one frequency passed actors whose overshoot of 0.3 %
+/// per vehicle shows along the report's 20.
+///
+/// ```
 /// let c = headway_rl::td3::SelectionConfig::default();
-/// assert!(!c.characterize && !c.prefer_low_jerk);
+/// assert!(!c.characterize && !c.prefer_low_jerk && !c.full_platoons);
 /// ```
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -138,6 +145,10 @@ pub struct SelectionConfig {
     pub characterize: bool,
     /// Among equals, the lowest validation mean |jerk| (else the highest reward).
     pub prefer_low_jerk: bool,
+    /// The characterisation's platoons: 20 followers at 12.5 and 17.5 m/s
+    /// and the frequencies 0.1, 0.2 and 0.5 rad/s (false: 10 followers at
+    /// 15 m/s, 0.2 rad/s).
+    pub full_platoons: bool,
 }
 
 /// A platoon of the policy behind an OU leader (`docs/science.md` §4-§5), run at every

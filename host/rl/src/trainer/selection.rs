@@ -15,9 +15,7 @@ use headway_sim::sensor::{NoTarget, Radar};
 use serde::{Deserialize, Serialize};
 
 use crate::model::PolicyModel;
-use crate::td3::Policy;
-#[cfg(doc)]
-use crate::td3::SelectionConfig;
+use crate::td3::{Policy, SelectionConfig};
 
 /// The characterisation grid of the selection, smaller than `headway
 /// characterize`'s (a validation should stay cheap) and off the points the
@@ -27,10 +25,11 @@ use crate::td3::SelectionConfig;
 /// 1.3·S*), three approaches none of which the report runs, the fast
 /// leader at 28 then 18 m/s (the report: 30 then 20), and platoons of 10
 /// at 15 m/s with one frequency, 0.2 rad/s (the report: 20 at 10 and 20
-/// m/s).
+/// m/s). With `full_platoons`: 20 followers at 12.5 and 17.5 m/s, and the
+/// frequencies 0.1, 0.2 and 0.5 rad/s (the report: 0.05, 0.1, 0.2, 0.5 and 1).
 ///
 /// ```
-/// let g = headway_rl::trainer::selection_grid();
+/// let g = headway_rl::trainer::selection_grid(false);
 /// g.validate().unwrap();
 /// let quick = headway_sim::characterize::CharacterizeConfig::quick();
 /// let full = headway_sim::characterize::CharacterizeConfig::default();
@@ -38,8 +37,12 @@ use crate::td3::SelectionConfig;
 /// assert!(g.steady.start_factors.iter().all(|f| !full.steady.start_factors.contains(f)));
 /// assert!(g.approach.cases.iter().all(|c| !full.approach.cases.contains(c)));
 /// assert!(g.string.speeds_mps.iter().all(|v| !full.string.speeds_mps.contains(v)));
+/// let long = headway_rl::trainer::selection_grid(true);
+/// long.validate().unwrap();
+/// assert_eq!((long.string.followers, full.string.followers), (20, 20));
+/// assert!(long.string.speeds_mps.iter().all(|v| !full.string.speeds_mps.contains(v)));
 /// ```
-pub fn selection_grid() -> CharacterizeConfig {
+pub fn selection_grid(full_platoons: bool) -> CharacterizeConfig {
     let mut c = CharacterizeConfig::quick();
     c.steady.speeds_mps = vec![7.5, 12.5, 17.5, 22.5];
     c.steady.start_factors = vec![0.8, 1.2];
@@ -55,9 +58,15 @@ pub fn selection_grid() -> CharacterizeConfig {
     ];
     c.overspeed.fast_mps = 28.0;
     c.overspeed.slow_mps = 18.0;
-    c.string.followers = 10;
-    c.string.speeds_mps = vec![15.0];
-    c.string.frequencies_rad_s = vec![0.2];
+    if full_platoons {
+        c.string.followers = 20;
+        c.string.speeds_mps = vec![12.5, 17.5];
+        c.string.frequencies_rad_s = vec![0.1, 0.2, 0.5];
+    } else {
+        c.string.followers = 10;
+        c.string.speeds_mps = vec![15.0];
+        c.string.frequencies_rad_s = vec![0.2];
+    }
     c
 }
 
@@ -77,8 +86,8 @@ pub struct SelectionCheck {
 
 /// Characterise `policy` on [`selection_grid`] behind the firmware's radar
 /// (the float policy sees the firmware's virtual leader beyond its range).
-pub fn selection_check(policy: &Policy) -> Result<SelectionCheck> {
-    let grid = selection_grid();
+pub fn selection_check(policy: &Policy, selection: &SelectionConfig) -> Result<SelectionCheck> {
+    let grid = selection_grid(selection.full_platoons);
     let shared = Arc::new(policy.clone());
     let radar = grid.radar;
     let factory = move || -> Result<Box<dyn CarFollowingModel>> {
@@ -117,9 +126,15 @@ mod tests {
             &mut rand_chacha::ChaCha8Rng::seed_from_u64(3),
         )
         .unwrap();
-        let a = selection_check(&p).unwrap();
+        let rule = SelectionConfig::default();
+        let a = selection_check(&p, &rule).unwrap();
         assert!(a.failures > 0, "{a:?}");
         assert_eq!(a.approaches_reached.1, 9);
-        assert_eq!(a, selection_check(&p).unwrap());
+        assert_eq!(a, selection_check(&p, &rule).unwrap());
+        let full = SelectionConfig {
+            full_platoons: true,
+            ..rule
+        };
+        assert_eq!(selection_check(&p, &full).unwrap().platoons_stable.1, 6);
     }
 }

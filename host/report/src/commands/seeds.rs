@@ -8,7 +8,7 @@
 //! - [`run_job`] trains one seed into `DIR/seed-S/` (a finished run is
 //!   kept: its `training.json` is read, not redone) and writes its
 //!   [`SeedRow`] to `DIR/seed-S/assessment.json` (IDM's baseline runs once
-//!   per shard, [`idm_jerk`]);
+//!   per shard, [`idm_jerk`], into the shard's own [`idm_dir`]);
 //! - [`merge`] reads every row and writes `DIR/seeds.md` and
 //!   `DIR/seeds.json`, beside a baseline sweep's rows when given (the
 //!   ablation).
@@ -269,14 +269,31 @@ pub fn run_job(
     Ok(row)
 }
 
-/// The jobs of `shard`, in plan order (IDM's baseline once, in `DIR/idm/`).
+/// The jobs of `shard`, in plan order (IDM's baseline once, in [`idm_dir`]).
 pub fn run_shard(dir: &Path, shard: Shard) -> Result<Vec<SeedRow>> {
     let (plan, jobs) = read_plan(dir)?;
-    let idm = idm_jerk(&plan, &dir.join("idm"))?;
+    let idm = idm_jerk(&plan, &idm_dir(dir, shard))?;
     jobs.iter()
         .filter(|j| shard.owns(j.index))
         .map(|j| run_job(&plan, j, dir, &idm))
         .collect()
+}
+
+/// Where `shard` of the sweep in `dir` writes IDM's baseline: a folder per
+/// shard, since shards start together on a scheduler and two writers of one
+/// `eval.json` collide when they move it into place.
+///
+/// ```
+/// use std::path::Path;
+/// use headway_report::commands::reproduce::Shard;
+/// use headway_report::commands::seeds::idm_dir;
+/// let d = Path::new("runs/s");
+/// assert_ne!(idm_dir(d, Shard { index: 0, count: 2 }), idm_dir(d, Shard { index: 1, count: 2 }));
+/// assert_eq!(idm_dir(d, Shard::ALL), Path::new("runs/s/idm/shard-0-of-1"));
+/// ```
+pub fn idm_dir(dir: &Path, shard: Shard) -> PathBuf {
+    dir.join("idm")
+        .join(format!("shard-{}-of-{}", shard.index, shard.count))
 }
 
 /// The test events of `plan`'s data.

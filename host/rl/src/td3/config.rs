@@ -127,7 +127,6 @@ pub struct Td3Config {
 /// sees: it kept an actor with 2.5 times IDM's jerk, and actors that fall
 /// back hundreds of metres at speed score close to IDM's validation reward.
 ///
-/// ```
 /// With `full_platoons` the selection's platoons are as long as the
 /// report's and see three frequencies (`crate::trainer::selection_grid`):
 /// the preference for low jerk favours the least damped actor, and a

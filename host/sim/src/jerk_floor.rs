@@ -196,11 +196,22 @@ pub fn law_gain2(time_gap_s: f64, omega_rad_s: f64) -> f64 {
 /// assert!((prefiltered_gain2(1.5, 2.0, 0.0).unwrap() - 1.0).abs() < 1e-12);
 /// ```
 pub fn prefiltered_gain2(time_gap_s: f64, cutoff_rad_s: f64, omega_rad_s: f64) -> Option<f64> {
-    let inner = time_gap_s - SQRT_2 / cutoff_rad_s;
+    let inner = prefilter_inner_time_gap_s(time_gap_s, cutoff_rad_s);
     (inner >= PREFILTER_MIN_INNER_S).then(|| {
         let butterworth = 1.0 / (1.0 + (omega_rad_s / cutoff_rad_s).powi(4));
         butterworth * law_gain2(inner, omega_rad_s)
     })
+}
+
+/// The time gap left to the law behind a Butterworth prefilter at `ω_c`:
+/// `T − √2/ω_c`, s (the filter's delay at low frequency is √2/ω_c).
+///
+/// ```
+/// let t = headway_sim::jerk_floor::prefilter_inner_time_gap_s(1.5, std::f64::consts::SQRT_2);
+/// assert!((t - 0.5).abs() < 1e-12);
+/// ```
+pub fn prefilter_inner_time_gap_s(time_gap_s: f64, cutoff_rad_s: f64) -> f64 {
+    time_gap_s - SQRT_2 / cutoff_rad_s
 }
 
 /// The shortest time gap left to the law behind the prefilter, s: its
@@ -365,7 +376,7 @@ pub fn jerk_floor(spectrum: &JerkSpectrum, time_gaps_s: &[f64]) -> Vec<JerkFloor
                 floor_rms_ratio,
                 floor_over_law: floor_rms_ratio / law_rms_ratio,
                 prefilter_cutoff_rad_s: best.map(|b| b.0),
-                prefilter_inner_time_gap_s: best.map(|b| t - SQRT_2 / b.0),
+                prefilter_inner_time_gap_s: best.map(|b| prefilter_inner_time_gap_s(t, b.0)),
                 prefilter_over_law: best.map(|b| b.1 / law_rms_ratio),
             }
         })

@@ -109,17 +109,21 @@ pub fn jerk_floor_to(
         rows,
         measured,
     };
+    let shortest = report
+        .rows
+        .iter()
+        .min_by(|a, b| a.time_gap_s.total_cmp(&b.time_gap_s))
+        .expect("at least one time gap (checked above)");
     let dir = OutDir::create(out)?;
-    gain_figure(&dir, &spectrum, time_gaps_s)?;
+    gain_figure(&dir, &spectrum, shortest)?;
     dir.write_bytes("summary.txt", summary_text(&report).as_bytes())?;
     dir.write_json("jerk_floor.json", &report)?;
     Ok(report)
 }
 
-/// |Γ| against ω at the shortest T, up to 10 rad/s.
-fn gain_figure(dir: &OutDir, spectrum: &JerkSpectrum, time_gaps_s: &[f64]) -> Result<()> {
-    let t = time_gaps_s.iter().copied().fold(f64::INFINITY, f64::min);
-    let row = &jerk_floor(spectrum, &[t])[0];
+/// |Γ| against ω at `row`'s T (the shortest), up to 10 rad/s.
+fn gain_figure(dir: &OutDir, spectrum: &JerkSpectrum, row: &JerkFloorRow) -> Result<()> {
+    let t = row.time_gap_s;
     let floor = floor_gain2(spectrum, string_budget(t));
     let top = spectrum.power.iter().copied().fold(0.0, f64::max);
     let shown: Vec<usize> = (0..spectrum.power.len())

@@ -20,16 +20,19 @@
 //!   steady state, approach, a leader above v_lim, string stability
 //!   (`docs/science.md` §9);
 //! - [`jerk_floor`]: the lowest jerk a string-stable follower can have
-//!   behind given leaders, against the reference law's (§9.8).
+//!   behind given leaders, against the reference law's (§9.8);
+//! - [`jerk_bound`]: the lowest mean |jerk| of a linear follower without
+//!   overshoot behind given leaders (§9.9).
 //!
 //! Dependency order inside the crate (no module reaches up):
 //! `leaders` → `models`, `vehicle` → `sensor`, `platoon`, `trajectory` →
-//! `fd`, `fuel`, `reward` → `eval`, `characterize`, `jerk_floor`.
+//! `fd`, `fuel`, `reward` → `eval`, `characterize`, `jerk_floor`, `jerk_bound`.
 
 pub mod characterize;
 pub mod eval;
 pub mod fd;
 pub mod fuel;
+pub mod jerk_bound;
 pub mod jerk_floor;
 pub mod leaders;
 pub mod models;

@@ -1,7 +1,10 @@
 //! `headway jerk-floor [--events FILE] --out DIR`: what string stability
 //! costs in jerk behind the test leaders (`docs/science.md` §9.8,
 //! [`headway_sim::jerk_floor`]), beside the mean |jerk| that IDM and the
-//! reference law reach when they follow the same events.
+//! reference law reach when they follow the same events; and the bound in
+//! the measured metric itself, the lowest mean |jerk| of a linear follower
+//! without overshoot ([`headway_sim::jerk_bound`], §9.9), beside the mean
+//! |jerk| of IDM and the law over the same samples.
 //!
 //! Writes into `DIR`:
 //! - `jerk_floor.json`: the rows, the measured jerk, the inputs;
@@ -22,12 +25,14 @@ use super::policy_file::PolicyFile;
 use crate::plot::{xy_chart, ChartSpec, Series};
 use headway_io::events::read_events;
 use headway_io::output::{OutDir, RunInfo};
-use headway_sim::eval::{evaluate, EvalConfig};
+use headway_sim::eval::{summarise, EvalConfig};
+use headway_sim::jerk_bound::{jerk_bound, mean_abs_jerk_from, JerkBound, JerkBoundConfig};
 use headway_sim::jerk_floor::{
     floor_gain2, jerk_floor, law_gain2, leader_jerk_spectrum, prefiltered_gain2, string_budget,
     JerkFloorRow, JerkSpectrum,
 };
 use headway_sim::models::cth::CthParams;
+use headway_sim::platoon::simulate_events;
 
 /// Welch window, samples (12.8 s at 10 Hz: most test events hold two).
 pub const WINDOW: usize = 128;
@@ -45,6 +50,10 @@ pub struct MeasuredJerk {
     pub idm_mean_abs_jerk: f64,
     /// `idm / law`: the share of the law's jerk a controller must stay under to beat IDM.
     pub idm_over_law: f64,
+    /// The law over the samples the bound covers (from sample K + 2 of each event), m/s³.
+    pub law_steady_mean_abs_jerk: f64,
+    /// IDM over the same samples, m/s³.
+    pub idm_steady_mean_abs_jerk: f64,
 }
 
 /// What `jerk_floor.json` holds.
@@ -62,6 +71,8 @@ pub struct JerkFloorReport {
     pub rows: Vec<JerkFloorRow>,
     /// The same T followed in closed loop.
     pub measured: Vec<MeasuredJerk>,
+    /// The bound in mean |jerk| at each T ([`headway_sim::jerk_bound`]).
+    pub bounds: Vec<JerkBound>,
 }
 
 /// Compute the floor at each of `time_gaps_s` from the leaders of
@@ -80,26 +91,39 @@ pub fn jerk_floor_to(
         .with_context(|| format!("the leaders' jerk spectrum of {}", events_file.display()))?;
     let rows = jerk_floor(&spectrum, time_gaps_s);
     let cfg = EvalConfig::default();
+    let bound_cfg = JerkBoundConfig::default();
     let mut measured = Vec::with_capacity(time_gaps_s.len());
+    let mut bounds = Vec::with_capacity(time_gaps_s.len());
     for &t in time_gaps_s {
-        let jerk = |p: PolicyFile| -> Result<f64> {
+        let bound = jerk_bound(&events, t, &bound_cfg).with_context(|| {
+            format!(
+                "the mean |jerk| bound of {} at T = {t} s",
+                events_file.display()
+            )
+        })?;
+        // (mean |jerk| over whole events, over the samples the bound covers)
+        let jerk = |p: PolicyFile| -> Result<(f64, f64)> {
             let mut model = p.model()?;
-            let s = evaluate(model.as_mut(), p.info(), &events, t, &cfg)
+            let runs = simulate_events(model.as_mut(), &events, t)
                 .with_context(|| format!("following {} at T = {t} s", events_file.display()))?;
-            Ok(s.mean_abs_jerk)
+            let whole = summarise(p.info(), &runs, t, &cfg).mean_abs_jerk;
+            Ok((whole, mean_abs_jerk_from(&runs, bound.taps + 2)))
         };
         let law = jerk(PolicyFile::Reference(CthParams::default()))?;
         let idm = jerk(PolicyFile::Idm(IdmSet::Spec))?;
         measured.push(MeasuredJerk {
             time_gap_s: t,
-            law_mean_abs_jerk: law,
-            idm_mean_abs_jerk: idm,
-            idm_over_law: idm / law,
+            law_mean_abs_jerk: law.0,
+            idm_mean_abs_jerk: idm.0,
+            idm_over_law: idm.0 / law.0,
+            law_steady_mean_abs_jerk: law.1,
+            idm_steady_mean_abs_jerk: idm.1,
         });
+        bounds.push(bound);
     }
     let config = serde_json::json!({
         "events_file": events_file.display().to_string(), "time_gaps_s": time_gaps_s,
-        "window": WINDOW, "bins": BINS,
+        "window": WINDOW, "bins": BINS, "jerk_bound": bound_cfg,
     });
     let report = JerkFloorReport {
         run: RunInfo::new("jerk-floor", None, config),
@@ -108,6 +132,7 @@ pub fn jerk_floor_to(
         segments: spectrum.segments,
         rows,
         measured,
+        bounds,
     };
     let shortest = report
         .rows
@@ -209,6 +234,19 @@ pub fn summary_text(r: &JerkFloorReport) -> String {
             m.time_gap_s, m.law_mean_abs_jerk, m.idm_mean_abs_jerk, m.idm_over_law
         );
     }
+    let _ = writeln!(
+        s,
+        "mean |jerk| from sample K + 2 of each event: the lowest of a linear follower without overshoot (docs/science.md §9.9), beside IDM and the law:"
+    );
+    for (b, m) in r.bounds.iter().zip(&r.measured) {
+        let _ = writeln!(
+            s,
+            "  T = {} s: bound {:.3} m/s³ ({:.3} of the first-order follower's {:.3}; {} taps, {} samples, max gain {:.4}; with overshoot allowed {:.3}), IDM {:.3}, law {:.3}",
+            b.time_gap_s, b.bound_mean_abs_jerk, b.bound_over_first_order, b.first_order_mean_abs_jerk,
+            b.taps, b.samples, b.max_gain, b.l2_only_mean_abs_jerk, m.idm_steady_mean_abs_jerk,
+            m.law_steady_mean_abs_jerk
+        );
+    }
     s
 }
 
@@ -237,7 +275,14 @@ mod tests {
         std::fs::write(&events, csv).unwrap();
         let out = dir.path().join("out");
         let r = jerk_floor_to(&events, &[1.0, 2.0], &out).unwrap();
-        assert_eq!((r.rows.len(), r.measured.len(), r.events), (2, 2, 2));
+        assert_eq!(
+            (r.rows.len(), r.measured.len(), r.bounds.len(), r.events),
+            (2, 2, 2, 2)
+        );
+        assert!(r
+            .bounds
+            .iter()
+            .all(|b| b.bound_mean_abs_jerk <= b.first_order_mean_abs_jerk + 1e-6));
         assert!(r.rows.iter().all(|x| x.floor_rms_ratio <= x.law_rms_ratio));
         assert!(out.join("jerk_floor.json").exists() && out.join("gain.svg").exists());
         let e = jerk_floor_to(&dir.path().join("none.csv"), &[1.0], &out).unwrap_err();

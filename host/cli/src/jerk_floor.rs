@@ -1,6 +1,7 @@
 //! `headway jerk-floor [--events FILE] [--time-gaps T,...] --out DIR`: the
 //! lowest jerk a string-stable follower that holds `S0 + vT` can have
-//! behind the events' leaders, against the reference law's and IDM's (see
+//! behind the events' leaders, in RMS (§9.8) and in mean |jerk| without
+//! overshoot (§9.9), against the reference law's and IDM's (see
 //! [`headway_report::commands::jerk_floor`]).
 
 use std::path::PathBuf;

@@ -104,7 +104,7 @@ pub struct EvalSummary {
 /// assert!((e.min_ttc_s.unwrap() - 18.0).abs() < 1e-9);
 /// ```
 pub fn event_eval(run: &EventRun, cfg: &EvalConfig) -> EventEval {
-    let (jerk_sum, jerk_n) = jerk_sum(run);
+    let (jerk_sum, jerk_n) = jerk_sum(run, 1);
     let mut min_ttc = f64::INFINITY;
     let (mut tg_sum, mut tg_n) = (0.0, 0usize);
     for i in 0..run.len() {
@@ -129,13 +129,41 @@ pub fn event_eval(run: &EventRun, cfg: &EvalConfig) -> EventEval {
     }
 }
 
-fn jerk_sum(run: &EventRun) -> (f64, usize) {
+/// Σ |a_i − a_{i−1}| / ΔT over samples i ≥ `from` (at least 1), and their count.
+fn jerk_sum(run: &EventRun, from: usize) -> (f64, usize) {
     let a = &run.accel_mps2;
-    let s = a
+    let from = from.max(1).min(a.len());
+    let s = a[from - 1..]
         .windows(2)
         .map(|w| (w[1] - w[0]).abs() / run.dt)
         .sum::<f64>();
-    (s, a.len().saturating_sub(1))
+    (s, a.len().saturating_sub(from))
+}
+
+/// Mean |jerk| of simulated runs over the samples from `from` on in each
+/// run (the jerk of [`EventEval::mean_abs_jerk`]; `from = 1`: every sample,
+/// as [`summarise`]). `headway jerk-floor` takes `from = K + 2`, the samples
+/// that `crate::jerk_bound` covers.
+///
+/// ```
+/// use headway_sim::platoon::EventRun;
+/// let run = EventRun { event_id: "1".into(), dt: 0.1, time_gap_s: 1.5,
+///     speed_mps: vec![10.0; 4], accel_mps2: vec![0.0, 1.0, 1.0, 0.0],
+///     gap_m: vec![20.0; 4], rel_speed_mps: vec![0.0; 4],
+///     leader_speed_mps: vec![10.0; 4], collision_step: None };
+/// let j = headway_sim::eval::mean_abs_jerk_from(&[run], 2);
+/// assert!((j - 5.0).abs() < 1e-9); // samples 2 and 3: 0 and 10
+/// ```
+pub fn mean_abs_jerk_from(runs: &[EventRun], from: usize) -> f64 {
+    let (sum, count) = runs
+        .iter()
+        .map(|r| jerk_sum(r, from))
+        .fold((0.0, 0), |(s, n), (a, b)| (s + a, n + b));
+    if count > 0 {
+        sum / count as f64
+    } else {
+        0.0
+    }
 }
 
 /// Follow every event with `model` at time gap `time_gap_s` and measure.
@@ -162,7 +190,7 @@ pub fn summarise(
     let (mut js, mut jn) = (0.0, 0usize);
     let (mut ts, mut tn) = (0.0, 0usize);
     for r in runs {
-        let (s, n) = jerk_sum(r);
+        let (s, n) = jerk_sum(r, 1);
         js += s;
         jn += n;
         for (g, v) in r.gap_m.iter().zip(&r.speed_mps) {

@@ -47,7 +47,7 @@ use clarabel::solver::{
 use headway_io::events::Event;
 use serde::{Deserialize, Serialize};
 
-use crate::platoon::EventRun;
+use crate::jerk_floor::leader_jerk;
 
 /// Settings of the bound. `Default`: the figures of `docs/science.md` §9.9.
 ///
@@ -93,7 +93,7 @@ impl JerkBoundConfig {
 
 /// The leaders' jerk as regression rows: row r holds
 /// `J[i−1], …, J[i−K]` for one sample i ≥ K + 2 of one event, where
-/// `J[m] = (v[m] − 2v[m−1] + v[m−2]) / ΔT²` is the leader's jerk.
+/// `J[m]` is the leader's jerk at sample m ([`leader_jerk`]).
 ///
 /// ```
 /// use headway_sim::jerk_bound::LeaderJerkRows;
@@ -132,11 +132,11 @@ impl LeaderJerkRows {
         let mut values = Vec::new();
         let mut seen = 0usize;
         for e in events {
-            let v = &e.leader_speed_mps;
-            let jerk = |m: usize| (v[m] - 2.0 * v[m - 1] + v[m - 2]) / (dt_s * dt_s);
-            for i in taps + 2..v.len() {
+            // jerk[m − 2] is J[m]
+            let jerk = leader_jerk(&e.leader_speed_mps, dt_s);
+            for i in taps + 2..e.leader_speed_mps.len() {
                 if seen.is_multiple_of(stride) {
-                    values.extend((1..=taps).map(|k| jerk(i - k)));
+                    values.extend((1..=taps).map(|k| jerk[i - k - 2]));
                 }
                 seen += 1;
             }
@@ -148,6 +148,24 @@ impl LeaderJerkRows {
             events.len()
         );
         Ok(Self { taps, dt_s, values })
+    }
+
+    /// Rows the events give a K-tap filter before any is skipped: one per
+    /// sample i ≥ K + 2 of each event.
+    ///
+    /// ```
+    /// # use headway_sim::jerk_bound::LeaderJerkRows;
+    /// # use headway_io::events::Event;
+    /// let v = vec![10.0; 12];
+    /// let e = Event { id: "1".into(), dt: 0.1, gap_m: vec![20.0; 12], follower_speed_mps: v.clone(),
+    ///     relative_speed_mps: vec![0.0; 12], leader_speed_mps: v };
+    /// assert_eq!(LeaderJerkRows::available(&[e], 4), 6);
+    /// ```
+    pub fn available(events: &[Event], taps: usize) -> usize {
+        events
+            .iter()
+            .map(|e| e.leader_speed_mps.len().saturating_sub(taps + 2))
+            .sum()
     }
 
     /// Rows, one per kept sample.
@@ -321,8 +339,8 @@ pub fn jerk_bound(events: &[Event], time_gap_s: f64, cfg: &JerkBoundConfig) -> R
         "the time gap {time_gap_s} s is shorter than the step {dt} s: no causal follower lags that little"
     );
     let taps = cfg.taps(time_gap_s, dt);
-    let all = LeaderJerkRows::new(events, taps, 1)?.len();
-    let rows = LeaderJerkRows::new(events, taps, all.div_ceil(cfg.max_samples))?;
+    let all = LeaderJerkRows::available(events, taps);
+    let rows = LeaderJerkRows::new(events, taps, all.div_ceil(cfg.max_samples).max(1))?;
     let h = solve(&rows, time_gap_s, cfg.gain_frequencies, true)?;
     let l2_only = solve(&rows, time_gap_s, cfg.gain_frequencies, false)?;
     let first = first_order_taps(time_gap_s, dt, taps);
@@ -417,34 +435,6 @@ fn solve(
         "the conic solver ended with {status:?} at T = {time_gap_s} s"
     );
     Ok(solver.solution.x[..k].to_vec())
-}
-
-/// Mean |jerk| of simulated runs over the samples from `from` on in each
-/// run (jerk `|a_i − a_{i−1}| / ΔT` at sample i, as `headway eval`): with
-/// `from = K + 2`, the closed-loop figure on the samples the bound covers.
-///
-/// ```
-/// use headway_sim::platoon::EventRun;
-/// let run = EventRun { event_id: "1".into(), dt: 0.1, time_gap_s: 1.5,
-///     speed_mps: vec![10.0; 4], accel_mps2: vec![0.0, 1.0, 1.0, 0.0],
-///     gap_m: vec![20.0; 4], rel_speed_mps: vec![0.0; 4],
-///     leader_speed_mps: vec![10.0; 4], collision_step: None };
-/// let j = headway_sim::jerk_bound::mean_abs_jerk_from(&[run], 2);
-/// assert!((j - 5.0).abs() < 1e-9); // samples 2 and 3: 0 and 10
-/// ```
-pub fn mean_abs_jerk_from(runs: &[EventRun], from: usize) -> f64 {
-    let (mut sum, mut count) = (0.0, 0usize);
-    for r in runs {
-        for i in from.max(1)..r.accel_mps2.len() {
-            sum += (r.accel_mps2[i] - r.accel_mps2[i - 1]).abs() / r.dt;
-            count += 1;
-        }
-    }
-    if count > 0 {
-        sum / count as f64
-    } else {
-        0.0
-    }
 }
 
 #[cfg(test)]

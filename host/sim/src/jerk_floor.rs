@@ -125,11 +125,7 @@ pub fn leader_jerk_spectrum(events: &[Event], window: usize, bins: usize) -> Res
     let mut segments = 0;
     let mut buf = vec![Complex::new(0.0, 0.0); window];
     for e in events {
-        let v = &e.leader_speed_mps;
-        let jerk: Vec<f64> = v
-            .windows(3)
-            .map(|w| (w[2] - 2.0 * w[1] + w[0]) / (dt * dt))
-            .collect();
+        let jerk = leader_jerk(&e.leader_speed_mps, dt);
         let mut start = 0;
         while start + window <= jerk.len() {
             let seg = &jerk[start..start + window];
@@ -163,6 +159,21 @@ pub fn leader_jerk_spectrum(events: &[Event], window: usize, bins: usize) -> Res
         spectrum.power[k] = (welch[i] * (1.0 - f) + welch[i + 1] * f) / segments as f64;
     }
     Ok(spectrum)
+}
+
+/// The leader's jerk from its speeds, `(v[m] − 2v[m−1] + v[m−2]) / ΔT²`
+/// for m = 2, …: element `m − 2` is the jerk at sample m.
+///
+/// ```
+/// let j = headway_sim::jerk_floor::leader_jerk(&[0.0, 0.01, 0.04, 0.09], 0.1);
+/// assert_eq!(j.len(), 2);
+/// assert!(j.iter().all(|x| (x - 2.0).abs() < 1e-9));
+/// ```
+pub fn leader_jerk(speeds_mps: &[f64], dt_s: f64) -> Vec<f64> {
+    speeds_mps
+        .windows(3)
+        .map(|w| (w[2] - 2.0 * w[1] + w[0]) / (dt_s * dt_s))
+        .collect()
 }
 
 /// The budget `πT/2` of `∫₀^∞ ln(1/|Γ(jω)|) dω/ω²` for a follower that

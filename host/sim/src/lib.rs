@@ -26,7 +26,7 @@
 //!
 //! Dependency order inside the crate (no module reaches up):
 //! `leaders` → `models`, `vehicle` → `sensor`, `platoon`, `trajectory` →
-//! `fd`, `fuel`, `reward` → `eval`, `characterize`, `jerk_floor`, `jerk_bound`.
+//! `fd`, `fuel`, `reward` → `eval`, `characterize`, `jerk_floor` → `jerk_bound`.
 
 pub mod characterize;
 pub mod eval;

@@ -25,8 +25,8 @@ use super::policy_file::PolicyFile;
 use crate::plot::{xy_chart, ChartSpec, Series};
 use headway_io::events::read_events;
 use headway_io::output::{OutDir, RunInfo};
-use headway_sim::eval::{summarise, EvalConfig};
-use headway_sim::jerk_bound::{jerk_bound, mean_abs_jerk_from, JerkBound, JerkBoundConfig};
+use headway_sim::eval::{mean_abs_jerk_from, summarise, EvalConfig};
+use headway_sim::jerk_bound::{jerk_bound, JerkBound, JerkBoundConfig};
 use headway_sim::jerk_floor::{
     floor_gain2, jerk_floor, law_gain2, leader_jerk_spectrum, prefiltered_gain2, string_budget,
     JerkFloorRow, JerkSpectrum,

@@ -13,6 +13,7 @@ pub mod fd;
 pub mod flags;
 pub mod fuel;
 pub mod jerk_floor;
+pub mod law_search;
 pub mod reproduce;
 pub mod seeds;
 pub mod simulate;
@@ -59,6 +60,8 @@ pub enum Command {
     Characterize(characterize::Args),
     /// The lowest jerk a string-stable follower can have behind the events' leaders (docs/science.md §9.8).
     JerkFloor(jerk_floor::Args),
+    /// The smoothest law of a wider, nonlinear family that meets every line of characterize (docs/science.md §9.10).
+    LawSearch(law_search::Args),
 }
 
 impl Command {
@@ -77,6 +80,7 @@ impl Command {
             Command::Export(a) => export::run(a),
             Command::Characterize(a) => characterize::run(a),
             Command::JerkFloor(a) => jerk_floor::run(a),
+            Command::LawSearch(a) => law_search::run(a),
         }
     }
 }

@@ -22,11 +22,14 @@
 //! - [`jerk_floor`]: the lowest jerk a string-stable follower can have
 //!   behind given leaders, against the reference law's (§9.8);
 //! - [`jerk_bound`]: the lowest mean |jerk| of a linear follower without
-//!   overshoot behind given leaders (§9.9).
+//!   overshoot behind given leaders (§9.9);
+//! - [`law_search`]: the smoothest law of a wider, nonlinear family that
+//!   meets every line of [`characterize`] (§9.10).
 //!
 //! Dependency order inside the crate (no module reaches up):
 //! `leaders` → `models`, `vehicle` → `sensor`, `platoon`, `trajectory` →
-//! `fd`, `fuel`, `reward` → `eval`, `characterize`, `jerk_floor` → `jerk_bound`.
+//! `fd`, `fuel`, `reward` → `eval`, `characterize`, `jerk_floor` → `jerk_bound`,
+//! `law_search`.
 
 pub mod characterize;
 pub mod eval;
@@ -34,6 +37,7 @@ pub mod fd;
 pub mod fuel;
 pub mod jerk_bound;
 pub mod jerk_floor;
+pub mod law_search;
 pub mod leaders;
 pub mod models;
 pub mod platoon;

@@ -10,6 +10,7 @@
 //! - [`fd`]: a platoon's fundamental diagram, `fd.json` and figures;
 //! - [`fuel`]: fuel per speed bin on the test events, `fuel.json` and figures;
 //! - [`jerk_floor`]: what string stability costs in jerk behind the test leaders (`docs/science.md` §9.8), `jerk_floor.json` and a figure;
+//! - [`law_search`]: the smoothest law of a wider family that meets every line of `characterize` (`docs/science.md` §9.10), `law_search.json`;
 //! - [`models`]: the model choices the commands share;
 //! - [`policy_file`]: `--policy PATH`, one loader for every kind of policy;
 //! - [`reproduce`]: every experiment of the paper as plan, jobs and merge (`reproduce`, `sweep`);
@@ -24,6 +25,7 @@ pub mod export;
 pub mod fd;
 pub mod fuel;
 pub mod jerk_floor;
+pub mod law_search;
 pub mod models;
 pub mod policy_file;
 pub mod reproduce;

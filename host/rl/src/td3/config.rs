@@ -339,9 +339,11 @@ impl Td3Config {
         if r.enabled() {
             r.law.validate().context("reference.law")?;
             ensure!(
-                r.law.smoothing == 1.0,
-                "reference.law.smoothing must be 1 (the prior is a function of the state; the state holds no previous command), got {}",
-                r.law.smoothing
+                !r.law.has_memory(),
+                "reference.law must have no memory (smoothing 1, no leader prefilter: the prior is a function of the state, which holds no previous command), got smoothing {}, leader_filter_s {}, leader_deadband_mps {}",
+                r.law.smoothing,
+                r.law.leader_filter_s,
+                r.law.leader_deadband_mps
             );
             ensure!(
                 !self.actor_half_batches,
@@ -368,6 +370,21 @@ mod tests {
         let e = Td3Config::from_toml_str("actor_half_batches = true\nbatch_size = 1\n", "c.toml")
             .unwrap_err();
         assert!(format!("{e:#}").contains("actor_half_batches"));
+    }
+
+    /// The prior is a function of the state: a law with a memory is refused.
+    #[test]
+    fn a_prior_law_with_memory_is_refused() {
+        let prior = "actor_half_batches = false\n[reference]\nweight = 2.0\n[reference.law]\n";
+        for memory in [
+            "smoothing = 0.5",
+            "leader_filter_s = 1.0\nleader_deadband_mps = 0.3",
+        ] {
+            let e = Td3Config::from_toml_str(&format!("{prior}{memory}\n"), "c.toml").unwrap_err();
+            assert!(format!("{e:#}").contains("no memory"), "{memory}: {e:#}");
+        }
+        let closing = format!("{prior}closing_rel_speed_gain = 1.2\n");
+        assert!(Td3Config::from_toml_str(&closing, "c.toml").is_ok());
     }
 
     #[test]

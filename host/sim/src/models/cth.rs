@@ -10,6 +10,12 @@
 //! a        = clamp(min(a_follow, a_cruise), a_min, a_max)
 //! ```
 //!
+//! Options, all off by default, that `headway law-search` explores
+//! (`docs/science.md` §9.10): a second relative-speed gain for closing in
+//! (Δv < 0), a leader-speed prefilter with a dead band, and a first-order
+//! lag on the command. The last two give the law a memory, so the
+//! training prior refuses them.
+//!
 //! Why `max(1, S*/S)`: a gap far inside S* (2 m at 4.6 m/s behind a
 //! braking leader, a validation event) needs a hard brake, and the linear
 //! term alone gives −0.7 m/s² there. The factor grows the response as the
@@ -59,6 +65,15 @@ pub struct CthParams {
     /// acceleration taken each step (1: memoryless; below 1 a first-order
     /// lag, `a_t = a_{t−1} + α (a_law − a_{t−1})`).
     pub smoothing: f64,
+    /// k_V while closing in (Δv < 0), dimensionless; `None`: k_V both ways.
+    pub closing_rel_speed_gain: Option<f64>,
+    /// τ of the leader-speed prefilter, s (0: off): a first-order low-pass
+    /// `v̄_L` of the leader's speed `v + Δv` ([`leader_speed_prefilter`]).
+    pub leader_filter_s: f64,
+    /// δ of the prefilter, m/s: the law reads the leader's speed as `v̄_L`
+    /// plus its deviation from `v̄_L` shrunk by δ (0: no filtering; wider
+    /// than any deviation: the low-pass alone).
+    pub leader_deadband_mps: f64,
 }
 
 impl Default for CthParams {
@@ -72,6 +87,9 @@ impl Default for CthParams {
             accel_min_mps2: -4.0,
             accel_max_mps2: 2.0,
             smoothing: 1.0,
+            closing_rel_speed_gain: None,
+            leader_filter_s: 0.0,
+            leader_deadband_mps: 0.0,
         }
     }
 }
@@ -108,7 +126,36 @@ impl CthParams {
             "reference law parameter smoothing must be in (0, 1], got {}",
             self.smoothing
         );
+        if let Some(k) = self.closing_rel_speed_gain {
+            anyhow::ensure!(
+                k.is_finite() && k > 0.0,
+                "reference law parameter closing_rel_speed_gain must be a positive number, got {k}"
+            );
+        }
+        anyhow::ensure!(
+            self.leader_filter_s.is_finite() && self.leader_filter_s >= 0.0,
+            "reference law parameter leader_filter_s must be a number ≥ 0, got {}",
+            self.leader_filter_s
+        );
+        anyhow::ensure!(
+            self.leader_deadband_mps.is_finite() && self.leader_deadband_mps >= 0.0,
+            "reference law parameter leader_deadband_mps must be a number ≥ 0, got {}",
+            self.leader_deadband_mps
+        );
         Ok(())
+    }
+
+    /// Whether the law remembers anything between steps (the command lag
+    /// or the leader prefilter), so that it is not a function of the state.
+    ///
+    /// ```
+    /// use headway_sim::models::cth::CthParams;
+    /// assert!(!CthParams::default().has_memory());
+    /// assert!(CthParams { smoothing: 0.5, ..Default::default() }.has_memory());
+    /// assert!(CthParams { leader_filter_s: 1.0, leader_deadband_mps: 0.2, ..Default::default() }.has_memory());
+    /// ```
+    pub fn has_memory(&self) -> bool {
+        self.smoothing < 1.0 || (self.leader_filter_s > 0.0 && self.leader_deadband_mps > 0.0)
     }
 
     /// The low-frequency string-stability margin `k_S T² + 2 k_V − 2` at
@@ -146,10 +193,45 @@ pub fn cth_accel(
     let t = time_gap_s.max(0.1);
     let s_star = p.min_gap_m + speed_mps * t;
     let closeness = (s_star / gap_m.max(0.01)).max(1.0);
-    let follow =
-        p.gap_gain_per_s2 * (gap_m - s_star) * closeness + p.rel_speed_gain / t * rel_speed_mps;
+    let k_v = match p.closing_rel_speed_gain {
+        Some(k) if rel_speed_mps < 0.0 => k,
+        _ => p.rel_speed_gain,
+    };
+    let follow = p.gap_gain_per_s2 * (gap_m - s_star) * closeness + k_v / t * rel_speed_mps;
     let cruise = p.cruise_gain_per_s * (p.set_speed_mps - speed_mps);
     follow.min(cruise).clamp(p.accel_min_mps2, p.accel_max_mps2)
+}
+
+/// The control period the law's memories are stepped at, s (`docs/science.md` §1).
+pub const STEP_S: f64 = 0.1;
+
+/// One step of the leader-speed prefilter (`docs/science.md` §9.10):
+/// the low-pass `v̄_L ← v̄_L + (ΔT/τ)(v_L − v̄_L)` moves toward the leader's
+/// speed, and the law reads `v̄_L + shrink(v_L − v̄_L, δ)`, where `shrink`
+/// drops δ from the deviation's size. Small, fast leader motion is smoothed;
+/// large motion passes with an offset of at most δ. With `τ = 0` or `δ = 0`
+/// the law reads `v_L` itself.
+///
+/// ```
+/// use headway_sim::models::cth::{leader_speed_prefilter, CthParams};
+/// let p = CthParams { leader_filter_s: 1.0, leader_deadband_mps: 0.5, ..Default::default() };
+/// let mut low_pass = 10.0;
+/// // A 0.3 m/s jump is inside the dead band: the law reads the low-pass.
+/// let read = leader_speed_prefilter(&p, &mut low_pass, 10.3);
+/// assert!((low_pass - 10.03).abs() < 1e-12 && (read - low_pass).abs() < 1e-12);
+/// // A 3 m/s jump passes but for δ.
+/// let mut low_pass = 10.0;
+/// assert!((leader_speed_prefilter(&p, &mut low_pass, 13.0) - 12.5).abs() < 1e-12);
+/// ```
+pub fn leader_speed_prefilter(p: &CthParams, low_pass_mps: &mut f64, leader_speed_mps: f64) -> f64 {
+    if p.leader_filter_s <= 0.0 || p.leader_deadband_mps <= 0.0 {
+        *low_pass_mps = leader_speed_mps;
+        return leader_speed_mps;
+    }
+    *low_pass_mps += (STEP_S / p.leader_filter_s).min(1.0) * (leader_speed_mps - *low_pass_mps);
+    let deviation = leader_speed_mps - *low_pass_mps;
+    let shrunk = deviation.signum() * (deviation.abs() - p.leader_deadband_mps).max(0.0);
+    *low_pass_mps + shrunk
 }
 
 /// The reference law over a batch of vehicles ([`CarFollowingModel`]).
@@ -169,6 +251,8 @@ pub struct Cth {
     params: CthParams,
     /// Each batch position's previous command (0 before the first step).
     previous_mps2: Vec<f64>,
+    /// Each batch position's leader-speed low-pass (`None` before its first step).
+    leader_low_pass_mps: Vec<Option<f64>>,
 }
 
 impl Cth {
@@ -178,6 +262,7 @@ impl Cth {
         Ok(Self {
             params,
             previous_mps2: Vec::new(),
+            leader_low_pass_mps: Vec::new(),
         })
     }
 
@@ -194,11 +279,16 @@ impl CarFollowingModel for Cth {
 
     fn accelerations(&mut self, input: &BatchInputs<'_>, out: &mut [f64]) {
         self.previous_mps2.resize(out.len(), 0.0);
+        self.leader_low_pass_mps.resize(out.len(), None);
         for (i, a) in out.iter_mut().enumerate() {
+            let v = input.speed_mps[i];
+            let leader = v + input.rel_speed_mps[i];
+            let low_pass = self.leader_low_pass_mps[i].get_or_insert(leader);
+            let leader_read = leader_speed_prefilter(&self.params, low_pass, leader);
             let law = cth_accel(
                 &self.params,
-                input.speed_mps[i],
-                input.rel_speed_mps[i],
+                v,
+                leader_read - v,
                 input.gap_m[i],
                 input.time_gap_s[i],
             );
@@ -293,6 +383,75 @@ mod tests {
                 ..CthParams::default()
             };
             assert!(Cth::new(q).is_err(), "smoothing {bad}");
+        }
+    }
+
+    /// The closing gain acts only while closing in; the prefilter starts at
+    /// each vehicle's leader, so the first command is the memoryless law's,
+    /// and then smooths a small leader jump per vehicle.
+    #[test]
+    fn closing_gain_and_prefilter_act_where_they_should() {
+        let base = CthParams::default();
+        let closing = CthParams {
+            closing_rel_speed_gain: Some(1.5),
+            ..base
+        };
+        assert_eq!(
+            cth_accel(&closing, 15.0, 0.5, 32.0, 2.0),
+            cth_accel(&base, 15.0, 0.5, 32.0, 2.0)
+        );
+        let (slow, fast) = (
+            cth_accel(&base, 15.0, -0.5, 32.0, 2.0),
+            cth_accel(&closing, 15.0, -0.5, 32.0, 2.0),
+        );
+        assert!(
+            (fast - slow + 0.5 * 0.5 / 2.0).abs() < 1e-12,
+            "{fast} {slow}"
+        );
+
+        let p = CthParams {
+            leader_filter_s: 1.0,
+            leader_deadband_mps: 0.5,
+            ..base
+        };
+        let mut m = Cth::new(p).unwrap();
+        let mut out = [0.0; 2];
+        let step = |m: &mut Cth, dv: [f64; 2], out: &mut [f64; 2]| {
+            let input = BatchInputs {
+                speed_mps: &[10.0, 20.0],
+                rel_speed_mps: &dv,
+                gap_m: &[17.0, 32.0],
+                time_gap_s: &[1.5, 1.5],
+            };
+            m.accelerations(&input, out);
+        };
+        step(&mut m, [0.0, 1.0], &mut out);
+        assert_eq!(out, [0.0, cth_accel(&base, 20.0, 1.0, 32.0, 1.5)]);
+        // The first vehicle's leader jumps by 0.3 m/s, inside the dead band:
+        // the law reads the low-pass, 0.03 m/s up; the second's holds.
+        let second = out[1];
+        step(&mut m, [0.3, 1.0], &mut out);
+        assert!(
+            (out[0] - cth_accel(&base, 10.0, 0.03, 17.0, 1.5)).abs() < 1e-12,
+            "{}",
+            out[0]
+        );
+        assert!((out[1] - second).abs() < 1e-12);
+        for bad in [
+            CthParams {
+                closing_rel_speed_gain: Some(0.0),
+                ..base
+            },
+            CthParams {
+                leader_filter_s: -1.0,
+                ..base
+            },
+            CthParams {
+                leader_deadband_mps: f64::INFINITY,
+                ..base
+            },
+        ] {
+            assert!(Cth::new(bad).is_err(), "{bad:?}");
         }
     }
 

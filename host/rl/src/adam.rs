@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 /// assert_eq!((c.lr, c.beta1, c.beta2, c.eps), (3e-4, 0.9, 0.999, 1e-8));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct AdamConfig {
     /// Learning rate.
     pub lr: f32,

@@ -28,7 +28,7 @@ pub const PRINTED_JERK_EXPONENT: f64 = 0.25;
 /// assert_eq!(headway_sim::reward::jerk_normaliser(&c), 60.0);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct RewardConfig {
     /// w1, weight of f_TTC (1).
     pub w_ttc: f64,

@@ -43,7 +43,8 @@ pub const TIME_GAPS_S: [f64; 3] = [1.0, 1.5, 2.0];
 pub struct SeedsPlan {
     /// The recipe's file, as given.
     pub config_path: String,
-    /// The recipe's text (each seed trains on exactly this).
+    /// The recipe's text, every value written out when the file extends
+    /// another ([`Td3Config::standalone_text`]); each seed trains on exactly this.
     pub config_text: String,
     /// The recipe as parsed (every value, defaults included).
     pub config: Td3Config,
@@ -114,9 +115,8 @@ pub fn plan_to(
     out: &Path,
 ) -> Result<(SeedsPlan, Vec<SeedJob>)> {
     ensure!(steps > 0, "--steps must be positive");
-    let text = std::fs::read_to_string(config)
-        .with_context(|| format!("cannot read {}", config.display()))?;
-    let cfg = Td3Config::from_toml_str(&text, &config.display().to_string())?;
+    let cfg = Td3Config::load(config)?;
+    let text = Td3Config::standalone_text(config)?;
     let plan = SeedsPlan {
         config_path: config.display().to_string(),
         config_text: text,

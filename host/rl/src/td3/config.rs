@@ -3,13 +3,13 @@
 
 use std::path::Path;
 
-use anyhow::{bail, ensure, Context, Result};
+use anyhow::{ensure, Context, Result};
 use headway_sim::leaders::noise::LeaderNoiseConfig;
 use headway_sim::leaders::ou::OuTrainingConfig;
 use headway_sim::leaders::steady::SteadyTrainingConfig;
 use serde::{Deserialize, Serialize};
 
-use super::OBS_DIM;
+use super::{config_file, OBS_DIM};
 use crate::adam::AdamConfig;
 use crate::caps::SmoothnessConfig;
 use crate::env::EnvConfig;
@@ -233,28 +233,53 @@ impl Td3Config {
     /// assert!(format!("{e:#}").contains("line 1"));
     /// ```
     pub fn from_toml_str(text: &str, name: &str) -> Result<Self> {
-        let cfg: Self = match toml::from_str(text) {
-            Ok(c) => c,
-            Err(e) => {
-                let line = e
-                    .span()
-                    .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
-                match line {
-                    Some(l) => bail!("{name}, line {l}: {}", e.message()),
-                    None => bail!("{name}: {}", e.message()),
-                }
-            }
-        };
+        let cfg: Self =
+            toml::from_str(text).map_err(|e| config_file::toml_error(&e, text, name))?;
         cfg.validate()
             .with_context(|| format!("{name}: invalid config"))?;
         Ok(cfg)
     }
 
-    /// Read and check a TOML config file.
+    /// Read and check a TOML config file, with the configs it extends
+    /// (`extends = "BASE.toml"`, [`config_file`](super::config_file)).
+    ///
+    /// ```
+    /// let dir = tempfile::tempdir().unwrap();
+    /// std::fs::write(dir.path().join("base.toml"), "batch_size = 64\n").unwrap();
+    /// let trial = dir.path().join("trial.toml");
+    /// std::fs::write(&trial, "extends = \"base.toml\"\ngamma = 0.95\n").unwrap();
+    /// let c = headway_rl::td3::Td3Config::load(&trial).unwrap();
+    /// assert_eq!((c.batch_size, c.gamma), (64, 0.95));
+    /// ```
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read config {}", path.display()))?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        config_file::load(path)
+    }
+
+    /// The whole config of the file at `path` as TOML: the file's own text,
+    /// or, when it extends another, every value of the merged config (a
+    /// file that stands alone, to copy into a run).
+    ///
+    /// ```
+    /// let dir = tempfile::tempdir().unwrap();
+    /// std::fs::write(dir.path().join("base.toml"), "batch_size = 64\n").unwrap();
+    /// let trial = dir.path().join("trial.toml");
+    /// std::fs::write(&trial, "extends = \"base.toml\"\ngamma = 0.95\n").unwrap();
+    /// let text = headway_rl::td3::Td3Config::standalone_text(&trial).unwrap();
+    /// let c = headway_rl::td3::Td3Config::from_toml_str(&text, "copy").unwrap();
+    /// assert_eq!(c, headway_rl::td3::Td3Config::load(&trial).unwrap());
+    /// ```
+    pub fn standalone_text(path: &Path) -> Result<String> {
+        if !config_file::extends_another(path)? {
+            return std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read config {}", path.display()));
+        }
+        let cfg = Self::load(path)?;
+        let body = toml::to_string(&cfg)
+            .with_context(|| format!("writing out the config of {}", path.display()))?;
+        Ok(format!(
+            "# The config of {} with the configs it extends, every value written out.\n{body}",
+            path.display()
+        ))
     }
 
     /// Check every value; the error names the field.
@@ -385,6 +410,31 @@ mod tests {
         }
         let closing = format!("{prior}closing_rel_speed_gain = 1.2\n");
         assert!(Td3Config::from_toml_str(&closing, "c.toml").is_ok());
+    }
+
+    /// Every config of `configs/` (trials included) loads with the files it
+    /// extends, and the text a run copies parses to the same config.
+    #[test]
+    fn every_config_loads_and_stands_alone() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let mut files: Vec<_> = ["", "trials"]
+            .iter()
+            .flat_map(|d| std::fs::read_dir(root.join(d)).unwrap())
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .collect();
+        files.sort();
+        assert!(files.len() >= 18, "{files:?}");
+        let mut extending = 0;
+        for f in &files {
+            let cfg = Td3Config::load(f).unwrap_or_else(|e| panic!("{e:#}"));
+            let text = Td3Config::standalone_text(f).unwrap();
+            extending += usize::from(text.starts_with("# The config of"));
+            let copy = Td3Config::from_toml_str(&text, "copy")
+                .unwrap_or_else(|e| panic!("{}: {e:#}", f.display()));
+            assert_eq!(copy, cfg, "{}", f.display());
+        }
+        assert!(extending >= 16, "the trials extend a recipe ({extending})");
     }
 
     #[test]

@@ -34,6 +34,7 @@
 
 mod checkpoint;
 mod config;
+pub mod config_file;
 mod evaluate;
 mod learner;
 mod policy;

@@ -63,7 +63,7 @@ impl ModelArgs {
 /// ```
 #[derive(Debug, Clone, clap::Args)]
 pub struct PolicyArgs {
-    /// `idm`, `cth`, `cth:K_S,K_V` or `cth:K_S,K_V,ALPHA` (the reference law), an actor.json (float policy), a .hwp blob (firmware controller) or an .onnx actor.
+    /// `idm`, `cth`, `cth:K_S,K_V`, `cth:K_S,K_V,ALPHA` or `cth:k_s=..,k_v=..,alpha=..,closing_k_v=..,tau=..,delta=..` (the reference law), an actor.json (float policy), a .hwp blob (firmware controller) or an .onnx actor.
     #[arg(long, value_name = "PATH")]
     pub policy: String,
     /// IDM parameter set of `--policy idm` (and of characterize's IDM baseline).

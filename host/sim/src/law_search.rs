@@ -21,15 +21,13 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::characterize::{characterize, CharacterizeConfig};
 use crate::eval::mean_abs_jerk_from;
 use crate::leaders::noise::LeaderNoiseConfig;
 use crate::leaders::Event;
-use crate::models::cth::{Cth, CthParams};
+use crate::models::cth::{Cth, CthParams, STEP_S};
 use crate::models::idm::{Idm, IdmParams};
 use crate::models::CarFollowingModel;
 use crate::platoon::simulate_events;
-use crate::sensor::{NoTarget, Radar};
 
 /// What to search (`docs/science.md` §9.10).
 ///
@@ -38,6 +36,7 @@ use crate::sensor::{NoTarget, Radar};
 /// assert_eq!((c.samples, c.time_gaps_s.len()), (2000, 3));
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct LawSearchConfig {
     /// Candidates drawn besides the law's defaults (candidate 0).
     pub samples: usize,
@@ -47,8 +46,11 @@ pub struct LawSearchConfig {
     pub time_gaps_s: Vec<f64>,
     /// The leader noise of the selection events (`docs/science.md` §4: the
     /// training's, which brings the smoothed leaders' jerk near the test
-    /// leaders'), drawn once per event from stream 2 of `seed`.
+    /// leaders'), drawn once per event in order.
     pub leader_noise: LeaderNoiseConfig,
+    /// Seed of the leader noise (its own, so that searches with different
+    /// `seed`s pick on the same selection events).
+    pub noise_seed: u64,
     /// Per objective, how many candidates are characterised, in ascending
     /// order of it, before the objective is reported without a pick
     /// (`None`: all of them).
@@ -62,6 +64,7 @@ impl Default for LawSearchConfig {
             seed: 7,
             time_gaps_s: vec![1.0, 1.5, 2.0],
             leader_noise: LeaderNoiseConfig::default(),
+            noise_seed: 1,
             max_characterized: None,
         }
     }
@@ -166,8 +169,8 @@ pub fn draw_law(rng: &mut impl Rng) -> CthParams {
 /// let (jerk, collisions) = follow_at_time_gaps(&idm, &[e], &[1.0, 2.0]).unwrap();
 /// assert_eq!((jerk.len(), collisions), (2, 0));
 /// ```
-pub fn follow_at_time_gaps(
-    model: &dyn Fn() -> Result<Box<dyn CarFollowingModel>>,
+pub fn follow_at_time_gaps<'m>(
+    model: &dyn Fn() -> Result<Box<dyn CarFollowingModel + 'm>>,
     events: &[Event],
     time_gaps_s: &[f64],
 ) -> Result<(Vec<f64>, usize)> {
@@ -183,11 +186,16 @@ pub fn follow_at_time_gaps(
 
 /// The events with the config's leader noise on each leader, in order.
 fn noisy_leaders(events: &[Event], cfg: &LawSearchConfig) -> Result<Vec<Event>> {
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-    rng.set_stream(2);
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.noise_seed);
     events
         .iter()
         .map(|e| {
+            ensure!(
+                (e.dt - STEP_S).abs() < 1e-9,
+                "event {}: time step {} s, but the law's memories step at {STEP_S} s",
+                e.id,
+                e.dt
+            );
             cfg.leader_noise
                 .validate(e.dt)
                 .with_context(|| format!("event {}", e.id))?;
@@ -201,33 +209,31 @@ fn noisy_leaders(events: &[Event], cfg: &LawSearchConfig) -> Result<Vec<Event>> 
         .collect()
 }
 
-/// Whether the law meets every line of the characterisation under `cfg`,
-/// behind the radar `headway characterize --policy cth` gives the law.
-fn meets_every_line(params: CthParams, cfg: &CharacterizeConfig) -> Result<bool> {
-    let radar = cfg.radar;
-    let factory = move || -> Result<Box<dyn CarFollowingModel>> {
-        Ok(Box::new(Radar::new(
-            Box::new(Cth::new(params)?),
-            radar,
-            NoTarget::Substitute,
-        )))
-    };
-    let c = characterize(&factory, cfg)?;
-    Ok(c.checks.all().iter().all(|check| check.holds))
-}
+/// Whether a law meets every line of the characterisation: the caller's
+/// (`headway law-search` characterises the law behind the radar, as
+/// `headway characterize --policy cth` does).
+pub type Verdict<'a> = dyn Fn(&CthParams) -> Result<bool> + 'a;
 
 /// Search (module docs). `selection` are the events the picks are chosen on.
 ///
 /// ```no_run
-/// use headway_sim::{characterize::CharacterizeConfig, law_search::*};
+/// use headway_sim::characterize::{characterize, CharacterizeConfig};
+/// use headway_sim::law_search::{law_search, LawSearchConfig};
+/// use headway_sim::models::{cth::Cth, CarFollowingModel};
 /// let events = headway_io::events::read_events("validation.csv.gz".as_ref()).unwrap();
-/// let s = law_search(&events, &LawSearchConfig::default(), &CharacterizeConfig::default()).unwrap();
+/// let ccfg = CharacterizeConfig::default();
+/// let verdict = |p: &headway_sim::models::cth::CthParams| -> anyhow::Result<bool> {
+///     let p = *p;
+///     let law = move || -> anyhow::Result<Box<dyn CarFollowingModel>> { Ok(Box::new(Cth::new(p)?)) };
+///     Ok(characterize(&law, &ccfg)?.checks.all().iter().all(|c| c.holds))
+/// };
+/// let s = law_search(&events, &LawSearchConfig::default(), &verdict).unwrap();
 /// println!("{:?}", s.picks);
 /// ```
 pub fn law_search(
     selection: &[Event],
     cfg: &LawSearchConfig,
-    characterize_cfg: &CharacterizeConfig,
+    meets_every_line: &Verdict<'_>,
 ) -> Result<LawSearch> {
     ensure!(!selection.is_empty(), "no selection events to search on");
     ensure!(
@@ -241,6 +247,10 @@ pub fn law_search(
     let (idm_mean_abs_jerk, idm_collisions) =
         follow_at_time_gaps(&idm, selection, &cfg.time_gaps_s)?;
     ensure!(idm_collisions == 0, "IDM collides on a selection event");
+    ensure!(
+        idm_mean_abs_jerk.iter().all(|j| j.is_finite() && *j > 0.0),
+        "IDM's mean |jerk| on the selection events must be positive to compare with, got {idm_mean_abs_jerk:?}"
+    );
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let laws: Vec<CthParams> = std::iter::once(CthParams::default())
         .chain((0..cfg.samples).map(|_| draw_law(&mut rng)))
@@ -302,9 +312,7 @@ pub fn law_search(
             pick.characterized += 1;
             let meets = match verdicts[i] {
                 Some(v) => v,
-                None => {
-                    *verdicts[i].insert(meets_every_line(candidates[i].params, characterize_cfg)?)
-                }
+                None => *verdicts[i].insert(meets_every_line(&candidates[i].params)?),
             };
             if meets {
                 pick.candidate = Some(i);
@@ -325,7 +333,7 @@ pub fn law_search(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::leaders::Event;
+    use crate::characterize::{characterize, CharacterizeConfig};
 
     /// A leader that brakes and speeds up again, with small fast wiggles.
     fn events() -> Vec<Event> {
@@ -351,59 +359,99 @@ mod tests {
             .collect()
     }
 
+    fn verdict(p: &CthParams) -> Result<bool> {
+        let p = *p;
+        let law = move || -> Result<Box<dyn CarFollowingModel>> { Ok(Box::new(Cth::new(p)?)) };
+        let c = characterize(&law, &CharacterizeConfig::quick())?;
+        Ok(c.checks.all().iter().all(|check| check.holds))
+    }
+
+    fn config() -> LawSearchConfig {
+        LawSearchConfig {
+            samples: 12,
+            seed: 3,
+            time_gaps_s: vec![1.0, 2.0],
+            ..LawSearchConfig::default()
+        }
+    }
+
     /// Every pick meets every line and is the lowest of its objective among
     /// the candidates that do: the search skips only failing candidates.
     #[test]
     fn each_pick_is_the_smoothest_candidate_that_meets_every_line() {
-        let cfg = LawSearchConfig {
-            samples: 12,
-            seed: 3,
-            time_gaps_s: vec![1.0, 2.0],
-            leader_noise: LeaderNoiseConfig::default(),
-            max_characterized: None,
-        };
-        let ccfg = CharacterizeConfig::quick();
-        let s = law_search(&events(), &cfg, &ccfg).unwrap();
+        let s = law_search(&events(), &config(), &verdict).unwrap();
         assert_eq!(s.candidates.len(), 13);
         assert_eq!(s.candidates[0].params, CthParams::default());
         assert_eq!(s.picks.len(), 3);
         let meets: Vec<bool> = s
             .candidates
             .iter()
-            .map(|c| c.mean_abs_jerk.is_some() && meets_every_line(c.params, &ccfg).unwrap())
+            .map(|c| c.mean_abs_jerk.is_some() && verdict(&c.params).unwrap())
             .collect();
         assert!(meets[0], "the default law meets every line");
         assert!(
             meets.iter().any(|m| !m),
             "some draw fails a line, so the test can tell"
         );
-        for (k, pick) in s.picks[..2].iter().enumerate() {
+        let ratios = |c: &Candidate| -> Vec<f64> {
+            let j = c.mean_abs_jerk.as_ref().unwrap();
+            j.iter()
+                .zip(&s.idm_mean_abs_jerk)
+                .map(|(a, b)| a / b)
+                .collect()
+        };
+        let objective = |k: usize, r: &[f64]| if k < 2 { r[k] } else { r[0].max(r[1]) };
+        for (k, pick) in s.picks.iter().enumerate() {
             let i = pick.candidate.expect("the default law at least");
-            let ratio =
-                |c: &Candidate| c.mean_abs_jerk.as_ref().unwrap()[k] / s.idm_mean_abs_jerk[k];
+            assert!(meets[i], "{}", pick.objective);
+            let best = objective(k, &ratios(&s.candidates[i]));
             for (j, c) in s.candidates.iter().enumerate() {
                 if meets[j] {
                     assert!(
-                        ratio(&s.candidates[i]) <= ratio(c),
+                        best <= objective(k, &ratios(c)),
                         "{}: {j} beats {i}",
                         pick.objective
                     );
                 }
             }
+            assert_eq!(
+                pick.selection_ratio.as_deref(),
+                Some(&ratios(&s.candidates[i])[..])
+            );
         }
-        // The same seed draws the same laws.
-        let again = law_search(&events(), &cfg, &ccfg).unwrap();
-        assert_eq!(again, s);
+        assert_eq!(s.picks[2].objective, "every T");
+        // The same seeds draw the same laws and the same noise.
+        assert_eq!(law_search(&events(), &config(), &verdict).unwrap(), s);
+    }
+
+    /// With no law meeting every line within the budget, no pick.
+    #[test]
+    fn an_objective_without_a_passing_law_has_no_pick() {
+        let cfg = LawSearchConfig {
+            max_characterized: Some(2),
+            ..config()
+        };
+        let s = law_search(&events(), &cfg, &|_: &CthParams| Ok(false)).unwrap();
+        for pick in &s.picks {
+            assert_eq!(
+                (pick.candidate, pick.characterized),
+                (None, 2),
+                "{}",
+                pick.objective
+            );
+        }
     }
 
     #[test]
-    fn no_selection_events_is_an_error() {
-        let e = law_search(
-            &[],
-            &LawSearchConfig::default(),
-            &CharacterizeConfig::quick(),
-        )
-        .unwrap_err();
+    fn bad_input_is_an_error() {
+        let e = law_search(&[], &config(), &verdict).unwrap_err();
         assert!(e.to_string().contains("selection events"), "{e}");
+        let mut coarse = events();
+        coarse[1].dt = 0.2;
+        let e = format!(
+            "{:#}",
+            law_search(&coarse, &config(), &verdict).unwrap_err()
+        );
+        assert!(e.contains("event 1") && e.contains("0.1 s"), "{e}");
     }
 }

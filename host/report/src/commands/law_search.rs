@@ -12,16 +12,17 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::{ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 
+use super::characterize::model_factory;
+use super::models::IdmSet;
+use super::policy_file::{reference_spec, PolicyFile};
 use headway_io::events::read_events;
 use headway_io::output::{OutDir, RunInfo};
-use headway_sim::characterize::CharacterizeConfig;
+use headway_sim::characterize::{characterize, CharacterizeConfig};
 use headway_sim::law_search::{follow_at_time_gaps, law_search, LawSearch, LawSearchConfig};
-use headway_sim::models::cth::{Cth, CthParams};
-use headway_sim::models::idm::{Idm, IdmParams};
-use headway_sim::models::CarFollowingModel;
+use headway_sim::models::cth::{CthParams, STEP_S};
 
 /// A pick followed over the test events.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -30,6 +31,8 @@ pub struct TestedPick {
     pub objective: String,
     /// The law.
     pub params: CthParams,
+    /// The law as a `--policy` spec, its values in full ([`reference_spec`]).
+    pub policy: String,
     /// Its mean |jerk| over IDM's at each T on the selection events.
     pub selection_ratio: Vec<f64>,
     /// Its mean |jerk| at each T on the test events, m/s³.
@@ -51,6 +54,10 @@ pub struct LawSearchReport {
     pub test_file: String,
     /// IDM's mean |jerk| at each T on the test events, m/s³.
     pub idm_test_mean_abs_jerk: Vec<f64>,
+    /// IDM's collisions on the test events, over every T.
+    pub idm_test_collisions: usize,
+    /// The characterisation each candidate is checked under.
+    pub characterize: CharacterizeConfig,
     /// The objectives that have a pick, measured on the test events.
     pub picks: Vec<TestedPick>,
     /// The search itself (every candidate on the selection events).
@@ -64,16 +71,36 @@ pub fn law_search_to(
     cfg: &LawSearchConfig,
     out: &Path,
 ) -> Result<LawSearchReport> {
+    ensure!(
+        !cfg.time_gaps_s.is_empty(),
+        "--time-gaps: give at least one time gap"
+    );
     let selection = read_events(selection_file)?;
     let test = read_events(test_file)?;
     let characterize_cfg = CharacterizeConfig::default();
-    let search = law_search(&selection, cfg, &characterize_cfg)
+    characterize_cfg.validate()?;
+    ensure!(
+        (characterize_cfg.dt_s - STEP_S).abs() < 1e-9,
+        "the characterisation steps at {} s, the law's memories at {STEP_S} s",
+        characterize_cfg.dt_s
+    );
+    let meets_every_line = |p: &CthParams| -> Result<bool> {
+        let law = PolicyFile::Reference(*p);
+        let factory = model_factory(&law, Some(characterize_cfg.radar));
+        let c = characterize(&factory, &characterize_cfg)?;
+        Ok(c.checks.all().iter().all(|check| check.holds))
+    };
+    let search = law_search(&selection, cfg, &meets_every_line)
         .with_context(|| format!("the law search on {}", selection_file.display()))?;
     let ts = &cfg.time_gaps_s;
-    let idm =
-        || -> Result<Box<dyn CarFollowingModel>> { Ok(Box::new(Idm::new(IdmParams::spec())?)) };
-    let (idm_test, _) = follow_at_time_gaps(&idm, &test, ts)
+    let idm = PolicyFile::Idm(IdmSet::Spec);
+    let (idm_test, idm_test_collisions) = follow_at_time_gaps(&|| idm.model(), &test, ts)
         .with_context(|| format!("IDM on {}", test_file.display()))?;
+    ensure!(
+        idm_test.iter().all(|j| j.is_finite() && *j > 0.0),
+        "IDM's mean |jerk| on {} must be positive to compare with, got {idm_test:?}",
+        test_file.display()
+    );
     let mut picks = Vec::new();
     for pick in &search.picks {
         let (Some(i), Some(selection_ratio)) = (pick.candidate, pick.selection_ratio.clone())
@@ -81,12 +108,13 @@ pub fn law_search_to(
             continue;
         };
         let params = search.candidates[i].params;
-        let law = move || -> Result<Box<dyn CarFollowingModel>> { Ok(Box::new(Cth::new(params)?)) };
-        let (jerk, collisions) = follow_at_time_gaps(&law, &test, ts)
+        let law = PolicyFile::Reference(params);
+        let (jerk, collisions) = follow_at_time_gaps(&|| law.model(), &test, ts)
             .with_context(|| format!("the {} pick on {}", pick.objective, test_file.display()))?;
         picks.push(TestedPick {
             objective: pick.objective.clone(),
             params,
+            policy: reference_spec(&params),
             selection_ratio,
             test_ratio: jerk.iter().zip(&idm_test).map(|(a, b)| a / b).collect(),
             test_mean_abs_jerk: jerk,
@@ -96,13 +124,15 @@ pub fn law_search_to(
     let config = serde_json::json!({
         "selection_file": selection_file.display().to_string(),
         "test_file": test_file.display().to_string(),
-        "law_search": cfg, "characterize": "CharacterizeConfig::default()",
+        "law_search": cfg, "characterize": characterize_cfg,
     });
     let report = LawSearchReport {
         run: RunInfo::new("law-search", Some(cfg.seed), config),
         selection_file: selection_file.display().to_string(),
         test_file: test_file.display().to_string(),
         idm_test_mean_abs_jerk: idm_test,
+        idm_test_collisions,
+        characterize: characterize_cfg,
         picks,
         search,
     };
@@ -132,23 +162,25 @@ pub fn summary_text(r: &LawSearchReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{} laws (the default and {} drawn with seed {}), {collision_free} without a collision on {} (leader noise σ_a {} m/s²)",
+        "{} laws (the default and {} drawn with seed {}), {collision_free} without a collision on {} (leader noise σ_a {} m/s², seed {})",
         r.search.candidates.len(),
         s_cfg.samples,
         s_cfg.seed,
         r.selection_file,
-        s_cfg.leader_noise.accel_std_mps2
+        s_cfg.leader_noise.accel_std_mps2,
+        s_cfg.noise_seed
     );
     let _ = writeln!(
         s,
-        "IDM mean |jerk| at T = {} s: selection {}, test {} m/s³",
+        "IDM mean |jerk| at T = {} s: selection {}, test {} m/s³ ({} test collisions)",
         ts.join(" / "),
         list(&r.search.idm_mean_abs_jerk),
-        list(&r.idm_test_mean_abs_jerk)
+        list(&r.idm_test_mean_abs_jerk),
+        r.idm_test_collisions
     );
     let _ = writeln!(
         s,
-        "the smoothest law that meets every line of characterize, per objective (mean |jerk| over IDM's):"
+        "per objective, the law smoothest on the selection events that meets every line of characterize (mean |jerk| over IDM's):"
     );
     for p in &r.search.picks {
         let Some(t) = r.picks.iter().find(|t| t.objective == p.objective) else {
@@ -159,19 +191,11 @@ pub fn summary_text(r: &LawSearchReport) -> String {
             );
             continue;
         };
-        let q = &t.params;
-        let closing = q
-            .closing_rel_speed_gain
-            .map_or("-".to_string(), |k| format!("{k:.2}"));
         let _ = writeln!(
             s,
-            "  {}: k_S {:.3}, k_V {:.2}, closing k_V {closing}, α {:.2}, τ {:.2} s, δ {:.2} m/s ({} characterised): selection {}, test {} (jerk {} m/s³, {} collisions)",
+            "  {}: {} ({} characterised): selection {}, test {} (jerk {} m/s³, {} collisions)",
             t.objective,
-            q.gap_gain_per_s2,
-            q.rel_speed_gain,
-            q.smoothing,
-            q.leader_filter_s,
-            q.leader_deadband_mps,
+            t.policy,
             p.characterized,
             list(&t.selection_ratio),
             list(&t.test_ratio),
@@ -180,4 +204,46 @@ pub fn summary_text(r: &LawSearchReport) -> String {
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::commands::policy_file::load;
+    use headway_io::data_dir::{resolve, test_events, Split};
+
+    /// A small search on the shipped data: the picks' specs load back to
+    /// their laws, the test figures are IDM's ratios, the files are written.
+    #[test]
+    fn a_small_search_writes_its_picks() {
+        let data = resolve(None).unwrap();
+        let out = tempfile::tempdir().unwrap();
+        let cfg = LawSearchConfig {
+            samples: 4,
+            ..LawSearchConfig::default()
+        };
+        let r = law_search_to(
+            &Split::of(&data, 1).validation,
+            &test_events(&data),
+            &cfg,
+            out.path(),
+        )
+        .unwrap();
+        assert_eq!(r.search.candidates.len(), 5);
+        assert!(!r.picks.is_empty(), "the default law meets every line");
+        for t in &r.picks {
+            let PolicyFile::Reference(p) = load(&t.policy, IdmSet::Spec).unwrap() else {
+                panic!("{}", t.policy)
+            };
+            assert_eq!(p, t.params);
+            for (k, ratio) in t.test_ratio.iter().enumerate() {
+                let expected = t.test_mean_abs_jerk[k] / r.idm_test_mean_abs_jerk[k];
+                assert!((ratio - expected).abs() < 1e-12);
+            }
+        }
+        let summary = std::fs::read_to_string(out.path().join("summary.txt")).unwrap();
+        assert_eq!(summary, summary_text(&r));
+        assert!(summary.contains(&r.picks[0].policy), "{summary}");
+        assert!(out.path().join("law_search.json").is_file());
+    }
 }

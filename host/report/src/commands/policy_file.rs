@@ -78,7 +78,7 @@ pub fn training_config(path: &Path) -> Result<Option<headway_rl::td3::Td3Config>
     Ok(Some(cfg))
 }
 
-/// Load `spec`: `idm`, `cth[:K_S,K_V]`, or a path ending in `.json`, `.hwp` or `.onnx`.
+/// Load `spec`: `idm`, `cth[:...]` (the reference law in the forms [`reference_spec`] names), or a path ending in `.json`, `.hwp` or `.onnx`.
 /// `idm_set` applies to `idm`. Errors name the file and what is wrong.
 ///
 /// ```
@@ -110,9 +110,16 @@ pub fn load(spec: &str, idm_set: IdmSet) -> Result<PolicyFile> {
     }
 }
 
+/// The names of the reference law's values in `cth:NAME=VALUE,...`, with
+/// their fields of [`CthParams`].
+const REFERENCE_KEYS: [&str; 6] = ["k_s", "k_v", "alpha", "closing_k_v", "tau", "delta"];
+
 /// `cth` (the reference law's defaults), `cth:K_S,K_V` (its gap gain
-/// and relative-speed gain, everything else default) or `cth:K_S,K_V,ALPHA`
-/// (and its command lag α); `rest` is what follows `cth` in `spec`.
+/// and relative-speed gain, everything else default), `cth:K_S,K_V,ALPHA`
+/// (and its command lag α), or `cth:NAME=VALUE,...` with the names
+/// `k_s`, `k_v`, `alpha`, `closing_k_v` (the closing gain), `tau` and
+/// `delta` (the leader prefilter) of `docs/science.md` §2c and §9.10
+/// ([`reference_spec`] writes it); `rest` is what follows `cth` in `spec`.
 ///
 /// ```
 /// use headway_report::commands::{policy_file::{load, PolicyFile}, models::IdmSet};
@@ -124,10 +131,34 @@ pub fn load(spec: &str, idm_set: IdmSet) -> Result<PolicyFile> {
 /// assert_eq!(p.smoothing, 0.3);
 /// let e = format!("{:#}", load("cth:0.1,1.0,0", IdmSet::Spec).unwrap_err());
 /// assert!(e.contains("smoothing"), "{e}");
+/// let PolicyFile::Reference(p) = load("cth:k_v=0.9,closing_k_v=1.2,tau=1,delta=0.3", IdmSet::Spec).unwrap() else { panic!() };
+/// assert_eq!((p.rel_speed_gain, p.closing_rel_speed_gain, p.leader_deadband_mps), (0.9, Some(1.2), 0.3));
+/// let e = format!("{:#}", load("cth:k_v=0.9,gain=2", IdmSet::Spec).unwrap_err());
+/// assert!(e.contains("`gain`") && e.contains("closing_k_v"), "{e}");
 /// ```
 fn reference_law(spec: &str, rest: &str) -> Result<PolicyFile> {
     let mut p = CthParams::default();
-    if !rest.is_empty() {
+    if rest.contains('=') {
+        for pair in rest.trim_start_matches(':').split(',') {
+            let (key, value) = pair.split_once('=').unwrap_or((pair, ""));
+            let (key, value) = (key.trim(), value.trim());
+            let Ok(v) = value.parse::<f64>() else {
+                bail!("--policy {spec}: `{key}` needs a number, got `{value}`");
+            };
+            match key {
+                "k_s" => p.gap_gain_per_s2 = v,
+                "k_v" => p.rel_speed_gain = v,
+                "alpha" => p.smoothing = v,
+                "closing_k_v" => p.closing_rel_speed_gain = Some(v),
+                "tau" => p.leader_filter_s = v,
+                "delta" => p.leader_deadband_mps = v,
+                _ => bail!(
+                    "--policy {spec}: unknown name `{key}` (expected one of {})",
+                    REFERENCE_KEYS.join(", ")
+                ),
+            }
+        }
+    } else if !rest.is_empty() {
         let gains: Vec<Option<f64>> = rest
             .strip_prefix(':')
             .unwrap_or("?")
@@ -140,12 +171,43 @@ fn reference_law(spec: &str, rest: &str) -> Result<PolicyFile> {
                 (p.gap_gain_per_s2, p.rel_speed_gain, p.smoothing) = (k_s, k_v, alpha)
             }
             _ => bail!(
-                "--policy {spec}: expected `cth`, `cth:K_S,K_V` or `cth:K_S,K_V,ALPHA` (numbers, e.g. cth:0.1,1.0)"
+                "--policy {spec}: expected `cth`, `cth:K_S,K_V`, `cth:K_S,K_V,ALPHA` or `cth:NAME=VALUE,...` (numbers, e.g. cth:0.1,1.0)"
             ),
         }
     }
     p.validate().with_context(|| format!("--policy {spec}"))?;
     Ok(PolicyFile::Reference(p))
+}
+
+/// The `--policy` spec of the reference law `p` (`cth:NAME=VALUE,...`, the
+/// values in full: it loads back to `p` exactly where `p` keeps the
+/// defaults of the values the spec has no name for, S0, v_set, k_C and the
+/// clamps).
+///
+/// ```
+/// use headway_report::commands::{policy_file::{load, reference_spec, PolicyFile}, models::IdmSet};
+/// use headway_sim::models::cth::CthParams;
+/// let p = CthParams { gap_gain_per_s2: 0.1 / 3.0, closing_rel_speed_gain: Some(1.2), ..Default::default() };
+/// let spec = reference_spec(&p);
+/// assert!(spec.starts_with("cth:k_s=0.0333"), "{spec}");
+/// let PolicyFile::Reference(q) = load(&spec, IdmSet::Spec).unwrap() else { panic!() };
+/// assert_eq!(q, p);
+/// ```
+pub fn reference_spec(p: &CthParams) -> String {
+    let mut spec = format!(
+        "cth:k_s={},k_v={},alpha={}",
+        p.gap_gain_per_s2, p.rel_speed_gain, p.smoothing
+    );
+    if let Some(k) = p.closing_rel_speed_gain {
+        spec.push_str(&format!(",closing_k_v={k}"));
+    }
+    if p.leader_filter_s != 0.0 || p.leader_deadband_mps != 0.0 {
+        spec.push_str(&format!(
+            ",tau={},delta={}",
+            p.leader_filter_s, p.leader_deadband_mps
+        ));
+    }
+    spec
 }
 
 /// Read an `actor.json` (the file of `headway train`, or a bare [`Policy`]).

@@ -78,6 +78,9 @@ pub struct Candidate {
     /// Mean |jerk| at each T of the config, m/s³; `None` when the law
     /// collides on a selection event at some T.
     pub mean_abs_jerk: Option<Vec<f64>>,
+    /// Whether it meets every line of the characterisation; `None`: not
+    /// characterised (no objective reached it before its pick).
+    pub meets_every_line: Option<bool>,
 }
 
 /// The smoothest candidate for one objective that meets every line.
@@ -199,10 +202,17 @@ fn noisy_leaders(events: &[Event], cfg: &LawSearchConfig) -> Result<Vec<Event>> 
             cfg.leader_noise
                 .validate(e.dt)
                 .with_context(|| format!("event {}", e.id))?;
+            let leader_speed_mps = cfg
+                .leader_noise
+                .perturb(&e.leader_speed_mps, e.dt, &mut rng);
+            let relative_speed_mps = leader_speed_mps
+                .iter()
+                .zip(&e.follower_speed_mps)
+                .map(|(l, f)| l - f)
+                .collect();
             Ok(Event {
-                leader_speed_mps: cfg
-                    .leader_noise
-                    .perturb(&e.leader_speed_mps, e.dt, &mut rng),
+                leader_speed_mps,
+                relative_speed_mps,
                 ..e.clone()
             })
         })
@@ -255,7 +265,7 @@ pub fn law_search(
     let laws: Vec<CthParams> = std::iter::once(CthParams::default())
         .chain((0..cfg.samples).map(|_| draw_law(&mut rng)))
         .collect();
-    let candidates = laws
+    let mut candidates = laws
         .into_par_iter()
         .map(|params| {
             let law = || -> Result<Box<dyn CarFollowingModel>> { Ok(Box::new(Cth::new(params)?)) };
@@ -264,6 +274,7 @@ pub fn law_search(
             Ok(Candidate {
                 params,
                 mean_abs_jerk,
+                meets_every_line: None,
             })
         })
         .collect::<Result<Vec<_>>>()?;
@@ -321,6 +332,9 @@ pub fn law_search(
             }
         }
         picks.push(pick);
+    }
+    for (c, verdict) in candidates.iter_mut().zip(verdicts) {
+        c.meets_every_line = verdict;
     }
     Ok(LawSearch {
         config: cfg.clone(),
@@ -420,6 +434,11 @@ mod tests {
             );
         }
         assert_eq!(s.picks[2].objective, "every T");
+        for (c, m) in s.candidates.iter().zip(&meets) {
+            if let Some(v) = c.meets_every_line {
+                assert_eq!(v, *m, "{:?}", c.params);
+            }
+        }
         // The same seeds draw the same laws and the same noise.
         assert_eq!(law_search(&events(), &config(), &verdict).unwrap(), s);
     }

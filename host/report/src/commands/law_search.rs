@@ -178,6 +178,35 @@ pub fn summary_text(r: &LawSearchReport) -> String {
         list(&r.idm_test_mean_abs_jerk),
         r.idm_test_collisions
     );
+    let options: [(&str, fn(&CthParams) -> bool); 4] = [
+        ("no option", |p| {
+            p.closing_rel_speed_gain.is_none() && !p.has_memory()
+        }),
+        ("a closing gain", |p| p.closing_rel_speed_gain.is_some()),
+        ("a prefilter", |p| {
+            p.leader_filter_s > 0.0 && p.leader_deadband_mps > 0.0
+        }),
+        ("a command lag", |p| p.smoothing < 1.0),
+    ];
+    let counts: Vec<String> = options
+        .iter()
+        .map(|(name, has)| {
+            let checked: Vec<bool> = r
+                .search
+                .candidates
+                .iter()
+                .filter(|c| has(&c.params))
+                .filter_map(|c| c.meets_every_line)
+                .collect();
+            let met = checked.iter().filter(|m| **m).count();
+            format!("{name} {met} of {}", checked.len())
+        })
+        .collect();
+    let _ = writeln!(
+        s,
+        "characterised laws that meet every line, by option: {}",
+        counts.join(", ")
+    );
     let _ = writeln!(
         s,
         "per objective, the law smoothest on the selection events that meets every line of characterize (mean |jerk| over IDM's):"

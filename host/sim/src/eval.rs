@@ -187,12 +187,8 @@ pub fn summarise(
     cfg: &EvalConfig,
 ) -> EvalSummary {
     let per_event: Vec<EventEval> = runs.iter().map(|r| event_eval(r, cfg)).collect();
-    let (mut js, mut jn) = (0.0, 0usize);
     let (mut ts, mut tn) = (0.0, 0usize);
     for r in runs {
-        let (s, n) = jerk_sum(r, 1);
-        js += s;
-        jn += n;
         for (g, v) in r.gap_m.iter().zip(&r.speed_mps) {
             if *v > cfg.time_gap_min_speed_mps {
                 ts += g / v;
@@ -217,7 +213,7 @@ pub fn summarise(
             .iter()
             .filter_map(|e| e.min_ttc_s)
             .min_by(f64::total_cmp),
-        mean_abs_jerk: if jn > 0 { js / jn as f64 } else { 0.0 },
+        mean_abs_jerk: mean_abs_jerk_from(runs, 1),
         mean_time_gap_s: (tn > 0).then(|| ts / tn as f64),
         mean_reward: None,
         per_event,

@@ -25,7 +25,7 @@ use super::policy_file::PolicyFile;
 use crate::plot::{xy_chart, ChartSpec, Series};
 use headway_io::events::read_events;
 use headway_io::output::{OutDir, RunInfo};
-use headway_sim::eval::{mean_abs_jerk_from, summarise, EvalConfig};
+use headway_sim::eval::mean_abs_jerk_from;
 use headway_sim::jerk_bound::{jerk_bound, JerkBound, JerkBoundConfig};
 use headway_sim::jerk_floor::{
     floor_gain2, jerk_floor, law_gain2, leader_jerk_spectrum, prefiltered_gain2, string_budget,
@@ -90,7 +90,6 @@ pub fn jerk_floor_to(
     let spectrum = leader_jerk_spectrum(&events, WINDOW, BINS)
         .with_context(|| format!("the leaders' jerk spectrum of {}", events_file.display()))?;
     let rows = jerk_floor(&spectrum, time_gaps_s);
-    let cfg = EvalConfig::default();
     let bound_cfg = JerkBoundConfig::default();
     let mut measured = Vec::with_capacity(time_gaps_s.len());
     let mut bounds = Vec::with_capacity(time_gaps_s.len());
@@ -106,8 +105,10 @@ pub fn jerk_floor_to(
             let mut model = p.model()?;
             let runs = simulate_events(model.as_mut(), &events, t)
                 .with_context(|| format!("following {} at T = {t} s", events_file.display()))?;
-            let whole = summarise(p.info(), &runs, t, &cfg).mean_abs_jerk;
-            Ok((whole, mean_abs_jerk_from(&runs, bound.taps + 2)))
+            Ok((
+                mean_abs_jerk_from(&runs, 1),
+                mean_abs_jerk_from(&runs, bound.taps + 2),
+            ))
         };
         let law = jerk(PolicyFile::Reference(CthParams::default()))?;
         let idm = jerk(PolicyFile::Idm(IdmSet::Spec))?;

@@ -183,9 +183,7 @@ pub fn summary_text(r: &LawSearchReport) -> String {
             p.closing_rel_speed_gain.is_none() && !p.has_memory()
         }),
         ("a closing gain", |p| p.closing_rel_speed_gain.is_some()),
-        ("a prefilter", |p| {
-            p.leader_filter_s > 0.0 && p.leader_deadband_mps > 0.0
-        }),
+        ("a prefilter", CthParams::has_prefilter),
         ("a command lag", |p| p.smoothing < 1.0),
     ];
     let counts: Vec<String> = options

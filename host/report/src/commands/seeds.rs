@@ -44,7 +44,7 @@ pub struct SeedsPlan {
     /// The recipe's file, as given.
     pub config_path: String,
     /// The recipe's text, every value written out when the file extends
-    /// another ([`Td3Config::standalone_text`]); each seed trains on exactly this.
+    /// another ([`Td3Config::load_standalone`]); each seed trains on exactly this.
     pub config_text: String,
     /// The recipe as parsed (every value, defaults included).
     pub config: Td3Config,
@@ -115,8 +115,7 @@ pub fn plan_to(
     out: &Path,
 ) -> Result<(SeedsPlan, Vec<SeedJob>)> {
     ensure!(steps > 0, "--steps must be positive");
-    let cfg = Td3Config::load(config)?;
-    let text = Td3Config::standalone_text(config)?;
+    let (cfg, text) = Td3Config::load_standalone(config)?;
     let plan = SeedsPlan {
         config_path: config.display().to_string(),
         config_text: text,

@@ -252,10 +252,10 @@ impl Td3Config {
     /// assert_eq!((c.batch_size, c.gamma), (64, 0.95));
     /// ```
     pub fn load(path: &Path) -> Result<Self> {
-        config_file::load(path)
+        Ok(config_file::load(path)?.0)
     }
 
-    /// The whole config of the file at `path` as TOML: the file's own text,
+    /// [`Self::load`], with the whole config as TOML: the file's own text,
     /// or, when it extends another, every value of the merged config (a
     /// file that stands alone, to copy into a run).
     ///
@@ -264,22 +264,22 @@ impl Td3Config {
     /// std::fs::write(dir.path().join("base.toml"), "batch_size = 64\n").unwrap();
     /// let trial = dir.path().join("trial.toml");
     /// std::fs::write(&trial, "extends = \"base.toml\"\ngamma = 0.95\n").unwrap();
-    /// let text = headway_rl::td3::Td3Config::standalone_text(&trial).unwrap();
+    /// let (cfg, text) = headway_rl::td3::Td3Config::load_standalone(&trial).unwrap();
     /// let c = headway_rl::td3::Td3Config::from_toml_str(&text, "copy").unwrap();
-    /// assert_eq!(c, headway_rl::td3::Td3Config::load(&trial).unwrap());
+    /// assert_eq!(c, cfg);
     /// ```
-    pub fn standalone_text(path: &Path) -> Result<String> {
-        if !config_file::extends_another(path)? {
-            return std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read config {}", path.display()));
-        }
-        let cfg = Self::load(path)?;
-        let body = toml::to_string(&cfg)
-            .with_context(|| format!("writing out the config of {}", path.display()))?;
-        Ok(format!(
-            "# The config of {} with the configs it extends, every value written out.\n{body}",
-            path.display()
-        ))
+    pub fn load_standalone(path: &Path) -> Result<(Self, String)> {
+        let (cfg, own) = config_file::load(path)?;
+        let text = match own {
+            Some(text) => text,
+            None => format!(
+                "# The config of {} with the configs it extends, every value written out.\n{}",
+                path.display(),
+                toml::to_string(&cfg)
+                    .with_context(|| format!("writing out the config of {}", path.display()))?
+            ),
+        };
+        Ok((cfg, text))
     }
 
     /// Check every value; the error names the field.
@@ -427,8 +427,7 @@ mod tests {
         assert!(files.len() >= 18, "{files:?}");
         let mut extending = 0;
         for f in &files {
-            let cfg = Td3Config::load(f).unwrap_or_else(|e| panic!("{e:#}"));
-            let text = Td3Config::standalone_text(f).unwrap();
+            let (cfg, text) = Td3Config::load_standalone(f).unwrap_or_else(|e| panic!("{e:#}"));
             extending += usize::from(text.starts_with("# The config of"));
             let copy = Td3Config::from_toml_str(&text, "copy")
                 .unwrap_or_else(|e| panic!("{}: {e:#}", f.display()));

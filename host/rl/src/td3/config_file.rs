@@ -72,17 +72,20 @@ fn merge(base: &mut Table, over: Table) {
     }
 }
 
-/// The merged table of `path` and every file it extends; `chain` holds the
-/// files on the way here (a file that comes back is an error).
-fn resolve(path: &Path, chain: &mut Vec<PathBuf>) -> Result<Table> {
+fn read(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path).with_context(|| format!("cannot read config {}", path.display()))
+}
+
+/// The merged table of `path` (whose text is `text`) and every file it
+/// extends, and whether it extends one; `chain` holds the files on the way
+/// here (a file that comes back is an error).
+fn resolve(path: &Path, text: &str, chain: &mut Vec<PathBuf>) -> Result<(Table, bool)> {
     let name = path.display().to_string();
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read config {name}"))?;
-    let (base, own) = split_extends(&text, &name)?;
+    let (base, own) = split_extends(text, &name)?;
     toml::from_str::<Td3Config>(&own).map_err(|e| toml_error(&e, &own, &name))?;
     let own: Table = toml::from_str(&own).map_err(|e| toml_error(&e, &own, &name))?;
     let Some(base) = base else {
-        return Ok(own);
+        return Ok((own, false));
     };
     let base_path = path.parent().unwrap_or(Path::new(".")).join(&base);
     let key = base_path.canonicalize().with_context(|| {
@@ -98,20 +101,23 @@ fn resolve(path: &Path, chain: &mut Vec<PathBuf>) -> Result<Table> {
         );
     }
     chain.push(key);
-    let mut table =
-        resolve(&base_path, chain).with_context(|| format!("the base config of {name}"))?;
+    let (mut table, _) = resolve(&base_path, &read(&base_path)?, chain)
+        .with_context(|| format!("the base config of {name}"))?;
     chain.pop();
     merge(&mut table, own);
-    Ok(table)
+    Ok((table, true))
 }
 
-/// The config of `path`, its bases merged in, checked.
-pub(super) fn load(path: &Path) -> Result<Td3Config> {
+/// The config of `path`, its bases merged in, checked; with the file's own
+/// text when it extends nothing (`None`: the text alone is not the whole
+/// config).
+pub(super) fn load(path: &Path) -> Result<(Td3Config, Option<String>)> {
     let name = path.display().to_string();
+    let text = read(path)?;
     let mut chain = vec![path
         .canonicalize()
         .with_context(|| format!("cannot read config {name}"))?];
-    let table = resolve(path, &mut chain)?;
+    let (table, extends) = resolve(path, &text, &mut chain)?;
     let cfg: Td3Config = toml::Value::Table(table)
         .try_into()
         .map_err(|e: toml::de::Error| {
@@ -119,16 +125,7 @@ pub(super) fn load(path: &Path) -> Result<Td3Config> {
         })?;
     cfg.validate()
         .with_context(|| format!("{name}: invalid config"))?;
-    Ok(cfg)
-}
-
-/// Whether the file at `path` extends another (its text alone is then not
-/// the whole config).
-pub(super) fn extends_another(path: &Path) -> Result<bool> {
-    let name = path.display().to_string();
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read config {name}"))?;
-    Ok(split_extends(&text, &name)?.0.is_some())
+    Ok((cfg, (!extends).then_some(text)))
 }
 
 #[cfg(test)]
@@ -155,12 +152,15 @@ mod tests {
             "t.toml",
             "# a trial\nextends = \"../base.toml\"\ngamma = 0.95\n[env]\ntime_gaps_s = [1.5]\n",
         );
-        let c = load(&trial).unwrap();
+        let (c, own) = load(&trial).unwrap();
         let mut expected = Td3Config::default();
         (expected.batch_size, expected.gamma) = (64, 0.95);
         expected.env.time_gaps_s = vec![1.5];
         assert_eq!(c, expected);
-        assert!(extends_another(&trial).unwrap());
+        assert!(
+            own.is_none(),
+            "the trial's text alone is not the whole config"
+        );
     }
 
     #[test]
@@ -206,7 +206,7 @@ mod tests {
             "w.toml",
             "extends = \"p.toml\"\nbatch_size = 2000000\n",
         );
-        assert_eq!(load(&ok).unwrap().batch_size, 2_000_000);
+        assert_eq!(load(&ok).unwrap().0.batch_size, 2_000_000);
         let alone = write(dir.path(), "w2.toml", "batch_size = 2000000\n");
         assert!(format!("{:#}", load(&alone).unwrap_err()).contains("buffer_size"));
     }

@@ -155,7 +155,19 @@ impl CthParams {
     /// assert!(CthParams { leader_filter_s: 1.0, leader_deadband_mps: 0.2, ..Default::default() }.has_memory());
     /// ```
     pub fn has_memory(&self) -> bool {
-        self.smoothing < 1.0 || (self.leader_filter_s > 0.0 && self.leader_deadband_mps > 0.0)
+        self.smoothing < 1.0 || self.has_prefilter()
+    }
+
+    /// Whether the leader-speed prefilter acts (τ > 0 and δ > 0;
+    /// [`leader_speed_prefilter`]).
+    ///
+    /// ```
+    /// use headway_sim::models::cth::CthParams;
+    /// assert!(!CthParams { leader_filter_s: 1.0, ..Default::default() }.has_prefilter());
+    /// assert!(CthParams { leader_filter_s: 1.0, leader_deadband_mps: 0.2, ..Default::default() }.has_prefilter());
+    /// ```
+    pub fn has_prefilter(&self) -> bool {
+        self.leader_filter_s > 0.0 && self.leader_deadband_mps > 0.0
     }
 
     /// The low-frequency string-stability margin `k_S T² + 2 k_V − 2` at
@@ -224,7 +236,7 @@ pub const STEP_S: f64 = 0.1;
 /// assert!((leader_speed_prefilter(&p, &mut low_pass, 13.0) - 12.5).abs() < 1e-12);
 /// ```
 pub fn leader_speed_prefilter(p: &CthParams, low_pass_mps: &mut f64, leader_speed_mps: f64) -> f64 {
-    if p.leader_filter_s <= 0.0 || p.leader_deadband_mps <= 0.0 {
+    if !p.has_prefilter() {
         *low_pass_mps = leader_speed_mps;
         return leader_speed_mps;
     }

@@ -178,7 +178,8 @@ pub fn summary_text(r: &LawSearchReport) -> String {
         list(&r.idm_test_mean_abs_jerk),
         r.idm_test_collisions
     );
-    let options: [(&str, fn(&CthParams) -> bool); 4] = [
+    type HasOption = fn(&CthParams) -> bool;
+    let options: [(&str, HasOption); 4] = [
         ("no option", |p| {
             p.closing_rel_speed_gain.is_none() && !p.has_memory()
         }),

@@ -17,7 +17,7 @@
 //! | [`Rule::RelSpeedRange`] | `RadarTarget` | \|`RelSpeed`\| > 70 m/s |
 //! | [`Rule::GapStuck`] | `RadarTarget` | `Gap` unchanged over the last 2 frames while \|`RelSpeed`\| ≥ 1 m/s |
 //!
-//! Domain rules: the policy blob (format 4) carries the domain its policy
+//! Domain rules: the policy blob (format 4 and later) carries the domain its policy
 //! was validated on ([`crate::policy::InputDomain`]), and the controller
 //! checks the state `(v, Δv, S, T)` it would give the policy against it
 //! ([`crate::controller::domain_check`]; tests that break each:

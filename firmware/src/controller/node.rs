@@ -54,6 +54,14 @@ impl AccelPolicy for BlobPolicy<'_> {
     fn domain(&self) -> Option<&crate::policy::InputDomain> {
         self.0.as_ref().map(|p| &p.header().domain)
     }
+
+    /// The blob's command lag (`None` when it has no stage).
+    fn command_lag(&self) -> Option<&crate::policy::CommandLag> {
+        self.0
+            .as_ref()
+            .map(|p| &p.header().command_lag)
+            .filter(|lag| !lag.is_none())
+    }
 }
 
 /// The last usable `RadarTarget` and its status.

@@ -46,7 +46,7 @@ use crate::envelope::{
     Envelope, EnvelopeConfig, GuardInputs, InterventionCounters, Interventions, MilliAccel, Mode,
 };
 use crate::plausibility::PlausibilityConfig;
-use crate::policy::InputDomain;
+use crate::policy::{CommandLag, InputDomain};
 
 /// Controller configuration; `Default` gives the documented defaults.
 ///
@@ -407,6 +407,13 @@ pub trait AccelPolicy {
     fn domain(&self) -> Option<&InputDomain> {
         None
     }
+
+    /// The lag between the policy and the envelope, which the
+    /// [`Supervisor`] applies (`docs/science.md` §9.11); `None` (the
+    /// default): the policy's command goes to the envelope as it is.
+    fn command_lag(&self) -> Option<&CommandLag> {
+        None
+    }
 }
 
 /// What [`domain_check`] made of a state.
@@ -534,7 +541,8 @@ pub struct CycleOutput {
     pub command_milli: MilliAccel,
     /// Fault and intervention bits (sent as `Faults`).
     pub faults: Faults,
-    /// The raw command before the envelope (policy or fallback target).
+    /// The raw command before the envelope (the policy's after the command
+    /// lag, or the fallback target).
     pub raw_milli: MilliAccel,
 }
 
@@ -668,11 +676,27 @@ impl Supervisor {
         let engaging = self.mode == Mode::Standby;
         self.mode = self.next_mode(inputs, in_domain);
 
+        if engaging && self.mode == Mode::Active {
+            // Bumpless engagement: the jerk limit and the command lag count
+            // from the measured acceleration, not from the 0 of Standby
+            // (after an ECU reset the vehicle may be braking already).
+            if let Some(ego) = inputs.ego {
+                self.envelope.seed_last_command(self.mode, ego.accel_milli);
+            }
+        }
         let mut raw = 0;
         if self.mode == Mode::Active {
             match state {
                 Some(v) => match policy.accel_milli(&v.state) {
-                    Some(a) => raw = a,
+                    Some(a) => {
+                        // The lag starts from the command last sent, so a
+                        // TTC guard or a Fallback is ramped out of, not
+                        // forgotten.
+                        let previous = self.envelope.last_command_milli();
+                        raw = policy
+                            .command_lag()
+                            .map_or(a, |lag| lag.apply(previous, a, v.state.t_ds));
+                    }
                     None => {
                         faults.insert(Faults::POLICY_ERROR);
                         if engaging {
@@ -697,14 +721,6 @@ impl Supervisor {
                 rel_speed_cms: r.rel_speed_cms,
             })
         });
-        if engaging && self.mode == Mode::Active {
-            // Bumpless engagement: the jerk limit counts from the measured
-            // acceleration, not from the 0 of Standby (after an ECU reset
-            // the vehicle may be braking already).
-            if let Some(ego) = inputs.ego {
-                self.envelope.seed_last_command(self.mode, ego.accel_milli);
-            }
-        }
         let decision = self.envelope.apply(self.mode, raw, guard);
         faults.insert(Faults::from_interventions(decision.interventions));
         CycleOutput {

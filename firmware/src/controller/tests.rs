@@ -686,3 +686,76 @@ mod properties {
         }
     }
 }
+
+/// A policy that always asks for `a`, followed by `lag`.
+struct Lagged {
+    a: i32,
+    lag: CommandLag,
+}
+
+impl AccelPolicy for Lagged {
+    fn accel_milli(&mut self, _: &PolicyState) -> Option<i32> {
+        Some(self.a)
+    }
+
+    fn command_lag(&self) -> Option<&CommandLag> {
+        Some(&self.lag)
+    }
+}
+
+fn lag_of(alpha_milli: u16) -> CommandLag {
+    CommandLag::from_stages(&[crate::policy::LagStage {
+        up_to_time_gap_ds: 20,
+        alpha_milli,
+    }])
+    .unwrap()
+}
+
+#[test]
+fn the_command_lag_starts_from_the_measured_acceleration_and_moves_alpha_of_the_way() {
+    let mut sup = Supervisor::new(ControllerConfig::default(), true);
+    let mut p = Lagged {
+        a: 1_000,
+        lag: lag_of(250),
+    };
+    let braking = CycleInputs {
+        ego: Some(EgoInput {
+            accel_milli: -1_000,
+            ..EGO
+        }),
+        ..good()
+    };
+    let out = sup.step(&braking, &mut p);
+    assert_eq!(out.mode, Mode::Active);
+    // From -1 m/s² a quarter of the way to +1 m/s².
+    assert_eq!((out.raw_milli, out.command_milli), (-500, -500));
+    let out = sup.step(&good(), &mut p);
+    assert_eq!(out.command_milli, -500 + 375);
+    // Without the lag the same policy is only held back by the jerk limit.
+    let mut bare = Supervisor::new(ControllerConfig::default(), true);
+    assert_eq!(bare.step(&braking, &mut Fixed::new(1_000)).command_milli, -500);
+    assert_eq!(bare.step(&good(), &mut Fixed::new(1_000)).command_milli, 0);
+}
+
+#[test]
+fn the_ttc_guard_acts_at_once_behind_the_command_lag() {
+    // 10 m behind a leader closing at 10 m/s: the guard brakes hard.
+    let closing = CycleInputs {
+        radar: Some(RadarInput {
+            gap_cm: Some(1_000),
+            rel_speed_cms: -1_000,
+        }),
+        ..good()
+    };
+    let mut lagged = Supervisor::new(ControllerConfig::default(), true);
+    let mut bare = Supervisor::new(ControllerConfig::default(), true);
+    let mut p = Lagged {
+        a: 0,
+        lag: lag_of(100),
+    };
+    let with_lag = lagged.step(&closing, &mut p);
+    let without = bare.step(&closing, &mut Fixed::new(0));
+    assert!(with_lag.faults.contains(Faults::from_interventions(Interventions::TTC_GUARD)));
+    assert!(with_lag.command_milli < -1_000, "{with_lag:?}");
+    assert_eq!(with_lag.command_milli, without.command_milli);
+}

@@ -1,6 +1,6 @@
 //! The `.hwp` policy blob: byte layout, limits and the validating loader.
 //!
-//! # Layout (format version 4)
+//! # Layout (format version 5)
 //!
 //! All integers little-endian. Offsets are relative to the start of the blob.
 //!
@@ -8,7 +8,7 @@
 //! |---|---|
 //! | `0..4` | [`MAGIC`] `b"HWP\x01"` |
 //! | `4..6` | format version, `u16` LE ([`FORMAT_VERSION`]) |
-//! | `6..h` | [`BlobHeader`], postcard-encoded (shapes, shifts, normalisation, output range, validated domain) |
+//! | `6..h` | [`BlobHeader`], postcard-encoded (shapes, shifts, normalisation, output range, validated domain, command lag) |
 //! | `h..p` | zero padding so that `p` is a multiple of 4 |
 //! | `p..p+L` | parameter section (weights then biases per layer, see below), read in place |
 //! | `p+L..p+L+4` | CRC-32/ISO-HDLC of bytes `0..p+L`, `u32` LE (the `PolicyId`) |
@@ -79,11 +79,17 @@
 //! of desired time gaps), which the controller enforces; a version 3 blob
 //! has none, so it is refused as well
 //! (`docs/decisions/0008-blob-format-4.md`).
+//!
+//! Version 5 appends the command lag after the domain ([`CommandLag`]: α
+//! of the lag between the network and the envelope, per range of T),
+//! which the controller applies; a version 4 header has none and is
+//! refused (`docs/decisions/0010-blob-format-5.md`).
 
 use crc::{Crc, CRC_32_ISO_HDLC};
 use heapless::Vec;
 use serde::{Deserialize, Serialize};
 
+use super::command_lag::{CommandLag, CommandLagError};
 use super::domain::{DomainError, InputDomain};
 
 /// The four magic bytes that open every policy blob.
@@ -96,9 +102,9 @@ pub const MAGIC: [u8; 4] = *b"HWP\x01";
 /// The blob format version this firmware reads.
 ///
 /// ```
-/// assert_eq!(headway_firmware::policy::FORMAT_VERSION, 4);
+/// assert_eq!(headway_firmware::policy::FORMAT_VERSION, 5);
 /// ```
-pub const FORMAT_VERSION: u16 = 4;
+pub const FORMAT_VERSION: u16 = 5;
 
 /// Most hidden layers a blob may have.
 ///
@@ -327,7 +333,8 @@ pub struct LayerSpec {
 /// use headway_firmware::policy::{BlobHeader, OutputRange};
 /// let h = BlobHeader { n_inputs: 0, input_shift: 0, norm: Default::default(),
 ///     layers: Default::default(), output: OutputRange::default(),
-///     domain: headway_firmware::policy::InputDomain::unbounded(0) };
+///     domain: headway_firmware::policy::InputDomain::unbounded(0),
+///     command_lag: Default::default() };
 /// assert_eq!(h.hidden_layers(), 0);
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -343,8 +350,11 @@ pub struct BlobHeader {
     /// The range the tanh head is mapped onto.
     pub output: OutputRange,
     /// The validated domain: a range per input and the time-gap range
-    /// (format 4; last, so the fields before keep their place).
+    /// (format 4; after the fields of format 3, so they keep their place).
     pub domain: InputDomain,
+    /// The lag between the network and the envelope (format 5; last, so
+    /// the fields before keep their place).
+    pub command_lag: CommandLag,
 }
 
 impl BlobHeader {
@@ -354,7 +364,8 @@ impl BlobHeader {
     /// # use headway_firmware::policy::{BlobHeader, OutputRange};
     /// # let h = BlobHeader { n_inputs: 0, input_shift: 0, norm: Default::default(),
     /// #     layers: Default::default(), output: OutputRange::default(),
-    /// #     domain: headway_firmware::policy::InputDomain::unbounded(4) };
+    /// #     domain: headway_firmware::policy::InputDomain::unbounded(4),
+    /// #     command_lag: Default::default() };
     /// assert_eq!(h.hidden_layers(), 0);
     /// ```
     pub fn hidden_layers(&self) -> usize {
@@ -367,7 +378,8 @@ impl BlobHeader {
     /// # use headway_firmware::policy::{BlobHeader, LayerSpec, OutputRange};
     /// # let mut h = BlobHeader { n_inputs: 4, input_shift: 0, norm: Default::default(),
     /// #     layers: Default::default(), output: OutputRange::default(),
-    /// #     domain: headway_firmware::policy::InputDomain::unbounded(4) };
+    /// #     domain: headway_firmware::policy::InputDomain::unbounded(4),
+    /// #     command_lag: Default::default() };
     /// h.layers.push(LayerSpec { n_out: 8, weight_shift: 0, out_shift: 0 }).unwrap();
     /// assert_eq!(h.layer_inputs(0), Some(4));
     /// assert_eq!(h.layer_inputs(1), None);
@@ -388,7 +400,8 @@ impl BlobHeader {
     /// # use headway_firmware::policy::{BlobHeader, LayerSpec, OutputRange};
     /// # let mut h = BlobHeader { n_inputs: 4, input_shift: 11, norm: Default::default(),
     /// #     layers: Default::default(), output: OutputRange::default(),
-    /// #     domain: headway_firmware::policy::InputDomain::unbounded(4) };
+    /// #     domain: headway_firmware::policy::InputDomain::unbounded(4),
+    /// #     command_lag: Default::default() };
     /// h.layers.push(LayerSpec { n_out: 8, weight_shift: 0, out_shift: 9 }).unwrap();
     /// assert_eq!(h.layer_in_shift(0), Some(11));
     /// assert_eq!(h.layer_in_shift(1), Some(9));
@@ -407,7 +420,8 @@ impl BlobHeader {
     /// # use headway_firmware::policy::{BlobHeader, LayerSpec, OutputRange};
     /// # let mut h = BlobHeader { n_inputs: 4, input_shift: 0, norm: Default::default(),
     /// #     layers: Default::default(), output: OutputRange::default(),
-    /// #     domain: headway_firmware::policy::InputDomain::unbounded(4) };
+    /// #     domain: headway_firmware::policy::InputDomain::unbounded(4),
+    /// #     command_lag: Default::default() };
     /// h.layers.push(LayerSpec { n_out: 2, weight_shift: 0, out_shift: 12 }).unwrap();
     /// assert_eq!(h.params_len(), Some(2 * 4 * 4 + 2 * 8));
     /// ```
@@ -528,6 +542,8 @@ pub enum BlobError {
     },
     /// The validated domain ([`InputDomain`]) fails its checks.
     BadDomain(DomainError),
+    /// The command lag ([`CommandLag`]) fails its checks.
+    BadCommandLag(CommandLagError),
 }
 
 impl core::fmt::Display for BlobError {
@@ -602,6 +618,7 @@ impl core::fmt::Display for BlobError {
                 f,
                 "policy blob: time-gap range not finite, inverted, outside [0, 25.5] s or without a 0.1 s step"
             ),
+            Self::BadCommandLag(e) => write!(f, "policy blob: {e}"),
         }
     }
 }
@@ -654,7 +671,7 @@ fn read_u32(bytes: &[u8], off: usize) -> Option<u32> {
 impl<'a> Policy<'a> {
     /// Validates `blob` and borrows it. Checks, in order: length, magic, CRC,
     /// version, header decoding, shapes and limits, shifts, normalisation,
-    /// output range, domain, padding, exact length, alignment, weight padding and
+    /// output range, domain, command lag, padding, exact length, alignment, weight padding and
     /// bias range.
     /// Never panics.
     ///
@@ -855,7 +872,10 @@ pub(crate) fn validate_header(h: &BlobHeader) -> Result<(), BlobError> {
     }
     h.domain
         .validate(usize::from(h.n_inputs))
-        .map_err(BlobError::BadDomain)
+        .map_err(BlobError::BadDomain)?;
+    h.command_lag
+        .validate(h.domain.time_gap_limits_ds())
+        .map_err(BlobError::BadCommandLag)
 }
 
 /// Splits the parameter section into per-layer slices and checks the weight

@@ -7,6 +7,7 @@ use super::blob::{
     BLOB_CRC, FORMAT_VERSION, MAGIC, MAX_INPUTS, MAX_SHIFT, MAX_WIDTH, PARAMS_ALIGN, PREAMBLE_LEN,
     WIRE_MAX_LAYERS, Z_SHIFT,
 };
+use super::command_lag::CommandLag;
 use super::domain::InputDomain;
 use heapless::Vec;
 use serde::{Deserialize, Serialize};
@@ -55,6 +56,9 @@ pub struct BlobSpec {
     /// The validated domain written into the blob ([`InputDomain::unbounded`]
     /// unless set, e.g. with [`BlobSpec::with_domain`]).
     pub domain: InputDomain,
+    /// The command lag written into the blob ([`CommandLag::none`] unless
+    /// set with [`BlobSpec::with_command_lag`]).
+    pub command_lag: CommandLag,
 }
 
 /// The docs/science.md §2b observation scaling `(v/25, Δv/10, S/100, T/2)` as
@@ -137,6 +141,7 @@ impl BlobSpec {
             layers,
             output,
             domain,
+            command_lag: CommandLag::none(),
         };
         validate_header(&spec.header()).map_err(BuildError::Spec)?;
         Ok(spec)
@@ -156,6 +161,7 @@ impl BlobSpec {
             layers: self.layers.clone(),
             output: self.output,
             domain: self.domain.clone(),
+            command_lag: self.command_lag.clone(),
         }
     }
 
@@ -173,6 +179,25 @@ impl BlobSpec {
     /// ```
     pub fn with_domain(mut self, domain: InputDomain) -> Result<Self, BuildError> {
         self.domain = domain;
+        validate_header(&self.header()).map_err(BuildError::Spec)?;
+        Ok(self)
+    }
+
+    /// This spec with `lag` as its command lag, checked like a blob header
+    /// (against the spec's domain: set that first).
+    ///
+    /// ```
+    /// use headway_firmware::policy::{BlobSpec, CommandLag, InputDomain, InputRange, LagStage};
+    /// let mut d = InputDomain::unbounded(4);
+    /// d.time_gap_s = InputRange { min: 1.0, max: 2.0 };
+    /// let s = BlobSpec::spec_default(&[8]).unwrap().with_domain(d).unwrap();
+    /// let short = CommandLag::from_stages(&[LagStage { up_to_time_gap_ds: 15, alpha_milli: 300 }]).unwrap();
+    /// assert!(s.clone().with_command_lag(short).is_err()); // T 1.6-2.0 s has no stage
+    /// let lag = CommandLag::from_stages(&[LagStage { up_to_time_gap_ds: 20, alpha_milli: 300 }]).unwrap();
+    /// assert_eq!(s.with_command_lag(lag).unwrap().command_lag.alpha_milli(20), 300);
+    /// ```
+    pub fn with_command_lag(mut self, lag: CommandLag) -> Result<Self, BuildError> {
+        self.command_lag = lag;
         validate_header(&self.header()).map_err(BuildError::Spec)?;
         Ok(self)
     }

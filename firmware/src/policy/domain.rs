@@ -1,4 +1,4 @@
-//! The policy's validated operating domain, carried in the blob (format 4):
+//! The policy's validated operating domain, carried in the blob (format 4 and later):
 //! one [`InputRange`] per network input (the envelope of the states the
 //! export validated the fixed-point policy on) and the range of desired
 //! time gaps T the policy was trained for. The exporter writes it

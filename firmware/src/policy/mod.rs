@@ -14,6 +14,8 @@
 //!   semantic model of the DSP kernel) and the [`Kernel`] selection.
 //! - [`mlp`]: the fixed-point forward pass and the fixed-point tanh head.
 //! - [`domain`]: the validated domain the blob carries ([`InputDomain`]).
+//! - [`command_lag`]: the lag between the network and the envelope the blob
+//!   carries ([`CommandLag`]).
 //! - [`builder`]: [`BlobBuilder`], which quantises float weights into a blob
 //!   (no allocation; writes into the caller's buffer).
 //! - `reference` (feature `std` or tests): the float reference forward pass
@@ -41,6 +43,7 @@
 
 pub mod blob;
 pub mod builder;
+pub mod command_lag;
 pub mod domain;
 pub mod kernel;
 pub mod mlp;
@@ -54,6 +57,7 @@ pub use blob::{
     MAGIC, MAX_HIDDEN, MAX_INPUTS, MAX_LAYERS, MAX_WIDTH,
 };
 pub use builder::{BlobBuilder, BlobSpec, BuildError, LayerParams};
+pub use command_lag::{CommandLag, LagStage};
 pub use domain::{InputDomain, InputRange};
 pub use kernel::Kernel;
 pub use mlp::{ForwardError, PolicyOutput};

@@ -207,7 +207,7 @@ fn crc_flip_at_every_byte_and_bit() {
 fn unsupported_version() {
     let (h, p) = small();
     assert!(raw_blob(FORMAT_VERSION, &h, &p, 0).load().is_ok());
-    for v in [1, 2, 3, 5] {
+    for v in [1, 2, 3, 4, 6] {
         assert_eq!(
             raw_blob(v, &h, &p, 0).load().unwrap_err(),
             BlobError::UnsupportedVersion(v)
@@ -926,5 +926,47 @@ proptest! {
                 let _ = p.forward(&[1.0; 4]);
             }
         }
+    }
+}
+
+#[test]
+fn each_command_lag_rule_refuses_its_blob() {
+    use super::command_lag::CommandLagError;
+    use super::{CommandLag, InputRange, LagStage};
+    let (mut h, _) = small();
+    h.domain.time_gap_s = InputRange { min: 1.0, max: 2.0 };
+    let stage = |up_to_time_gap_ds, alpha_milli| LagStage {
+        up_to_time_gap_ds,
+        alpha_milli,
+    };
+    let cases: [(&[LagStage], Option<CommandLagError>); 6] = [
+        (&[], None),
+        (&[stage(12, 300), stage(20, 200)], None),
+        (&[stage(20, 0)], Some(CommandLagError::Alpha { stage: 0 })),
+        (
+            &[stage(12, 300), stage(20, 1_001)],
+            Some(CommandLagError::Alpha { stage: 1 }),
+        ),
+        (
+            &[stage(15, 300), stage(15, 200)],
+            Some(CommandLagError::NotAscending { stage: 1 }),
+        ),
+        (
+            &[stage(19, 300)],
+            Some(CommandLagError::Uncovered {
+                up_to_ds: 19,
+                domain_max_ds: 20,
+            }),
+        ),
+    ];
+    for (stages, want) in cases {
+        h.command_lag = CommandLag {
+            stages: heapless::Vec::from_slice(stages).unwrap(),
+        };
+        assert_eq!(
+            load_header(&h),
+            want.map_or(Ok(()), |e| Err(BlobError::BadCommandLag(e))),
+            "{stages:?}"
+        );
     }
 }

@@ -39,6 +39,9 @@ pub struct ExportConfig {
     pub quant: QuantConfig,
     /// The calibration grid and time gaps.
     pub grid: GridConfig,
+    /// The command lag the blob carries (none by default).
+    #[serde(default)]
+    pub command_lag: headway_firmware::policy::CommandLag,
 }
 
 /// The result of [`export`].
@@ -109,6 +112,12 @@ pub fn export(
     }
     let q = quantise(&actor, &calib, &cfg.quant)
         .with_context(|| format!("quantising {}", onnx_path.display()))?;
+    let q = if cfg.command_lag.is_none() {
+        q
+    } else {
+        q.with_command_lag(&actor, cfg.command_lag.clone())
+            .with_context(|| format!("{}: the command lag", onnx_path.display()))?
+    };
     let policy = q.policy().map_err(|e| anyhow::anyhow!("{e}"))?;
     let ngsim = open_loop(&policy, &calib.ngsim, &float_ngsim)?;
     let grid = open_loop(&policy, &calib.grid, &float_grid)?;
@@ -167,6 +176,7 @@ pub fn export(
         error_sources,
         worst_state_gain_per_lsb_mps2,
         domain: Some(header.domain.clone()),
+        command_lag: header.command_lag.clone(),
     };
     drop(policy);
     Ok(Exported {

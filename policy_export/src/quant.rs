@@ -28,8 +28,8 @@
 use anyhow::{bail, ensure, Context, Result};
 use headway_firmware::policy::blob::{ACT_MAX, MAX_SHIFT, OUTPUT_LIMIT_MILLI};
 use headway_firmware::policy::{
-    BlobBuilder, BlobError, BlobSpec, InputDomain, InputNorm, InputRange, LayerParams, OutputRange,
-    Policy,
+    BlobBuilder, BlobError, BlobSpec, CommandLag, InputDomain, InputNorm, InputRange, LayerParams,
+    OutputRange, Policy,
 };
 use serde::{Deserialize, Serialize};
 
@@ -284,6 +284,31 @@ impl Quantised {
         Policy::load(self.blob.bytes())
     }
 
+    /// The same blob with `lag` as its command lag (the weights and shifts
+    /// unchanged; `actor` must be the one quantised).
+    ///
+    /// ```
+    /// # use headway_policy_export::quant::{build_with_domain, Shifts};
+    /// use headway_firmware::policy::{CommandLag, InputDomain, InputRange, LagStage};
+    /// let a = headway_policy_export::FloatActor::zeros(4, &[8]);
+    /// let mut d = InputDomain::unbounded(4);
+    /// d.time_gap_s = InputRange { min: 1.0, max: 2.0 };
+    /// let q = build_with_domain(&a, &Shifts { input: 12, hidden_out: vec![10] }, d).unwrap();
+    /// let lag = CommandLag::from_stages(&[LagStage { up_to_time_gap_ds: 20, alpha_milli: 250 }]).unwrap();
+    /// let l = q.with_command_lag(&a, lag.clone()).unwrap();
+    /// assert_eq!(l.policy().unwrap().header().command_lag, lag);
+    /// assert_eq!(l.shifts(), q.shifts());
+    /// ```
+    pub fn with_command_lag(&self, actor: &FloatActor, lag: CommandLag) -> Result<Quantised> {
+        let spec = self
+            .spec
+            .clone()
+            .with_command_lag(lag)
+            .map_err(|e| anyhow::anyhow!("the command lag does not fit the blob: {e}"))?;
+        let params = layer_params(actor);
+        blob_of(spec, &params)
+    }
+
     /// The shifts this blob uses.
     ///
     /// ```
@@ -363,23 +388,34 @@ pub fn build_with_domain(
     for (l, &s) in spec.layers.iter_mut().zip(&shifts.hidden_out) {
         l.out_shift = s;
     }
-    let params: Vec<LayerParams<'_>> = actor
+    let params = layer_params(actor);
+    spec.fit_shifts(&params)
+        .map_err(|e| anyhow::anyhow!("no fixed-point scale fits the weights: {e}"))?;
+    blob_of(spec, &params)
+}
+
+/// `actor`'s weights and biases, layer by layer, as the builder takes them.
+fn layer_params(actor: &FloatActor) -> Vec<LayerParams<'_>> {
+    actor
         .layers
         .iter()
         .map(|d| LayerParams {
             weights: &d.weights,
             biases: &d.bias,
         })
-        .collect();
-    spec.fit_shifts(&params)
-        .map_err(|e| anyhow::anyhow!("no fixed-point scale fits the weights: {e}"))?;
+        .collect()
+}
+
+/// The blob of `spec` (shifts fitted) with the weights `params`, checked by
+/// the firmware's loader.
+fn blob_of(spec: BlobSpec, params: &[LayerParams<'_>]) -> Result<Quantised> {
     let builder = BlobBuilder::new(&spec);
     let len = builder
         .blob_len()
         .map_err(|e| anyhow::anyhow!("blob size: {e}"))?;
     let mut bytes = vec![0u8; len];
     let n = builder
-        .build(&params, &mut bytes)
+        .build(params, &mut bytes)
         .map_err(|e| anyhow::anyhow!("cannot build the blob: {e}"))?;
     bytes.truncate(n);
     let q = Quantised {

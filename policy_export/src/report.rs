@@ -147,6 +147,10 @@ pub struct QuantReport {
     /// enforces.
     #[serde(default)]
     pub domain: Option<headway_firmware::policy::InputDomain>,
+    /// The command lag written into the blob (no stages: none), which the
+    /// ECU applies between the network and the envelope.
+    #[serde(default)]
+    pub command_lag: headway_firmware::policy::CommandLag,
 }
 
 impl QuantReport {
@@ -193,6 +197,17 @@ impl QuantReport {
                 "\nTime gaps T: [{}, {}] s.\n\n",
                 d.time_gap_s.min, d.time_gap_s.max
             ));
+        }
+        if !self.command_lag.is_none() {
+            s.push_str("## Command lag (in the blob; `docs/science.md` §9.11)\n\n| T up to (s) | α |\n|---|---|\n");
+            for st in &self.command_lag.stages {
+                s.push_str(&format!(
+                    "| {:.1} | {:.3} |\n",
+                    f64::from(st.up_to_time_gap_ds) / 10.0,
+                    f64::from(st.alpha_milli) / 1000.0
+                ));
+            }
+            s.push('\n');
         }
         s.push_str("## Fixed-point scales\n\n| layer | shape | weight shift | in shift | out shift | max abs weight | calib max output |\n|---|---|---|---|---|---|---|\n");
         s.push_str(&format!(

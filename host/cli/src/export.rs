@@ -30,12 +30,23 @@ pub struct Args {
     /// `configs/td3.toml`).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// The command lag to write into the blob, a `command_lag.toml` of
+    /// `headway command-lag` (default: the one beside the ONNX file, if
+    /// any; none otherwise).
+    #[arg(long = "command-lag", value_name = "FILE")]
+    pub command_lag: Option<PathBuf>,
 }
 
 /// Run `headway export`.
 pub fn run(args: &Args) -> Result<()> {
     let events = args.data.events_or_test_events(args.events.as_ref())?;
-    let report = export_with(&args.onnx, &events, args.config.as_deref(), &args.out)?;
+    let report = export_with(
+        &args.onnx,
+        &events,
+        args.config.as_deref(),
+        args.command_lag.as_deref(),
+        &args.out,
+    )?;
     let r = &report;
     let o = &r.open_loop;
     println!(

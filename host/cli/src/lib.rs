@@ -6,6 +6,7 @@
 //! what the user reads; every error names the file, line or flag at fault.
 
 pub mod characterize;
+pub mod command_lag;
 pub mod data;
 pub mod eval;
 pub mod export;
@@ -62,6 +63,8 @@ pub enum Command {
     JerkFloor(jerk_floor::Args),
     /// The smoothest law of a wider, nonlinear family that meets every line of characterize (docs/science.md §9.10).
     LawSearch(law_search::Args),
+    /// The command lag after a float policy, α per time gap, selected on characterize (docs/science.md §9.11).
+    CommandLag(command_lag::Args),
 }
 
 impl Command {
@@ -81,6 +84,7 @@ impl Command {
             Command::Characterize(a) => characterize::run(a),
             Command::JerkFloor(a) => jerk_floor::run(a),
             Command::LawSearch(a) => law_search::run(a),
+            Command::CommandLag(a) => command_lag::run(a),
         }
     }
 }

@@ -30,6 +30,7 @@ use headway_io::events::Event;
 use headway_io::output::{OutDir, RunInfo};
 use headway_rl::env::{CarFollowingEnv, EnvConfig, Obs};
 use headway_rl::td3::Policy;
+use headway_sim::models::command_lag::{alpha_at, lagged_command};
 use headway_sim::models::firmware::{CycleDriver, CycleSchedule, EcuInputs};
 
 /// The firmware controller in the loop: one `RadarTarget` and one
@@ -131,7 +132,8 @@ pub struct EpisodeRow {
 /// Follows every event at every time gap twice, with the float `policy`
 /// and with the firmware controller on `blob` (envelope off), each in its
 /// own environment (docs/science.md §1 dynamics), and compares speeds and gaps step by
-/// step. An episode ends at the end of the event or when either loop
+/// step. The blob's command lag (§9.11) follows the float policy too, from
+/// the same initial acceleration, so the two differ by quantisation only. An episode ends at the end of the event or when either loop
 /// collides.
 ///
 /// ```no_run
@@ -152,6 +154,11 @@ pub fn closed_loop(
     let mut float_env = CarFollowingEnv::new(events.to_vec(), env_cfg.clone())?;
     let mut fixed_env = CarFollowingEnv::new(events.to_vec(), env_cfg.clone())?;
     let mut ecu = FirmwareLoop::new(blob)?;
+    let lag = headway_firmware::policy::Policy::load(blob)
+        .map_err(|e| anyhow::anyhow!("{e}"))?
+        .header()
+        .command_lag
+        .clone();
     let bar = ProgressBar::new((events.len() * time_gaps_s.len()) as u64);
     bar.set_style(
         ProgressStyle::with_template("closed loop {bar:30} {pos}/{len} episodes, ETA {eta}")
@@ -171,6 +178,7 @@ pub fn closed_loop(
             let mut oq = fixed_env.reset_to(e, t);
             ecu.reset();
             let mut aq = env_cfg.initial_accel_mps2;
+            let mut af = env_cfg.initial_accel_mps2;
             let mut row = EpisodeRow {
                 event: ev.id.clone(),
                 time_gap_s: t,
@@ -182,7 +190,8 @@ pub fn closed_loop(
                 collided_fixed: false,
             };
             loop {
-                let cf = policy.act(&of.to_array());
+                let cf = lagged_command(af, policy.act(&of.to_array()), alpha_at(&lag, t));
+                af = cf;
                 let cq = ecu
                     .command(&oq, aq)
                     .with_context(|| format!("event {} at T = {t} s", ev.id))?;
@@ -228,7 +237,7 @@ pub fn closed_loop(
 /// divergence over the events of `events_path` (`closed_loop.csv`); nothing
 /// is written when any step fails.
 pub fn export_to(onnx: &Path, events_path: &Path, out: &Path) -> Result<QuantReport> {
-    export_with(onnx, events_path, None, out)
+    export_with(onnx, events_path, None, None, out)
 }
 
 /// The training config of the actor at `onnx`: `config` if given, else
@@ -263,11 +272,14 @@ pub fn training_config_for(
 /// [`export_to`] with the training config `config` (see
 /// [`training_config_for`]): its `env` is the closed loop's environment and
 /// its `env.time_gaps_s` the calibration's time gaps, so the blob's
-/// validated time-gap range is the one the policy was trained on.
+/// validated time-gap range is the one the policy was trained on; and with
+/// the command lag of the `command_lag.toml` at `command_lag` (default: the
+/// one beside the ONNX file, if any; [`super::command_lag`]).
 pub fn export_with(
     onnx: &Path,
     events_path: &Path,
     config: Option<&Path>,
+    command_lag: Option<&Path>,
     out: &Path,
 ) -> Result<QuantReport> {
     let events = read_events(events_path)?;
@@ -278,12 +290,21 @@ pub fn export_with(
     let (training, training_file) = training_config_for(onnx, config)?;
     let mut cfg = ExportConfig::default();
     cfg.grid.time_gaps_s = training.env.time_gaps_s.iter().map(|&t| t as f32).collect();
+    let beside = onnx.with_file_name(super::command_lag::FILE_NAME);
+    let lag_file = match command_lag {
+        Some(p) => Some(p.to_path_buf()),
+        None => beside.is_file().then_some(beside),
+    };
+    if let Some(p) = &lag_file {
+        cfg.command_lag = super::command_lag::read(p)?;
+    }
     let env_cfg = EnvConfig::default();
     let time_gaps: Vec<f64> = cfg.grid.time_gaps_s.iter().map(|&t| f64::from(t)).collect();
     let config = serde_json::json!({
         "onnx": onnx.display().to_string(),
         "events": events_path.display().to_string(),
         "training_config": training_file.as_ref().map(|p| p.display().to_string()),
+        "command_lag_file": lag_file.as_ref().map(|p| p.display().to_string()),
         "export": &cfg,
         "env": &env_cfg,
         "controller": "ControllerConfig::default() with envelope.enabled = false and enforce_domain = false",

@@ -4,6 +4,7 @@
 //! file, line or flag at fault.
 //!
 //! - [`characterize`]: a controller in closed loop on synthetic leaders (`docs/science.md` §9), `characterize.json` and figures;
+//! - [`command_lag`]: the command lag after a float policy (`docs/science.md` §9.11) and its `command_lag.toml`;
 //! - [`data`]: build the training and validation sets from the NGSIM data;
 //! - [`eval`]: follow events with a policy, `eval.json`;
 //! - [`export`]: an ONNX actor to the firmware's policy blob, with its quantisation report;
@@ -19,6 +20,7 @@
 //! - [`train`]: TD3 training with its outputs.
 
 pub mod characterize;
+pub mod command_lag;
 pub mod data;
 pub mod eval;
 pub mod export;

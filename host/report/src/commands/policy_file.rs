@@ -4,19 +4,22 @@
 //! |---|---|
 //! | `idm` | the IDM of docs/science.md §5 (`--idm-set` picks the parameters) |
 //! | `cth`, `cth:K_S,K_V` | the constant-time-gap reference law of docs/science.md §2c ([`Cth`]; default gains, or these two), behind the radar as the policies are |
-//! | `*.json` | an `actor.json` of `headway train`: the float policy ([`PolicyModel`]) |
+//! | `*.json` | an `actor.json` of `headway train`: the float policy ([`PolicyModel`]), followed by the command lag of a `command_lag.toml` beside it ([`super::command_lag`]) |
 //! | `*.hwp` | a policy blob: the firmware controller, fixed point, envelope on ([`FirmwareModel`]) |
-//! | `*.onnx` | an ONNX actor read by `policy_export` (any actor of the supported shape): the float policy |
+//! | `*.onnx` | an ONNX actor read by `policy_export` (any actor of the supported shape): the float policy, with the lag beside it as for `*.json` |
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
 
+use super::command_lag;
 use super::models::IdmSet;
 use crate::actor_onnx::ActorOnnx;
 use headway_rl::model::PolicyModel;
 use headway_rl::td3::Policy;
+use headway_firmware::policy::CommandLag;
+use headway_sim::models::command_lag::{time_gap_ds, CommandLagged};
 use headway_sim::models::cth::{Cth, CthParams};
 use headway_sim::models::firmware::{FirmwareConfig, FirmwareModel};
 use headway_sim::models::idm::Idm;
@@ -39,6 +42,9 @@ pub enum PolicyFile {
         path: PathBuf,
         /// The policy.
         policy: Arc<Policy>,
+        /// The command lag after it and the file it was read from (`None`:
+        /// the network's command as it is).
+        command_lag: Option<(CommandLag, PathBuf)>,
     },
     /// A `.hwp` blob run by the firmware controller.
     Firmware {
@@ -235,15 +241,32 @@ pub fn load_onnx(path: &Path) -> Result<PolicyFile> {
     float_policy(path, policy)
 }
 
-/// The float policy read from `path`, once it passes its checks.
+/// The float policy read from `path`, once it passes its checks, with the
+/// command lag of the `command_lag.toml` beside it if there is one (it
+/// must cover the policy's validated time gaps, as a blob's must).
 fn float_policy(path: &Path, policy: Policy) -> Result<PolicyFile> {
     policy
         .validate()
         .with_context(|| format!("{}: invalid policy", path.display()))?;
-    Ok(PolicyFile::Float {
+    let mut file = PolicyFile::Float {
         path: path.to_path_buf(),
         policy: Arc::new(policy),
-    })
+        command_lag: None,
+    };
+    let beside = path.with_file_name(command_lag::FILE_NAME);
+    if beside.is_file() {
+        let lag = command_lag::read(&beside)?;
+        if let Some((lo, hi, from)) = file.validated_time_gaps()? {
+            let ds = |t: f64| time_gap_ds(t).max(0) as u32;
+            lag.validate(Some((ds(lo), ds(hi)))).map_err(|e| {
+                anyhow::anyhow!("{}: {e} (the time gaps of {from})", beside.display())
+            })?;
+        }
+        if let PolicyFile::Float { command_lag, .. } = &mut file {
+            *command_lag = Some((lag, beside));
+        }
+    }
+    Ok(file)
 }
 
 /// Read a `.hwp` blob and check it loads in the firmware.
@@ -265,7 +288,19 @@ impl PolicyFile {
         Ok(match self {
             PolicyFile::Idm(set) => Box::new(Idm::new(set.params()).context("IDM parameters")?),
             PolicyFile::Reference(p) => Box::new(Cth::new(*p).context("reference law parameters")?),
-            PolicyFile::Float { policy, .. } => Box::new(PolicyModel::new(policy.clone())),
+            PolicyFile::Float {
+                policy,
+                command_lag: None,
+                ..
+            } => Box::new(PolicyModel::new(policy.clone())),
+            PolicyFile::Float {
+                policy,
+                command_lag: Some((lag, _)),
+                ..
+            } => Box::new(CommandLagged::new(
+                PolicyModel::new(policy.clone()),
+                lag.clone(),
+            )),
             PolicyFile::Firmware { blob, config, .. } => {
                 Box::new(FirmwareModel::new(blob.bytes(), *config)?)
             }
@@ -381,7 +416,25 @@ impl PolicyFile {
                 path: None,
                 detail: serde_json::json!({ "cth": p }),
             },
-            PolicyFile::Float { path, policy } => policy.info(Some(path.display().to_string())),
+            PolicyFile::Float {
+                path,
+                policy,
+                command_lag,
+            } => {
+                let mut info = policy.info(Some(path.display().to_string()));
+                if let (Some((lag, from)), Some(detail)) =
+                    (command_lag, info.detail.as_object_mut())
+                {
+                    detail.insert(
+                        "command_lag".into(),
+                        serde_json::json!({
+                            "file": from.display().to_string(),
+                            "stages": command_lag::describe(lag),
+                        }),
+                    );
+                }
+                info
+            }
             PolicyFile::Firmware { path, blob, config } => {
                 let id = FirmwareModel::new(blob.bytes(), *config)
                     .map(|m| m.policy_id())

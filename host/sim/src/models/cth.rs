@@ -33,6 +33,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::command_lag::lagged_command;
 use super::{BatchInputs, CarFollowingModel};
 
 /// The reference law's gains and limits. `Default`: `docs/science.md` §2c.
@@ -305,7 +306,7 @@ impl CarFollowingModel for Cth {
                 input.time_gap_s[i],
             );
             let prev = self.previous_mps2[i];
-            *a = prev + self.params.smoothing * (law - prev);
+            *a = lagged_command(prev, law, self.params.smoothing);
             self.previous_mps2[i] = *a;
         }
     }

@@ -4,6 +4,7 @@
 //! call (structure of arrays), so a neural policy can later be evaluated as
 //! one matrix product over the platoon instead of vehicle by vehicle.
 
+pub mod command_lag;
 pub mod cth;
 pub mod firmware;
 pub mod idm;

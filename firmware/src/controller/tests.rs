@@ -3,6 +3,7 @@
 
 use super::*;
 use crate::envelope::{Interventions, Mode};
+use crate::policy::CommandLag;
 
 const RADAR: RadarInput = RadarInput {
     gap_cm: Some(3_000),

@@ -529,4 +529,47 @@ mod tests {
         let e = format!("{:#}", load("missing.json", IdmSet::Spec).unwrap_err());
         assert!(e.contains("missing.json"), "{e}");
     }
+
+    #[test]
+    fn a_command_lag_beside_the_actor_follows_the_float_policy() {
+        let dir = tempfile::tempdir().unwrap();
+        let actor = dir.path().join("actor.json");
+        std::fs::write(
+            &actor,
+            serde_json::to_string(&serde_json::json!({ "policy": policy() })).unwrap(),
+        )
+        .unwrap();
+        let bare = load(actor.to_str().unwrap(), IdmSet::Spec).unwrap();
+        std::fs::write(
+            dir.path().join(command_lag::FILE_NAME),
+            "[[stage]]\nup_to_time_gap_s = 1.2\nalpha = 0.5\n\n[[stage]]\nup_to_time_gap_s = 2.0\nalpha = 0.25\n",
+        )
+        .unwrap();
+        let lagged = load(actor.to_str().unwrap(), IdmSet::Spec).unwrap();
+        let stages = &lagged.info().detail["command_lag"]["stages"];
+        assert_eq!(stages[1]["alpha"], 0.25, "{stages}");
+        assert!(bare.info().detail.get("command_lag").is_none());
+        let input = BatchInputs {
+            speed_mps: &[15.0, 15.0],
+            rel_speed_mps: &[-2.0, -2.0],
+            gap_m: &[20.0, 20.0],
+            time_gap_s: &[1.0, 1.5],
+        };
+        let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
+        bare.model().unwrap().accelerations(&input, &mut a);
+        let mut m = lagged.model().unwrap();
+        m.accelerations(&input, &mut b);
+        // From 0, α(T) of the way: 0.5 at T = 1.0 s, 0.25 at T = 1.5 s.
+        assert!((b[0] - 0.5 * a[0]).abs() < 1e-12 && (b[1] - 0.25 * a[1]).abs() < 1e-12);
+        m.accelerations(&input, &mut b);
+        assert!((b[1] - (0.25 * a[1] + 0.25 * 0.75 * a[1])).abs() < 1e-12, "{b:?}");
+        // A bad file is an error naming it and its line.
+        std::fs::write(
+            dir.path().join(command_lag::FILE_NAME),
+            "[[stage]]\nup_to_time_gap_s = 2.0\nalpha = 0\n",
+        )
+        .unwrap();
+        let e = format!("{:#}", load(actor.to_str().unwrap(), IdmSet::Spec).unwrap_err());
+        assert!(e.contains("command_lag.toml line 3"), "{e}");
+    }
 }

@@ -203,8 +203,8 @@ impl QuantReport {
             for st in &self.command_lag.stages {
                 s.push_str(&format!(
                     "| {:.1} | {:.3} |\n",
-                    f64::from(st.up_to_time_gap_ds) / 10.0,
-                    f64::from(st.alpha_milli) / 1000.0
+                    st.up_to_time_gap_s(),
+                    st.alpha()
                 ));
             }
             s.push('\n');

@@ -630,8 +630,8 @@ impl Supervisor {
     }
 
     /// One 100 ms cycle: update the mode from `inputs`, compute the raw
-    /// command (the policy in Active, the fallback target in Fallback, 0
-    /// otherwise) and pass it through the envelope. A policy that fails
+    /// command (the policy's after its command lag in Active, the fallback
+    /// target in Fallback, 0 otherwise) and pass it through the envelope. A policy that fails
     /// while engaged sends the controller to Fallback; one that fails on the
     /// cycle that would engage keeps it in Standby.
     ///

@@ -760,3 +760,28 @@ fn the_ttc_guard_acts_at_once_behind_the_command_lag() {
     assert!(with_lag.command_milli < -1_000, "{with_lag:?}");
     assert_eq!(with_lag.command_milli, without.command_milli);
 }
+
+#[test]
+fn the_command_lag_ramps_out_of_a_fallback() {
+    let mut sup = Supervisor::new(ControllerConfig::default(), true);
+    let mut p = Lagged {
+        a: 0,
+        lag: lag_of(200),
+    };
+    sup.step(&good(), &mut p);
+    for _ in 0..20 {
+        assert_eq!(sup.step(&no_radar(), &mut p).mode, Mode::Fallback);
+    }
+    let braking = sup.step(&no_radar(), &mut p).command_milli;
+    assert!(braking < -1_000, "{braking}");
+    let mut out = sup.step(&good(), &mut p);
+    while out.mode == Mode::Fallback {
+        out = sup.step(&good(), &mut p);
+    }
+    // Back in Active the command moves a fifth of the way from the
+    // fallback's braking towards the policy's 0, not at once.
+    assert_eq!(out.mode, Mode::Active);
+    assert!(out.command_milli < -800, "{out:?}");
+    let next = sup.step(&good(), &mut p);
+    assert_eq!(next.command_milli, out.command_milli - out.command_milli / 5);
+}

@@ -55,6 +55,28 @@ pub struct LagStage {
     pub alpha_milli: u16,
 }
 
+impl LagStage {
+    /// The stage's largest time gap, s.
+    ///
+    /// ```
+    /// let s = headway_firmware::policy::LagStage { up_to_time_gap_ds: 15, alpha_milli: 250 };
+    /// assert_eq!(s.up_to_time_gap_s(), 1.5);
+    /// ```
+    pub fn up_to_time_gap_s(&self) -> f64 {
+        f64::from(self.up_to_time_gap_ds) / 10.0
+    }
+
+    /// α as a share (1: no lag).
+    ///
+    /// ```
+    /// let s = headway_firmware::policy::LagStage { up_to_time_gap_ds: 15, alpha_milli: 250 };
+    /// assert_eq!(s.alpha(), 0.25);
+    /// ```
+    pub fn alpha(&self) -> f64 {
+        f64::from(self.alpha_milli) / f64::from(NO_LAG_MILLI)
+    }
+}
+
 /// Why a [`CommandLag`] was refused.
 ///
 /// ```
@@ -189,35 +211,47 @@ impl CommandLag {
     }
 
     /// α at the time gap `time_gap_ds` (0.1 s), in 1/1000: the first stage
-    /// whose bound is at or above it; [`NO_LAG_MILLI`] beyond the last.
+    /// whose bound is at or above it, the last stage beyond every bound
+    /// (the controller clamps T into the domain the stages cover, so this
+    /// is where a host tool without the clamp lands), [`NO_LAG_MILLI`]
+    /// without stages.
     ///
     /// ```
     /// use headway_firmware::policy::{CommandLag, LagStage};
-    /// let lag = CommandLag::from_stages(&[LagStage { up_to_time_gap_ds: 12, alpha_milli: 300 }]).unwrap();
-    /// assert_eq!((lag.alpha_milli(12), lag.alpha_milli(13)), (300, 1_000));
+    /// let lag = CommandLag::from_stages(&[LagStage { up_to_time_gap_ds: 12, alpha_milli: 300 },
+    ///     LagStage { up_to_time_gap_ds: 20, alpha_milli: 200 }]).unwrap();
+    /// assert_eq!((lag.alpha_milli(12), lag.alpha_milli(13), lag.alpha_milli(25)), (300, 200, 200));
+    /// assert_eq!(CommandLag::none().alpha_milli(15), 1_000);
     /// ```
     pub fn alpha_milli(&self, time_gap_ds: i32) -> u16 {
         self.stages
             .iter()
             .find(|s| time_gap_ds <= i32::from(s.up_to_time_gap_ds))
+            .or(self.stages.last())
             .map_or(NO_LAG_MILLI, |s| s.alpha_milli)
     }
 
     /// The lagged command, milli-m/s²: `previous + α·(target − previous)`,
     /// rounded half away from zero, in integers (the same bits on every
-    /// target). Never panics.
+    /// target), and at least one milli-m/s² towards a target it is not at,
+    /// so that it reaches a constant command instead of stalling a
+    /// rounding short of it. Never panics.
     ///
     /// ```
     /// use headway_firmware::policy::{CommandLag, LagStage};
     /// let lag = CommandLag::from_stages(&[LagStage { up_to_time_gap_ds: 20, alpha_milli: 250 }]).unwrap();
     /// assert_eq!(lag.apply(-1_000, 1_000, 15), -500);
     /// assert_eq!(lag.apply(0, 3, 15), 1); // 0.75 rounds to 1
+    /// assert_eq!(lag.apply(0, -1, 15), -1); // 0.25 would round to 0
+    /// assert_eq!(lag.apply(7, 7, 15), 7);
     /// assert_eq!(lag.apply(i32::MIN, i32::MAX, 15), -1_073_741_824); // no overflow
     /// ```
     pub fn apply(&self, previous_milli: i32, target_milli: i32, time_gap_ds: i32) -> i32 {
         let alpha = i64::from(self.alpha_milli(time_gap_ds));
-        let step = (i64::from(target_milli) - i64::from(previous_milli)) * alpha;
+        let gap = i64::from(target_milli) - i64::from(previous_milli);
+        let step = gap * alpha;
         let rounded = (step + step.signum() * 500) / 1_000;
+        let rounded = if rounded == 0 { gap.signum() } else { rounded };
         let lagged = i64::from(previous_milli) + rounded;
         i32::try_from(lagged).unwrap_or(if lagged < 0 { i32::MIN } else { i32::MAX })
     }

@@ -50,6 +50,37 @@ pub struct InputRange {
 }
 
 impl InputRange {
+    /// This range of time gaps in raw `TimeGap` steps (0.1 s): the
+    /// smallest and the largest raw value whose `raw as f32 / 10.0` is
+    /// inside (the controller's own conversion); `None` when no raw value is.
+    ///
+    /// ```
+    /// let r = headway_firmware::policy::InputRange { min: 1.04, max: 1.96 };
+    /// assert_eq!(r.wire_time_gap_limits_ds(), Some((11, 19)));
+    /// ```
+    pub fn wire_time_gap_limits_ds(&self) -> Option<(u32, u32)> {
+        let t = *self;
+        let s = |k: u32| k as f32 / 10.0;
+        // A first guess from the product (saturating casts), corrected by
+        // a step or two: `k as f32 / 10.0` grows with k.
+        let mut lo = ((t.min * 10.0) as u32).min(TIME_GAP_WIRE_MAX_DS);
+        while lo > 0 && s(lo - 1) >= t.min {
+            lo -= 1;
+        }
+        while lo < TIME_GAP_WIRE_MAX_DS && s(lo) < t.min {
+            lo += 1;
+        }
+        let mut hi = ((t.max * 10.0) as u32).min(TIME_GAP_WIRE_MAX_DS);
+        while hi < TIME_GAP_WIRE_MAX_DS && s(hi + 1) <= t.max {
+            hi += 1;
+        }
+        while hi > 0 && s(hi) > t.max {
+            hi -= 1;
+        }
+        let inside = |k: u32| t.contains(s(k));
+        (lo <= hi && inside(lo) && inside(hi)).then_some((lo, hi))
+    }
+
     /// Every finite value.
     ///
     /// ```
@@ -180,26 +211,7 @@ impl InputDomain {
     /// assert_eq!(d.time_gap_limits_ds(), Some((10, 20)));
     /// ```
     pub fn time_gap_limits_ds(&self) -> Option<(u32, u32)> {
-        let t = self.time_gap_s;
-        let s = |k: u32| k as f32 / 10.0;
-        // A first guess from the product (saturating casts), corrected by
-        // a step or two: `k as f32 / 10.0` grows with k.
-        let mut lo = ((t.min * 10.0) as u32).min(TIME_GAP_WIRE_MAX_DS);
-        while lo > 0 && s(lo - 1) >= t.min {
-            lo -= 1;
-        }
-        while lo < TIME_GAP_WIRE_MAX_DS && s(lo) < t.min {
-            lo += 1;
-        }
-        let mut hi = ((t.max * 10.0) as u32).min(TIME_GAP_WIRE_MAX_DS);
-        while hi < TIME_GAP_WIRE_MAX_DS && s(hi + 1) <= t.max {
-            hi += 1;
-        }
-        while hi > 0 && s(hi) > t.max {
-            hi -= 1;
-        }
-        let inside = |k: u32| t.contains(s(k));
-        (lo <= hi && inside(lo) && inside(hi)).then_some((lo, hi))
+        self.time_gap_s.wire_time_gap_limits_ds()
     }
 
     /// The first input of `x` outside its range (`None`: all inside; an

@@ -970,3 +970,45 @@ fn each_command_lag_rule_refuses_its_blob() {
         );
     }
 }
+
+#[test]
+fn more_command_lag_stages_than_fit_are_refused() {
+    use super::command_lag::{CommandLagError, MAX_LAG_STAGES};
+    use super::{CommandLag, LagStage};
+    let stages: std::vec::Vec<LagStage> = (0..=MAX_LAG_STAGES as u8)
+        .map(|k| LagStage {
+            up_to_time_gap_ds: 10 + k,
+            alpha_milli: 500,
+        })
+        .collect();
+    assert_eq!(
+        CommandLag::from_stages(&stages),
+        Err(CommandLagError::TooManyStages)
+    );
+    assert!(CommandLag::from_stages(&stages[..MAX_LAG_STAGES]).is_ok());
+}
+
+proptest! {
+    /// The lag lands between the previous command and the target, within
+    /// one milli-m/s² of the real `previous + α·(target − previous)`, and
+    /// moves at least one milli-m/s² towards a target it is not at.
+    #[test]
+    fn the_command_lag_lands_between_previous_and_target(
+        previous in -5_000i32..5_000,
+        target in -5_000i32..5_000,
+        alpha_milli in 1u16..=1_000,
+    ) {
+        let lag = super::CommandLag::from_stages(&[super::LagStage {
+            up_to_time_gap_ds: 20,
+            alpha_milli,
+        }])
+        .unwrap();
+        let a = lag.apply(previous, target, 15);
+        prop_assert!(a >= previous.min(target) && a <= previous.max(target));
+        let exact = f64::from(previous) + f64::from(alpha_milli) / 1000.0 * f64::from(target - previous);
+        prop_assert!((f64::from(a) - exact).abs() <= 1.0, "{a} against {exact}");
+        if target != previous {
+            prop_assert!(a != previous);
+        }
+    }
+}

@@ -32,8 +32,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, ensure, Context, Result};
-use headway_firmware::policy::command_lag::NO_LAG_MILLI;
-use headway_firmware::policy::{CommandLag, LagStage};
+use headway_firmware::policy::command_lag::{CommandLagError, NO_LAG_MILLI};
+use headway_firmware::policy::{CommandLag, InputRange, LagStage};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -49,6 +49,20 @@ use headway_sim::models::command_lag::time_gap_ds;
 /// assert_eq!(headway_report::commands::command_lag::FILE_NAME, "command_lag.toml");
 /// ```
 pub const FILE_NAME: &str = "command_lag.toml";
+
+/// The `command_lag.toml` beside the actor at `actor`, if there is one.
+///
+/// ```
+/// let dir = tempfile::tempdir().unwrap();
+/// let actor = dir.path().join("actor.onnx");
+/// assert_eq!(headway_report::commands::command_lag::beside(&actor), None);
+/// std::fs::write(dir.path().join("command_lag.toml"), "").unwrap();
+/// assert!(headway_report::commands::command_lag::beside(&actor).is_some());
+/// ```
+pub fn beside(actor: &Path) -> Option<PathBuf> {
+    let p = actor.with_file_name(FILE_NAME);
+    p.is_file().then_some(p)
+}
 
 /// One `[[stage]]` of the file, with where it is.
 #[derive(Debug, Deserialize)]
@@ -115,10 +129,30 @@ pub fn parse(text: &str, path: &Path) -> Result<CommandLag> {
             alpha_milli: alpha as u16,
         });
     }
-    CommandLag::from_stages(&stages).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+    CommandLag::from_stages(&stages).map_err(|e| {
+        let stage = match e {
+            CommandLagError::Alpha { stage } => file.stage.get(stage).map(|s| s.alpha.span()),
+            CommandLagError::NotAscending { stage } => {
+                file.stage.get(stage).map(|s| s.up_to_time_gap_s.span())
+            }
+            _ => None,
+        };
+        match stage {
+            Some(span) => anyhow::anyhow!("{} line {}: {e}", path.display(), line_of(text, span.start)),
+            None => anyhow::anyhow!("{}: {e}", path.display()),
+        }
+    })
 }
 
 /// Read the `command_lag.toml` at `path`.
+///
+/// ```
+/// let dir = tempfile::tempdir().unwrap();
+/// let p = dir.path().join("command_lag.toml");
+/// std::fs::write(&p, "[[stage]]\nup_to_time_gap_s = 1.5\nalpha = 0.5\n[[stage]]\nup_to_time_gap_s = 1.5\nalpha = 0.2\n").unwrap();
+/// let e = headway_report::commands::command_lag::read(&p).unwrap_err().to_string();
+/// assert!(e.contains("command_lag.toml line 5") && e.contains("not above"), "{e}");
+/// ```
 pub fn read(path: &Path) -> Result<CommandLag> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
@@ -140,8 +174,8 @@ pub fn to_toml(lag: &CommandLag, header: &str) -> String {
     for st in &lag.stages {
         s.push_str(&format!(
             "\n[[stage]]\nup_to_time_gap_s = {:.1}\nalpha = {}\n",
-            f64::from(st.up_to_time_gap_ds) / 10.0,
-            f64::from(st.alpha_milli) / f64::from(NO_LAG_MILLI)
+            st.up_to_time_gap_s(),
+            st.alpha()
         ));
     }
     s
@@ -157,10 +191,7 @@ pub fn describe(lag: &CommandLag) -> serde_json::Value {
     lag.stages
         .iter()
         .map(|s| {
-            serde_json::json!({
-                "up_to_time_gap_s": f64::from(s.up_to_time_gap_ds) / 10.0,
-                "alpha": f64::from(s.alpha_milli) / f64::from(NO_LAG_MILLI),
-            })
+            serde_json::json!({ "up_to_time_gap_s": s.up_to_time_gap_s(), "alpha": s.alpha() })
         })
         .collect()
 }
@@ -232,9 +263,6 @@ pub fn select(
     alphas: &[f64],
     base: &CharacterizeConfig,
 ) -> Result<Selection> {
-    let PolicyFile::Float { path, policy: net, .. } = policy else {
-        bail!("--policy: the command lag is selected for a float policy (an actor.json or .onnx)");
-    };
     ensure!(!time_gaps_s.is_empty(), "no time gap to select a lag for");
     let mut alphas = alphas.to_vec();
     alphas.sort_by(f64::total_cmp);
@@ -255,12 +283,7 @@ pub fn select(
     let trials: Vec<Trial> = pairs
         .par_iter()
         .map(|&(t, alpha)| -> Result<Trial> {
-            let lag = uniform(alpha)?;
-            let candidate = PolicyFile::Float {
-                path: path.clone(),
-                policy: net.clone(),
-                command_lag: Some((lag, PathBuf::from("(trial)"))),
-            };
+            let candidate = policy.with_command_lag(uniform(alpha)?, PathBuf::from("(trial)"))?;
             let cfg = at_time_gap(base, t);
             let factory = model_factory(&candidate, Some(cfg.radar));
             let c = characterize(&factory, &cfg)
@@ -351,16 +374,32 @@ pub fn stages_of(choices: &[Choice]) -> Result<CommandLag> {
     CommandLag::from_stages(&stages).map_err(|e| anyhow::anyhow!("{e}"))
 }
 
-/// The time gaps of `lo..=hi` s on the wire's 0.1 s steps.
+/// The raw `TimeGap` steps (0.1 s) inside `[lo, hi]` s, as the controller
+/// converts them ([`InputRange::wire_time_gap_limits_ds`]); `None` when no
+/// step is inside.
+///
+/// ```
+/// use headway_report::commands::command_lag::wire_time_gap_range;
+/// assert_eq!(wire_time_gap_range(1.04, 1.96), Some((11, 19)));
+/// ```
+pub fn wire_time_gap_range(lo: f64, hi: f64) -> Option<(u32, u32)> {
+    InputRange {
+        min: lo as f32,
+        max: hi as f32,
+    }
+    .wire_time_gap_limits_ds()
+}
+
+/// The time gaps of [`wire_time_gap_range`], s (empty when there is none).
 ///
 /// ```
 /// let t = headway_report::commands::command_lag::wire_time_gaps(1.0, 2.0);
 /// assert_eq!((t.len(), t[0], t[10]), (11, 1.0, 2.0));
 /// ```
 pub fn wire_time_gaps(lo: f64, hi: f64) -> Vec<f64> {
-    (time_gap_ds(lo)..=time_gap_ds(hi))
-        .map(|d| f64::from(d) / 10.0)
-        .collect()
+    wire_time_gap_range(lo, hi)
+        .map(|(a, b)| (a..=b).map(|d| f64::from(d) / 10.0).collect())
+        .unwrap_or_default()
 }
 
 /// `command_lag.json`.
@@ -380,16 +419,35 @@ pub struct CommandLagReport {
     pub stages: serde_json::Value,
 }
 
-/// Select the lag of `policy` (see [`select`]) over its validated time
-/// gaps, and write `command_lag.toml`, `command_lag.json` and
-/// `summary.txt` into `out`.
-pub fn command_lag_to(policy: &PolicyFile, alphas: &[f64], out: &Path) -> Result<CommandLagReport> {
+/// [`select`] under `base` over the time gaps `policy` was validated for,
+/// on the wire's 0.1 s steps; also returns those time gaps and where their
+/// range comes from.
+///
+/// ```
+/// use headway_report::commands::{command_lag::select_over_validated, models::IdmSet, policy_file::load};
+/// let idm = load("idm", IdmSet::Spec).unwrap();
+/// let e = select_over_validated(&idm, &[1.0], &Default::default()).unwrap_err();
+/// assert!(e.to_string().contains("validated time-gap range"), "{e}");
+/// ```
+pub fn select_over_validated(
+    policy: &PolicyFile,
+    alphas: &[f64],
+    base: &CharacterizeConfig,
+) -> Result<(Selection, Vec<f64>, String)> {
     let Some((lo, hi, from)) = policy.validated_time_gaps()? else {
         bail!("--policy: no validated time-gap range to select a lag over (a td3.toml or actor.json with env.time_gaps_s)");
     };
     let time_gaps = wire_time_gaps(lo, hi);
+    let selection = select(policy, &time_gaps, alphas, base)?;
+    Ok((selection, time_gaps, from))
+}
+
+/// Select the lag of `policy` ([`select_over_validated`], the full
+/// characterisation), and write `command_lag.toml`, `command_lag.json` and
+/// `summary.txt` into `out`.
+pub fn command_lag_to(policy: &PolicyFile, alphas: &[f64], out: &Path) -> Result<CommandLagReport> {
     let base = CharacterizeConfig::default();
-    let selection = select(policy, &time_gaps, alphas, &base)?;
+    let (selection, time_gaps, from) = select_over_validated(policy, alphas, &base)?;
     let info = policy.info();
     let config = serde_json::json!({ "alphas": alphas, "time_gaps_s": time_gaps, "time_gaps_from": from });
     let report = CommandLagReport {
@@ -443,8 +501,8 @@ pub fn summary_text(report: &CommandLagReport) -> String {
     for st in &report.selection.lag.stages {
         s.push_str(&format!(
             "  T up to {:.1} s: α {}\n",
-            f64::from(st.up_to_time_gap_ds) / 10.0,
-            f64::from(st.alpha_milli) / f64::from(NO_LAG_MILLI)
+            st.up_to_time_gap_s(),
+            st.alpha()
         ));
     }
     s

@@ -290,11 +290,9 @@ pub fn export_with(
     let (training, training_file) = training_config_for(onnx, config)?;
     let mut cfg = ExportConfig::default();
     cfg.grid.time_gaps_s = training.env.time_gaps_s.iter().map(|&t| t as f32).collect();
-    let beside = onnx.with_file_name(super::command_lag::FILE_NAME);
-    let lag_file = match command_lag {
-        Some(p) => Some(p.to_path_buf()),
-        None => beside.is_file().then_some(beside),
-    };
+    let lag_file = command_lag
+        .map(Path::to_path_buf)
+        .or_else(|| super::command_lag::beside(onnx));
     if let Some(p) = &lag_file {
         cfg.command_lag = super::command_lag::read(p)?;
     }

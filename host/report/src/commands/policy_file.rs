@@ -19,7 +19,7 @@ use crate::actor_onnx::ActorOnnx;
 use headway_rl::model::PolicyModel;
 use headway_rl::td3::Policy;
 use headway_firmware::policy::CommandLag;
-use headway_sim::models::command_lag::{time_gap_ds, CommandLagged};
+use headway_sim::models::command_lag::CommandLagged;
 use headway_sim::models::cth::{Cth, CthParams};
 use headway_sim::models::firmware::{FirmwareConfig, FirmwareModel};
 use headway_sim::models::idm::Idm;
@@ -216,8 +216,15 @@ pub fn reference_spec(p: &CthParams) -> String {
     spec
 }
 
-/// Read an `actor.json` (the file of `headway train`, or a bare [`Policy`]).
+/// Read an `actor.json` (the file of `headway train`, or a bare [`Policy`]),
+/// with the command lag beside it.
 pub fn load_actor(path: &Path) -> Result<PolicyFile> {
+    let policy = read_actor(path)?;
+    with_lag_beside(float_policy(path, policy)?)
+}
+
+/// The network of an `actor.json`.
+fn read_actor(path: &Path) -> Result<Policy> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let policy = match serde_json::from_str::<ActorFile>(&text) {
@@ -231,42 +238,68 @@ pub fn load_actor(path: &Path) -> Result<PolicyFile> {
             )
         })?,
     };
-    float_policy(path, policy)
+    Ok(policy)
 }
 
 /// Read an ONNX actor (see `headway_policy_export::onnx::read` for the graphs it
 /// accepts) as the float policy.
 pub fn load_onnx(path: &Path) -> Result<PolicyFile> {
     let policy = Policy::load_onnx(path)?;
+    with_lag_beside(float_policy(path, policy)?)
+}
+
+/// The float network of the `actor.json` or `.onnx` at `spec` alone: a
+/// `command_lag.toml` beside it is not read (`headway command-lag`
+/// selects a new one, also where the old one no longer fits).
+///
+/// ```
+/// use headway_report::commands::policy_file::load_network;
+/// let e = load_network("idm").unwrap_err().to_string();
+/// assert!(e.contains("actor.json or an .onnx"), "{e}");
+/// ```
+pub fn load_network(spec: &str) -> Result<PolicyFile> {
+    let path = Path::new(spec);
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    let policy = match ext.as_deref() {
+        Some("json") => read_actor(path)?,
+        Some("onnx") => Policy::load_onnx(path)?,
+        _ => bail!("--policy {spec}: expected an actor.json or an .onnx actor"),
+    };
     float_policy(path, policy)
 }
 
-/// The float policy read from `path`, once it passes its checks, with the
-/// command lag of the `command_lag.toml` beside it if there is one (it
-/// must cover the policy's validated time gaps, as a blob's must).
+/// The float policy read from `path`, once it passes its checks.
 fn float_policy(path: &Path, policy: Policy) -> Result<PolicyFile> {
     policy
         .validate()
         .with_context(|| format!("{}: invalid policy", path.display()))?;
-    let mut file = PolicyFile::Float {
+    Ok(PolicyFile::Float {
         path: path.to_path_buf(),
         policy: Arc::new(policy),
         command_lag: None,
+    })
+}
+
+/// `file` followed by the command lag of the `command_lag.toml` beside it,
+/// if there is one; the lag must cover the policy's validated time gaps,
+/// as a blob's must.
+fn with_lag_beside(file: PolicyFile) -> Result<PolicyFile> {
+    let PolicyFile::Float { path, .. } = &file else {
+        return Ok(file);
     };
-    let beside = path.with_file_name(command_lag::FILE_NAME);
-    if beside.is_file() {
-        let lag = command_lag::read(&beside)?;
-        if let Some((lo, hi, from)) = file.validated_time_gaps()? {
-            let ds = |t: f64| time_gap_ds(t).max(0) as u32;
-            lag.validate(Some((ds(lo), ds(hi)))).map_err(|e| {
-                anyhow::anyhow!("{}: {e} (the time gaps of {from})", beside.display())
-            })?;
-        }
-        if let PolicyFile::Float { command_lag, .. } = &mut file {
-            *command_lag = Some((lag, beside));
-        }
+    let Some(beside) = command_lag::beside(path) else {
+        return Ok(file);
+    };
+    let lag = command_lag::read(&beside)?;
+    if let Some((lo, hi, from)) = file.validated_time_gaps()? {
+        let range = command_lag::wire_time_gap_range(lo, hi);
+        lag.validate(range).map_err(|e| {
+            anyhow::anyhow!("{}: {e} (the time gaps of {from})", beside.display())
+        })?;
     }
-    Ok(file)
+    file.with_command_lag(lag, beside)
 }
 
 /// Read a `.hwp` blob and check it loads in the firmware.
@@ -304,6 +337,25 @@ impl PolicyFile {
             PolicyFile::Firmware { blob, config, .. } => {
                 Box::new(FirmwareModel::new(blob.bytes(), *config)?)
             }
+        })
+    }
+
+    /// This float policy followed by `lag` (read from `from`) instead of
+    /// any lag it had; an error for any other kind of policy.
+    ///
+    /// ```
+    /// use headway_report::commands::{policy_file::load, models::IdmSet};
+    /// let e = load("idm", IdmSet::Spec).unwrap().with_command_lag(Default::default(), "x".into());
+    /// assert!(e.unwrap_err().to_string().contains("float policy"));
+    /// ```
+    pub fn with_command_lag(&self, lag: CommandLag, from: PathBuf) -> Result<PolicyFile> {
+        let PolicyFile::Float { path, policy, .. } = self else {
+            bail!("--policy: a command lag follows a float policy (an actor.json or .onnx), not {}", self.kind());
+        };
+        Ok(PolicyFile::Float {
+            path: path.clone(),
+            policy: policy.clone(),
+            command_lag: Some((lag, from)),
         })
     }
 

@@ -13,9 +13,11 @@
 //!   `DIR/seeds.json`, beside a baseline sweep's rows when given (the
 //!   ablation).
 //!
-//! A seed is judged on the actor its validation rule picked
-//! (`actor_best.json`), never on the test events' say: the test events
-//! only measure it afterwards.
+//! A seed is judged on the controller it would ship: the actor its
+//! validation rule picked (`actor_best.json`) followed by the command lag
+//! `headway command-lag` selects for it (`docs/science.md` §9.11,
+//! `seed-S/assess/command_lag.toml`). Neither reads the test events: they
+//! only measure the controller afterwards.
 
 use std::path::{Path, PathBuf};
 
@@ -23,6 +25,7 @@ use anyhow::{bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 
 use super::characterize::{characterize_to, CharacterizeOptions};
+use super::command_lag::{self, default_alphas, select_over_validated};
 use super::eval::eval_to;
 use super::models::IdmSet;
 use super::policy_file::{load, PolicyFile};
@@ -179,6 +182,9 @@ pub struct SeedRow {
     pub pick: Option<String>,
     /// The validation's episode of the pick.
     pub pick_episode: Option<u64>,
+    /// The command lag selected for the pick (its stages; empty: none).
+    #[serde(default)]
+    pub command_lag: serde_json::Value,
     /// Test-event collisions at T = 1.0, 1.5, 2.0 s.
     pub collisions: Vec<usize>,
     /// Mean |jerk| on the test events at each T, m/s³.
@@ -219,6 +225,7 @@ impl SeedRow {
             seed,
             pick: None,
             pick_episode: None,
+            command_lag: serde_json::json!([]),
             collisions: vec![],
             jerk_mps3: vec![],
             idm_jerk_mps3,
@@ -338,10 +345,18 @@ pub fn assess(plan: &SeedsPlan, seed: u64, run: &Path, idm_jerk_mps3: &[f64]) ->
     if !pick.exists() {
         return Ok(SeedRow::without_pick(seed, idm_jerk));
     }
-    let policy = load(
+    let bare = load(
         pick.to_str().context("a run folder that is not UTF-8")?,
         IdmSet::Spec,
     )?;
+    let (selection, _, _) = select_over_validated(&bare, &default_alphas(), &Default::default())
+        .with_context(|| format!("selecting the command lag of {}", pick.display()))?;
+    let lag_file = run.join("assess").join(command_lag::FILE_NAME);
+    OutDir::create(&run.join("assess"))?.write_bytes(
+        command_lag::FILE_NAME,
+        command_lag::to_toml(&selection.lag, "Selected by `headway seeds run` (headway command-lag)").as_bytes(),
+    )?;
+    let policy = bare.with_command_lag(selection.lag.clone(), lag_file)?;
     let name = pick.display().to_string();
     let opts = CharacterizeOptions::new(false);
     let ch = characterize_to(&policy, &name, &opts, &run.join("assess/characterize"))?;
@@ -388,15 +403,15 @@ pub fn assess(plan: &SeedsPlan, seed: u64, run: &Path, idm_jerk_mps3: &[f64]) ->
             .windows(2)
             .all(|w| matches!((w[0], w[1]), (Some(a), Some(b)) if b > a)),
     ));
-    lines.push((
-        "mean |jerk| below IDM's at each T".into(),
-        jerk.iter().zip(&idm_jerk).all(|(j, i)| j < i),
-    ));
+    for ((t, j), i) in TIME_GAPS_S.iter().zip(&jerk).zip(&idm_jerk) {
+        lines.push((format!("mean |jerk| below IDM's at T = {t} s"), j < i));
+    }
     let meets_all = lines.iter().all(|(_, ok)| *ok);
     Ok(SeedRow {
         seed,
         pick: Some("actor_best.json".into()),
         pick_episode: pick_episode(&pick),
+        command_lag: command_lag::describe(&selection.lag),
         collisions,
         jerk_mps3: jerk,
         idm_jerk_mps3: idm_jerk,
@@ -539,17 +554,28 @@ fn section(s: &mut String, t: &SeedsTable) {
         t.seeds_meeting_all,
         t.rows.len()
     );
-    s.push_str("| seed | pick (episode) | test collisions T 1.0/1.5/2.0 | mean abs jerk (IDM) m/s³ | mean time gap s | worst steady error m | approaches | string max L2 / peak ratio | RL 100 % capacity veh/h | all lines |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| seed | pick (episode) | command lag α (up to T s) | test collisions T 1.0/1.5/2.0 | mean abs jerk (IDM) m/s³ | mean time gap s | worst steady error m | approaches | string max L2 / peak ratio | RL 100 % capacity veh/h | all lines |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
     for r in &t.rows {
+        let lag: Vec<String> = r
+            .command_lag
+            .as_array()
+            .map(|stages| {
+                stages
+                    .iter()
+                    .map(|st| format!("{} ({})", st["alpha"], st["up_to_time_gap_s"]))
+                    .collect()
+            })
+            .unwrap_or_default();
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} ({}) | {} | {} | {}/{} | {} / {} | {} | {} |",
+            "| {} | {} | {} | {} | {} ({}) | {} | {} | {}/{} | {} / {} | {} | {} |",
             r.seed,
             r.pick.as_ref().map_or("none".to_string(), |p| format!(
                 "{p} ({})",
                 r.pick_episode.map_or("-".into(), |e| e.to_string())
             )),
+            if lag.is_empty() { "none".into() } else { lag.join(", ") },
             if r.collisions.is_empty() {
                 "-".into()
             } else {

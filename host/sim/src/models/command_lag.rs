@@ -2,7 +2,9 @@
 //! after a model, `a_k = a_{k−1} + α(T)·(π(s_k) − a_{k−1})`, with α(T) the
 //! step function a blob carries ([`CommandLag`]). The firmware applies the
 //! same lag in integers between the network and the envelope; this is the
-//! float policy's copy, so float and firmware are the same controller.
+//! float policy's copy, so float and firmware are the same controller
+//! while the envelope does not act (the firmware lags from the command it
+//! sent, after the envelope; the float policy has no envelope).
 //!
 //! ```
 //! use headway_firmware::policy::{CommandLag, LagStage};
@@ -49,7 +51,8 @@ pub fn time_gap_ds(time_gap_s: f64) -> i32 {
 /// use headway_firmware::policy::{CommandLag, LagStage};
 /// let lag = CommandLag::from_stages(&[LagStage { up_to_time_gap_ds: 12, alpha_milli: 300 }]).unwrap();
 /// assert_eq!(headway_sim::models::command_lag::alpha_at(&lag, 1.0), 0.3);
-/// assert_eq!(headway_sim::models::command_lag::alpha_at(&lag, 2.0), 1.0);
+/// assert_eq!(headway_sim::models::command_lag::alpha_at(&lag, 2.0), 0.3); // the last stage beyond it
+/// assert_eq!(headway_sim::models::command_lag::alpha_at(&CommandLag::none(), 1.0), 1.0);
 /// ```
 pub fn alpha_at(lag: &CommandLag, time_gap_s: f64) -> f64 {
     f64::from(lag.alpha_milli(time_gap_ds(time_gap_s))) / f64::from(NO_LAG_MILLI)

@@ -91,6 +91,11 @@ fn whole(value: f64, per_unit: f64, range: std::ops::RangeInclusive<i64>) -> Opt
     ((x - r).abs() < 1e-6 && range.contains(&(r as i64))).then_some(r as i64)
 }
 
+/// `alpha` in the blob's 1/1000, if it is a multiple of 0.001 in (0, 1].
+fn alpha_milli_of(alpha: f64) -> Option<u16> {
+    whole(alpha, 1000.0, 1..=i64::from(NO_LAG_MILLI)).map(|a| a as u16)
+}
+
 /// Parse a `command_lag.toml`; `path` names the file in errors, which give
 /// its line.
 ///
@@ -116,7 +121,7 @@ pub fn parse(text: &str, path: &Path) -> Result<CommandLag> {
                 s.up_to_time_gap_s.get_ref()
             );
         };
-        let Some(alpha) = whole(*s.alpha.get_ref(), 1000.0, 1..=i64::from(NO_LAG_MILLI)) else {
+        let Some(alpha_milli) = alpha_milli_of(*s.alpha.get_ref()) else {
             bail!(
                 "{} line {}: alpha = {} must be a multiple of 0.001 in (0, 1]",
                 path.display(),
@@ -126,7 +131,7 @@ pub fn parse(text: &str, path: &Path) -> Result<CommandLag> {
         };
         stages.push(LagStage {
             up_to_time_gap_ds: up_to as u8,
-            alpha_milli: alpha as u16,
+            alpha_milli,
         });
     }
     CommandLag::from_stages(&stages).map_err(|e| {
@@ -335,11 +340,11 @@ pub fn select(
 
 /// A lag of α `alpha` at every time gap (one stage to the wire's largest T).
 fn uniform(alpha: f64) -> Result<CommandLag> {
-    let alpha_milli = whole(alpha, 1000.0, 1..=i64::from(NO_LAG_MILLI))
+    let alpha_milli = alpha_milli_of(alpha)
         .with_context(|| format!("--alphas: {alpha} is not a multiple of 0.001 in (0, 1]"))?;
     CommandLag::from_stages(&[LagStage {
         up_to_time_gap_ds: u8::MAX,
-        alpha_milli: alpha_milli as u16,
+        alpha_milli,
     }])
     .map_err(|e| anyhow::anyhow!("{e}"))
 }
@@ -360,9 +365,8 @@ pub fn stages_of(choices: &[Choice]) -> Result<CommandLag> {
     for c in choices {
         let up_to = u8::try_from(time_gap_ds(c.time_gap_s))
             .with_context(|| format!("time gap {} s beyond the wire", c.time_gap_s))?;
-        let alpha_milli = whole(c.alpha, 1000.0, 1..=i64::from(NO_LAG_MILLI))
-            .with_context(|| format!("α {} is not a multiple of 0.001", c.alpha))?
-            as u16;
+        let alpha_milli = alpha_milli_of(c.alpha)
+            .with_context(|| format!("α {} is not a multiple of 0.001", c.alpha))?;
         match stages.last_mut() {
             Some(last) if last.alpha_milli == alpha_milli => last.up_to_time_gap_ds = up_to,
             _ => stages.push(LagStage {

@@ -734,7 +734,10 @@ fn the_command_lag_starts_from_the_measured_acceleration_and_moves_alpha_of_the_
     assert_eq!(out.command_milli, -500 + 375);
     // Without the lag the same policy is only held back by the jerk limit.
     let mut bare = Supervisor::new(ControllerConfig::default(), true);
-    assert_eq!(bare.step(&braking, &mut Fixed::new(1_000)).command_milli, -500);
+    assert_eq!(
+        bare.step(&braking, &mut Fixed::new(1_000)).command_milli,
+        -500
+    );
     assert_eq!(bare.step(&good(), &mut Fixed::new(1_000)).command_milli, 0);
 }
 
@@ -756,7 +759,9 @@ fn the_ttc_guard_acts_at_once_behind_the_command_lag() {
     };
     let with_lag = lagged.step(&closing, &mut p);
     let without = bare.step(&closing, &mut Fixed::new(0));
-    assert!(with_lag.faults.contains(Faults::from_interventions(Interventions::TTC_GUARD)));
+    assert!(with_lag
+        .faults
+        .contains(Faults::from_interventions(Interventions::TTC_GUARD)));
     assert!(with_lag.command_milli < -1_000, "{with_lag:?}");
     assert_eq!(with_lag.command_milli, without.command_milli);
 }
@@ -783,5 +788,8 @@ fn the_command_lag_ramps_out_of_a_fallback() {
     assert_eq!(out.mode, Mode::Active);
     assert!(out.command_milli < -800, "{out:?}");
     let next = sup.step(&good(), &mut p);
-    assert_eq!(next.command_milli, out.command_milli - out.command_milli / 5);
+    assert_eq!(
+        next.command_milli,
+        out.command_milli - out.command_milli / 5
+    );
 }

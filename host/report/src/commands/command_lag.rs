@@ -143,7 +143,9 @@ pub fn parse(text: &str, path: &Path) -> Result<CommandLag> {
             _ => None,
         };
         match stage {
-            Some(span) => anyhow::anyhow!("{} line {}: {e}", path.display(), line_of(text, span.start)),
+            Some(span) => {
+                anyhow::anyhow!("{} line {}: {e}", path.display(), line_of(text, span.start))
+            }
             None => anyhow::anyhow!("{}: {e}", path.display()),
         }
     })
@@ -195,9 +197,9 @@ pub fn to_toml(lag: &CommandLag, header: &str) -> String {
 pub fn describe(lag: &CommandLag) -> serde_json::Value {
     lag.stages
         .iter()
-        .map(|s| {
-            serde_json::json!({ "up_to_time_gap_s": s.up_to_time_gap_s(), "alpha": s.alpha() })
-        })
+        .map(
+            |s| serde_json::json!({ "up_to_time_gap_s": s.up_to_time_gap_s(), "alpha": s.alpha() }),
+        )
         .collect()
 }
 
@@ -312,11 +314,7 @@ pub fn select(
     for &t in time_gaps_s {
         let at_t: Vec<&Trial> = trials.iter().filter(|r| r.time_gap_s == t).collect();
         // From α = 1 down, as long as every trial meets every line.
-        let passing_tail = at_t
-            .iter()
-            .rev()
-            .take_while(|r| r.meets_every_line)
-            .last();
+        let passing_tail = at_t.iter().rev().take_while(|r| r.meets_every_line).last();
         choices.push(match passing_tail {
             Some(r) => Choice {
                 time_gap_s: t,
@@ -453,7 +451,8 @@ pub fn command_lag_to(policy: &PolicyFile, alphas: &[f64], out: &Path) -> Result
     let base = CharacterizeConfig::default();
     let (selection, time_gaps, from) = select_over_validated(policy, alphas, &base)?;
     let info = policy.info();
-    let config = serde_json::json!({ "alphas": alphas, "time_gaps_s": time_gaps, "time_gaps_from": from });
+    let config =
+        serde_json::json!({ "alphas": alphas, "time_gaps_s": time_gaps, "time_gaps_from": from });
     let report = CommandLagReport {
         run: RunInfo::new("command-lag", None, config),
         policy: info,
@@ -469,7 +468,10 @@ pub fn command_lag_to(policy: &PolicyFile, alphas: &[f64], out: &Path) -> Result
          larger α of the grid meets every line of `characterize` at that T).",
         report.policy.path.as_deref().unwrap_or("the policy")
     );
-    dir.write_bytes(FILE_NAME, to_toml(&report.selection.lag, &header).as_bytes())?;
+    dir.write_bytes(
+        FILE_NAME,
+        to_toml(&report.selection.lag, &header).as_bytes(),
+    )?;
     dir.write_json("command_lag.json", &report)?;
     dir.write_bytes("summary.txt", summary_text(&report).as_bytes())?;
     Ok(report)

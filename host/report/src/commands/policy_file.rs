@@ -16,9 +16,9 @@ use anyhow::{bail, Context, Result};
 use super::command_lag;
 use super::models::IdmSet;
 use crate::actor_onnx::ActorOnnx;
+use headway_firmware::policy::CommandLag;
 use headway_rl::model::PolicyModel;
 use headway_rl::td3::Policy;
-use headway_firmware::policy::CommandLag;
 use headway_sim::models::command_lag::CommandLagged;
 use headway_sim::models::cth::{Cth, CthParams};
 use headway_sim::models::firmware::{FirmwareConfig, FirmwareModel};
@@ -295,9 +295,8 @@ fn with_lag_beside(file: PolicyFile) -> Result<PolicyFile> {
     let lag = command_lag::read(&beside)?;
     if let Some((lo, hi, from)) = file.validated_time_gaps()? {
         let range = command_lag::wire_time_gap_range(lo, hi);
-        lag.validate(range).map_err(|e| {
-            anyhow::anyhow!("{}: {e} (the time gaps of {from})", beside.display())
-        })?;
+        lag.validate(range)
+            .map_err(|e| anyhow::anyhow!("{}: {e} (the time gaps of {from})", beside.display()))?;
     }
     file.with_command_lag(lag, beside)
 }
@@ -350,7 +349,10 @@ impl PolicyFile {
     /// ```
     pub fn with_command_lag(&self, lag: CommandLag, from: PathBuf) -> Result<PolicyFile> {
         let PolicyFile::Float { path, policy, .. } = self else {
-            bail!("--policy: a command lag follows a float policy (an actor.json or .onnx), not {}", self.kind());
+            bail!(
+                "--policy: a command lag follows a float policy (an actor.json or .onnx), not {}",
+                self.kind()
+            );
         };
         Ok(PolicyFile::Float {
             path: path.clone(),
@@ -614,14 +616,20 @@ mod tests {
         // From 0, α(T) of the way: 0.5 at T = 1.0 s, 0.25 at T = 1.5 s.
         assert!((b[0] - 0.5 * a[0]).abs() < 1e-12 && (b[1] - 0.25 * a[1]).abs() < 1e-12);
         m.accelerations(&input, &mut b);
-        assert!((b[1] - (0.25 * a[1] + 0.25 * 0.75 * a[1])).abs() < 1e-12, "{b:?}");
+        assert!(
+            (b[1] - (0.25 * a[1] + 0.25 * 0.75 * a[1])).abs() < 1e-12,
+            "{b:?}"
+        );
         // A bad file is an error naming it and its line.
         std::fs::write(
             dir.path().join(command_lag::FILE_NAME),
             "[[stage]]\nup_to_time_gap_s = 2.0\nalpha = 0\n",
         )
         .unwrap();
-        let e = format!("{:#}", load(actor.to_str().unwrap(), IdmSet::Spec).unwrap_err());
+        let e = format!(
+            "{:#}",
+            load(actor.to_str().unwrap(), IdmSet::Spec).unwrap_err()
+        );
         assert!(e.contains("command_lag.toml line 3"), "{e}");
     }
 }

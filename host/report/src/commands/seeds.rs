@@ -354,7 +354,11 @@ pub fn assess(plan: &SeedsPlan, seed: u64, run: &Path, idm_jerk_mps3: &[f64]) ->
     let lag_file = run.join("assess").join(command_lag::FILE_NAME);
     OutDir::create(&run.join("assess"))?.write_bytes(
         command_lag::FILE_NAME,
-        command_lag::to_toml(&selection.lag, "Selected by `headway seeds run` (headway command-lag)").as_bytes(),
+        command_lag::to_toml(
+            &selection.lag,
+            "Selected by `headway seeds run` (headway command-lag)",
+        )
+        .as_bytes(),
     )?;
     let policy = bare.with_command_lag(selection.lag.clone(), lag_file)?;
     let name = pick.display().to_string();
@@ -575,7 +579,11 @@ fn section(s: &mut String, t: &SeedsTable) {
                 "{p} ({})",
                 r.pick_episode.map_or("-".into(), |e| e.to_string())
             )),
-            if lag.is_empty() { "none".into() } else { lag.join(", ") },
+            if lag.is_empty() {
+                "none".into()
+            } else {
+                lag.join(", ")
+            },
             if r.collisions.is_empty() {
                 "-".into()
             } else {
